@@ -1,0 +1,367 @@
+"""Design analysis: cycle metrics, κ1 tuning, maps over f × PES, highest safe frequency (M13–M20).
+
+Everything here stands on :func:`steady_state.periodic_steady_state`, batched over conditions.
+One steady state per (f, κ2) serves every κ1, because κ1 never changes the motion (MODEL.md §5).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from fish_twin.model.params import FishParams, ModelConvention
+from fish_twin.model.steady_state import Trajectory, periodic_steady_state, simulate_from_rest
+from fish_twin.model.stiffness import (
+    VarianceQuadratic,
+    aes_stiffness_max,
+    aes_stiffness_min,
+    aes_thickness,
+    optimal_aes_stiffness,
+    peak_to_peak,
+    peak_to_peak_optimum,
+    pes_stiffness,
+    stock_thickness,
+)
+
+__all__ = [
+    "CycleMetrics",
+    "MaxFrequency",
+    "Objective",
+    "StiffnessMap",
+    "TuneResult",
+    "amplitude",
+    "critical_force",
+    "cycle_metrics",
+    "from_rest_amplitudes",
+    "max_safe_frequency",
+    "phase_lag",
+    "stiffness_map",
+    "tune",
+    "tune_from_quadratic",
+]
+
+
+class Objective(str, enum.Enum):
+    """What κ1 minimises: the variance of P_m (M14) or its peak-to-peak swing (M15)."""
+
+    VARIANCE = "variance"
+    PEAK_TO_PEAK = "peak-to-peak"
+
+
+def amplitude(x: np.ndarray) -> np.ndarray:
+    """Half the peak-to-peak value over the last axis [same unit as x]."""
+    return np.asarray(0.5 * (np.max(x, axis=-1) - np.min(x, axis=-1)))
+
+
+def _fundamental(x: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    return np.asarray(np.sum(x * np.exp(-1j * phase), axis=-1))
+
+
+def phase_lag(lead: np.ndarray, lag: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Phase of ``lead``'s fundamental minus ``lag``'s [rad], wrapped to (−π, π].
+
+    Both are sampled at motor angles ``phase`` over one whole cycle.
+    """
+    d = np.angle(_fundamental(lead, phase)) - np.angle(_fundamental(lag, phase))
+    return np.asarray(np.angle(np.exp(1j * d)))
+
+
+def critical_force(traj: Trajectory) -> np.ndarray:
+    """F_cr = max over the steady cycle of |x-component in frame 1 of F_ad,2| [N] (M18), (B,)."""
+    return np.asarray(np.max(np.abs(traj.loads.fin_axial_force), axis=-1))
+
+
+@dataclass(frozen=True)
+class CycleMetrics:
+    """Steady-state metrics at (f, κ1, κ2) over one whole cycle; every field is an array (B,).
+
+    Units: W for power, N m for torques and stiffnesses, rad for angles, N for thrust, J for energy.
+    ``phase_lag`` is θ1's fundamental phase minus θ2's (φs).
+    """
+
+    frequency_hz: np.ndarray
+    aes_stiffness: np.ndarray
+    pes_stiffness: np.ndarray
+    power_mean: np.ndarray
+    power_var: np.ndarray
+    power_min: np.ndarray
+    power_max: np.ndarray
+    torque_mean: np.ndarray
+    torque_var: np.ndarray
+    torque_min: np.ndarray
+    torque_max: np.ndarray
+    amp_theta1: np.ndarray
+    amp_theta2: np.ndarray
+    amp_theta_s: np.ndarray
+    phase_lag: np.ndarray
+    thrust_mean: np.ndarray
+    joint_torque_peak: np.ndarray
+    aes_energy_max: np.ndarray
+    critical_force: np.ndarray
+    aes_stiffness_min: np.ndarray
+    aes_stiffness_max: np.ndarray
+
+    def row(self, i: int = 0) -> dict[str, float]:
+        """Condition ``i`` as plain floats (for YAML/CSV)."""
+        return {k: float(np.asarray(v)[i]) for k, v in asdict(self).items()}
+
+
+def cycle_metrics(traj: Trajectory, aes_stiffness: Any,
+                  convention: ModelConvention | None = None) -> CycleMetrics:
+    """Metrics of a steady trajectory for the installed AES stiffness κ1 [N m] (scalar or (B,))."""
+    if not traj.steady:
+        raise ValueError("cycle_metrics needs a steady trajectory (whole cycles)")
+    k1 = np.broadcast_to(np.asarray(aes_stiffness, dtype=float), traj.frequency_hz.shape)
+    power = traj.motor_power(k1, convention)
+    torque = traj.motor_torque(k1, convention)
+    ld = traj.loads
+    f_cr = critical_force(traj)
+    return CycleMetrics(
+        frequency_hz=traj.frequency_hz, aes_stiffness=np.array(k1), pes_stiffness=traj.pes_stiffness,
+        power_mean=power.mean(-1), power_var=power.var(-1), power_min=power.min(-1),
+        power_max=power.max(-1), torque_mean=torque.mean(-1), torque_var=torque.var(-1),
+        torque_min=torque.min(-1), torque_max=torque.max(-1),
+        amp_theta1=amplitude(np.asarray(ld.theta1)), amp_theta2=amplitude(np.asarray(ld.theta2)),
+        amp_theta_s=amplitude(np.asarray(ld.theta_s)),
+        phase_lag=phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase),
+        thrust_mean=np.mean(ld.force_x, axis=-1),
+        joint_torque_peak=np.max(np.abs(ld.joint_torque), axis=-1),
+        aes_energy_max=np.max(traj.aes_energy(k1), axis=-1),
+        critical_force=f_cr,
+        aes_stiffness_min=np.asarray(aes_stiffness_min(traj.params, f_cr)),
+        aes_stiffness_max=np.full(traj.frequency_hz.shape, aes_stiffness_max(traj.params)),
+    )
+
+
+def from_rest_amplitudes(params: FishParams, frequency_hz: float, pes_stiffness: Any,
+                         window_s: float = 1.0) -> dict[str, np.ndarray]:
+    """Half peak-to-peak of θ1, θ2, θs over the first ``window_s`` seconds from rest [rad]."""
+    traj = simulate_from_rest(params, frequency_hz, pes_stiffness, window_s)
+    ld = traj.loads
+    return {"amp_theta1": amplitude(np.asarray(ld.theta1)), "amp_theta2": amplitude(np.asarray(ld.theta2)),
+            "amp_theta_s": amplitude(np.asarray(ld.theta_s))}
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The optimal AES for one condition (MODEL.md §5–§6). Stiffness N m, thickness m, variance W².
+
+    ``objective_*`` are in the objective's unit (W² for variance, W for peak-to-peak);
+    ``variance_*`` are always var(P_m). NaN stock fields mean no stock step fits the bounds.
+    """
+
+    frequency_hz: float
+    pes_stiffness: float
+    convention: str
+    objective: str
+    aes_stiffness_optimal: float
+    aes_thickness_optimal: float
+    clipped: bool
+    aes_stiffness_min: float
+    aes_stiffness_max: float
+    stock_thickness: float
+    stock_stiffness: float
+    stock_objective: float
+    stock_variance: float
+    objective_optimal: float
+    objective_rigid: float
+    variance_optimal: float
+    variance_rigid: float
+    eta_r: float
+    eta_a: float
+    power_mean: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def tune_from_quadratic(params: FishParams, quadratic: VarianceQuadratic, *, frequency_hz: float,
+                        pes_stiffness: float, lower: float, upper: float, power_mean: float,
+                        convention: ModelConvention | None = None,
+                        objective: Objective = Objective.VARIANCE,
+                        samples: tuple[np.ndarray, np.ndarray] | None = None) -> TuneResult:
+    """κ1*, its stock thickness and the variance decline from the moments of A and B (M13–M16, M19).
+
+    ``samples`` (A, B over whole cycles) are needed for the peak-to-peak objective only.
+    η_r = (var A − var*)/var A and η_a = var A − var* compare with the rigid spine, κ1 = 0.
+    """
+    conv = params.model.model_convention if convention is None else convention
+    fn: Callable[[float], float]
+    if objective is Objective.VARIANCE:
+        k_star = float(optimal_aes_stiffness(quadratic, lower, upper))
+        clipped = not (lower < float(quadratic.unconstrained_optimum) < upper)
+
+        def fn(k: float) -> float:
+            return float(quadratic.variance(k))
+    else:
+        if samples is None:
+            raise ValueError("the peak-to-peak objective needs the A and B samples")
+        a, b = samples
+        k_star = peak_to_peak_optimum(a, b, lower, upper)
+        clipped = bool(np.isclose(k_star, lower) or np.isclose(k_star, upper))
+
+        def fn(k: float) -> float:
+            return float(peak_to_peak(a, b, k))
+    stock = stock_thickness(params, k_star, lower, upper, fn)
+    var_star = float(quadratic.variance(k_star))
+    var_rigid = float(quadratic.var_a)
+    return TuneResult(
+        frequency_hz=float(frequency_hz), pes_stiffness=float(pes_stiffness), convention=conv.value,
+        objective=objective.value, aes_stiffness_optimal=k_star,
+        aes_thickness_optimal=float(aes_thickness(params, k_star)), clipped=clipped,
+        aes_stiffness_min=float(lower), aes_stiffness_max=float(upper),
+        stock_thickness=stock.thickness, stock_stiffness=stock.stiffness, stock_objective=stock.objective,
+        stock_variance=(float(quadratic.variance(stock.stiffness))
+                        if math.isfinite(stock.stiffness) else math.nan),
+        objective_optimal=fn(k_star), objective_rigid=fn(0.0),
+        variance_optimal=var_star, variance_rigid=var_rigid,
+        eta_r=(var_rigid - var_star) / var_rigid if var_rigid > 0 else 0.0,
+        eta_a=var_rigid - var_star, power_mean=float(power_mean))
+
+
+def tune(params: FishParams, frequency_hz: float, pes_stiffness: float, *,
+         objective: Objective = Objective.VARIANCE, convention: ModelConvention | None = None,
+         traj: Trajectory | None = None) -> TuneResult:
+    """The optimal AES stiffness at (f [Hz], κ2 [N m]) from one steady state (M14/M15, M17–M19)."""
+    traj = traj or periodic_steady_state(params, frequency_hz, pes_stiffness)
+    a, b = traj.power_split(convention)
+    quad = VarianceQuadratic.from_samples(a[0], b[0])
+    lower = float(aes_stiffness_min(params, critical_force(traj)[0]))
+    upper = aes_stiffness_max(params)
+    return tune_from_quadratic(params, quad, frequency_hz=frequency_hz, pes_stiffness=pes_stiffness,
+                               lower=lower, upper=upper, power_mean=float(a[0].mean()),
+                               convention=convention, objective=objective, samples=(a[0], b[0]))
+
+
+@dataclass(frozen=True)
+class StiffnessMap:
+    """Maps over frequency (rows) × PES thickness (columns); each field is (F, K).
+
+    κ in N m, variance in W², power in W, angles in rad; ``phase_lag`` is φs (θ1 minus θ2).
+    """
+
+    frequency_hz: np.ndarray
+    pes_thickness: np.ndarray
+    pes_stiffness: np.ndarray
+    aes_stiffness_optimal: np.ndarray
+    variance_optimal: np.ndarray
+    variance_rigid: np.ndarray
+    eta_r: np.ndarray
+    eta_a: np.ndarray
+    power_mean: np.ndarray
+    joint_torque_peak: np.ndarray
+    amp_theta_s: np.ndarray
+    phase_lag: np.ndarray
+    aes_stiffness_min: np.ndarray
+    aes_stiffness_max: float
+    convention: str
+
+    FIELDS = ("aes_stiffness_optimal", "variance_optimal", "variance_rigid", "eta_r", "eta_a",
+              "power_mean", "joint_torque_peak", "amp_theta_s", "phase_lag", "aes_stiffness_min")
+
+
+def stiffness_map(params: FishParams, frequencies_hz: Sequence[float], pes_thicknesses: Sequence[float],
+                  convention: ModelConvention | None = None) -> StiffnessMap:
+    """κ1*, variances, η, mean power, peak τJ1, θs amplitude and φs over f × d_T2 in one batch."""
+    f = np.asarray(frequencies_hz, dtype=float)
+    d2 = np.asarray(pes_thicknesses, dtype=float)
+    k2 = np.asarray(pes_stiffness(params, d2), dtype=float).reshape(-1)
+    ff, kk = np.meshgrid(f, k2, indexing="ij")
+    traj = periodic_steady_state(params, ff.ravel(), kk.ravel())
+    a, b = traj.power_split(convention)
+    quad = VarianceQuadratic.from_samples(a, b)
+    lower = np.asarray(aes_stiffness_min(params, critical_force(traj)))
+    upper = aes_stiffness_max(params)
+    k_star = np.asarray(optimal_aes_stiffness(quad, lower, upper))
+    var_star = np.asarray(quad.variance(k_star))
+    var_rigid = np.asarray(quad.var_a)
+    ld = traj.loads
+    shape = ff.shape
+
+    def grid(x: Any) -> np.ndarray:
+        return np.asarray(x).reshape(shape)
+    conv = params.model.model_convention if convention is None else convention
+    return StiffnessMap(
+        frequency_hz=f, pes_thickness=d2, pes_stiffness=k2, aes_stiffness_optimal=grid(k_star),
+        variance_optimal=grid(var_star), variance_rigid=grid(var_rigid),
+        eta_r=grid((var_rigid - var_star) / var_rigid), eta_a=grid(var_rigid - var_star),
+        power_mean=grid(a.mean(-1)), joint_torque_peak=grid(np.max(np.abs(ld.joint_torque), axis=-1)),
+        amp_theta_s=grid(amplitude(np.asarray(ld.theta_s))),
+        phase_lag=grid(phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase)),
+        aes_stiffness_min=grid(lower), aes_stiffness_max=upper, convention=conv.value)
+
+
+@dataclass(frozen=True)
+class MaxFrequency:
+    """Highest safe frequency (M20): max_cycle P_m ≤ P_allow, AES at κ1*(f) vs the rigid spine.
+
+    Frequencies in Hz, power in W, thrust in N (mean over a cycle, negative = forward).
+    ``*_reached`` is False when the limit was not hit below the search's upper frequency.
+    """
+
+    pes_stiffness: float
+    power_allowable: float
+    aes_frequency_hz: float
+    aes_reached: bool
+    aes_stiffness_at_max: float
+    aes_thrust: float
+    rigid_frequency_hz: float
+    rigid_reached: bool
+    rigid_thrust: float
+    aes_peak_power_at_rigid_max: float
+    peak_power_saved: float
+    frequency_gain: float
+    convention: str
+
+
+def _peak_powers(params: FishParams, f: np.ndarray, k2: float, convention: ModelConvention | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(peak P_m with κ1*(f), peak P_m rigid, κ1*(f), mean thrust) for each frequency."""
+    traj = periodic_steady_state(params, f, k2)
+    a, b = traj.power_split(convention)
+    quad = VarianceQuadratic.from_samples(a, b)
+    k_star = np.asarray(optimal_aes_stiffness(quad, aes_stiffness_min(params, critical_force(traj)),
+                                              aes_stiffness_max(params)))
+    return (np.max(a + k_star[:, None] * b, axis=-1), np.max(a, axis=-1), k_star,
+            np.mean(traj.loads.force_x, axis=-1))
+
+
+def max_safe_frequency(params: FishParams, pes_stiffness: float, *, f_low: float = 0.5,
+                       f_high: float = 20.0, convention: ModelConvention | None = None) -> MaxFrequency:
+    """The highest f [Hz] whose peak motor power stays within P_allow, for the AES and rigid (M20).
+
+    A batch over a grid brackets the first crossing; Brent's method refines it to 1e-6 Hz.
+    """
+    limit = params.motor.power_allowable
+    grid = np.linspace(f_low, f_high, 40)
+    peak_aes, peak_rigid, _, _ = _peak_powers(params, grid, pes_stiffness, convention)
+
+    def solve(column: int, peaks: np.ndarray) -> tuple[float, bool]:
+        over = np.nonzero(peaks > limit)[0]
+        if over.size == 0:
+            return float(grid[-1]), False
+        i = int(over[0])
+        if i == 0:
+            return float(grid[0]), True
+
+        def excess(x: float) -> float:
+            return float(_peak_powers(params, np.array([x]), pes_stiffness, convention)[column][0] - limit)
+        return float(brentq(excess, grid[i - 1], grid[i], xtol=1e-6)), True
+
+    f_aes, aes_ok = solve(0, peak_aes)
+    f_rig, rig_ok = solve(1, peak_rigid)
+    _, _, ka, ta = _peak_powers(params, np.array([f_aes]), pes_stiffness, convention)
+    pr_at_rig, rigid_peak, _, tr = _peak_powers(params, np.array([f_rig]), pes_stiffness, convention)
+    conv = params.model.model_convention if convention is None else convention
+    return MaxFrequency(
+        pes_stiffness=float(pes_stiffness), power_allowable=limit,
+        aes_frequency_hz=f_aes, aes_reached=aes_ok, aes_stiffness_at_max=float(ka[0]),
+        aes_thrust=float(ta[0]), rigid_frequency_hz=f_rig, rigid_reached=rig_ok, rigid_thrust=float(tr[0]),
+        aes_peak_power_at_rigid_max=float(pr_at_rig[0]), peak_power_saved=float(rigid_peak[0] - pr_at_rig[0]),
+        frequency_gain=f_aes / f_rig, convention=conv.value)

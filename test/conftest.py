@@ -1,0 +1,31 @@
+"""Shared fixtures: the default parameter set and small helpers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fish_twin.model.params import FishParams, load_params
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "config"
+
+
+@pytest.fixture(scope="session")
+def params() -> FishParams:
+    return load_params(CONFIG / "fish.yaml")
+
+
+@pytest.fixture(scope="session")
+def reactive_params() -> FishParams:
+    return load_params(CONFIG / "fish_reactive.yaml")
+
+
+def drag_free(p: FishParams) -> FishParams:
+    """The same fish with every drag and reactive force off."""
+    return p.replace(**{
+        "aes_link.normal_drag_area": 0.0, "aes_link.tangential_drag_area": 0.0,
+        "fin_link.normal_drag_area": 0.0, "fin_link.tangential_drag_area": 0.0,
+        "reactive.trailing_edge_added_mass": 0.0,
+    })

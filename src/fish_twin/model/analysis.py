@@ -36,6 +36,7 @@ __all__ = [
     "StiffnessMap",
     "TuneResult",
     "amplitude",
+    "cycle_peak",
     "critical_force",
     "cycle_metrics",
     "from_rest_amplitudes",
@@ -54,8 +55,31 @@ class Objective(str, enum.Enum):
     PEAK_TO_PEAK = "peak-to-peak"
 
 
-def amplitude(x: np.ndarray) -> np.ndarray:
-    """Half the peak-to-peak value over the last axis [same unit as x]."""
+def cycle_peak(x: np.ndarray) -> np.ndarray:
+    """Maximum over one whole periodic cycle (last axis), refined between samples.
+
+    A parabola through the largest sample and its two (periodic) neighbours puts the peak
+    between samples, so peaks converge as O(h⁴) rather than O(h²) with the step: metrics
+    then agree across grids (maps vs single runs) to ~1e-8 instead of ~1e-4.
+    """
+    y = np.asarray(x, dtype=float)
+    i = np.argmax(y, axis=-1)[..., None]
+    n = y.shape[-1]
+    y0 = np.take_along_axis(y, (i - 1) % n, axis=-1)[..., 0]
+    y1 = np.take_along_axis(y, i, axis=-1)[..., 0]
+    y2 = np.take_along_axis(y, (i + 1) % n, axis=-1)[..., 0]
+    curvature = y0 - 2.0 * y1 + y2
+    safe = np.where(curvature < 0.0, curvature, -1.0)
+    return np.asarray(np.where(curvature < 0.0, y1 - (y0 - y2) ** 2 / (8.0 * safe), y1))
+
+
+def amplitude(x: np.ndarray, periodic: bool = True) -> np.ndarray:
+    """Half the peak-to-peak value over the last axis [same unit as x].
+
+    ``periodic``: ``x`` holds one whole cycle and the extremes are refined (:func:`cycle_peak`).
+    """
+    if periodic:
+        return np.asarray(0.5 * (cycle_peak(x) + cycle_peak(-np.asarray(x))))
     return np.asarray(0.5 * (np.max(x, axis=-1) - np.min(x, axis=-1)))
 
 
@@ -74,7 +98,7 @@ def phase_lag(lead: np.ndarray, lag: np.ndarray, phase: np.ndarray) -> np.ndarra
 
 def critical_force(traj: Trajectory) -> np.ndarray:
     """F_cr = max over the steady cycle of |x-component in frame 1 of F_ad,2| [N] (M18), (B,)."""
-    return np.asarray(np.max(np.abs(traj.loads.fin_axial_force), axis=-1))
+    return cycle_peak(np.abs(traj.loads.fin_axial_force))
 
 
 @dataclass(frozen=True)
@@ -124,15 +148,15 @@ def cycle_metrics(traj: Trajectory, aes_stiffness: Any,
     f_cr = critical_force(traj)
     return CycleMetrics(
         frequency_hz=traj.frequency_hz, aes_stiffness=np.array(k1), pes_stiffness=traj.pes_stiffness,
-        power_mean=power.mean(-1), power_var=power.var(-1), power_min=power.min(-1),
-        power_max=power.max(-1), torque_mean=torque.mean(-1), torque_var=torque.var(-1),
-        torque_min=torque.min(-1), torque_max=torque.max(-1),
+        power_mean=power.mean(-1), power_var=power.var(-1), power_min=-cycle_peak(-power),
+        power_max=cycle_peak(power), torque_mean=torque.mean(-1), torque_var=torque.var(-1),
+        torque_min=-cycle_peak(-torque), torque_max=cycle_peak(torque),
         amp_theta1=amplitude(np.asarray(ld.theta1)), amp_theta2=amplitude(np.asarray(ld.theta2)),
         amp_theta_s=amplitude(np.asarray(ld.theta_s)),
         phase_lag=phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase),
         thrust_mean=np.mean(ld.force_x, axis=-1),
-        joint_torque_peak=np.max(np.abs(ld.joint_torque), axis=-1),
-        aes_energy_max=np.max(traj.aes_energy(k1), axis=-1),
+        joint_torque_peak=cycle_peak(np.abs(np.asarray(ld.joint_torque))),
+        aes_energy_max=cycle_peak(traj.aes_energy(k1)),
         critical_force=f_cr,
         aes_stiffness_min=np.asarray(aes_stiffness_min(traj.params, f_cr)),
         aes_stiffness_max=np.full(traj.frequency_hz.shape, aes_stiffness_max(traj.params)),
@@ -144,8 +168,8 @@ def from_rest_amplitudes(params: FishParams, frequency_hz: float, pes_stiffness:
     """Half peak-to-peak of θ1, θ2, θs over the first ``window_s`` seconds from rest [rad]."""
     traj = simulate_from_rest(params, frequency_hz, pes_stiffness, window_s)
     ld = traj.loads
-    return {"amp_theta1": amplitude(np.asarray(ld.theta1)), "amp_theta2": amplitude(np.asarray(ld.theta2)),
-            "amp_theta_s": amplitude(np.asarray(ld.theta_s))}
+    return {name: amplitude(np.asarray(getattr(ld, name[4:])), periodic=False)
+            for name in ("amp_theta1", "amp_theta2", "amp_theta_s")}
 
 
 @dataclass(frozen=True)
@@ -267,34 +291,48 @@ class StiffnessMap:
 
 
 def stiffness_map(params: FishParams, frequencies_hz: Sequence[float], pes_thicknesses: Sequence[float],
-                  convention: ModelConvention | None = None) -> StiffnessMap:
-    """κ1*, variances, η, mean power, peak τJ1, θs amplitude and φs over f × d_T2 in one batch."""
-    f = np.asarray(frequencies_hz, dtype=float)
-    d2 = np.asarray(pes_thicknesses, dtype=float)
+                  convention: ModelConvention | None = None, *, rows_per_batch: int | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> StiffnessMap:
+    """κ1*, variances, η, mean power, peak τJ1, θs amplitude and φs over f × d_T2 [m].
+
+    All conditions integrate as one batch, or ``rows_per_batch`` frequencies at a time with
+    ``progress(done_rows, total_rows)`` called after each batch.
+    """
+    f = np.asarray(frequencies_hz, dtype=float).reshape(-1)
+    d2 = np.asarray(pes_thicknesses, dtype=float).reshape(-1)
     k2 = np.asarray(pes_stiffness(params, d2), dtype=float).reshape(-1)
+    step = rows_per_batch or f.size
+    parts: list[dict[str, np.ndarray]] = []
+    for start in range(0, f.size, step):
+        parts.append(_map_rows(params, f[start:start + step], k2, convention))
+        if progress is not None:
+            progress(min(start + step, f.size), f.size)
+    rows = {name: np.concatenate([p[name] for p in parts]) for name in StiffnessMap.FIELDS}
+    conv = params.model.model_convention if convention is None else convention
+    return StiffnessMap(frequency_hz=f, pes_thickness=d2, pes_stiffness=k2,
+                        aes_stiffness_max=aes_stiffness_max(params), convention=conv.value, **rows)
+
+
+def _map_rows(params: FishParams, f: np.ndarray, k2: np.ndarray,
+              convention: ModelConvention | None) -> dict[str, np.ndarray]:
     ff, kk = np.meshgrid(f, k2, indexing="ij")
     traj = periodic_steady_state(params, ff.ravel(), kk.ravel())
     a, b = traj.power_split(convention)
     quad = VarianceQuadratic.from_samples(a, b)
     lower = np.asarray(aes_stiffness_min(params, critical_force(traj)))
-    upper = aes_stiffness_max(params)
-    k_star = np.asarray(optimal_aes_stiffness(quad, lower, upper))
+    k_star = np.asarray(optimal_aes_stiffness(quad, lower, aes_stiffness_max(params)))
     var_star = np.asarray(quad.variance(k_star))
     var_rigid = np.asarray(quad.var_a)
     ld = traj.loads
-    shape = ff.shape
-
-    def grid(x: Any) -> np.ndarray:
-        return np.asarray(x).reshape(shape)
-    conv = params.model.model_convention if convention is None else convention
-    return StiffnessMap(
-        frequency_hz=f, pes_thickness=d2, pes_stiffness=k2, aes_stiffness_optimal=grid(k_star),
-        variance_optimal=grid(var_star), variance_rigid=grid(var_rigid),
-        eta_r=grid((var_rigid - var_star) / var_rigid), eta_a=grid(var_rigid - var_star),
-        power_mean=grid(a.mean(-1)), joint_torque_peak=grid(np.max(np.abs(ld.joint_torque), axis=-1)),
-        amp_theta_s=grid(amplitude(np.asarray(ld.theta_s))),
-        phase_lag=grid(phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase)),
-        aes_stiffness_min=grid(lower), aes_stiffness_max=upper, convention=conv.value)
+    values = {
+        "aes_stiffness_optimal": k_star, "variance_optimal": var_star, "variance_rigid": var_rigid,
+        "eta_r": (var_rigid - var_star) / var_rigid, "eta_a": var_rigid - var_star,
+        "power_mean": a.mean(-1), "joint_torque_peak": cycle_peak(np.abs(np.asarray(ld.joint_torque))),
+        "amp_theta_s": amplitude(np.asarray(ld.theta_s)),
+        "phase_lag": phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase),
+        "aes_stiffness_min": lower,
+    }
+    return {name: np.asarray(v).reshape(ff.shape) for name, v in values.items()}
 
 
 @dataclass(frozen=True)
@@ -328,7 +366,7 @@ def _peak_powers(params: FishParams, f: np.ndarray, k2: float, convention: Model
     quad = VarianceQuadratic.from_samples(a, b)
     k_star = np.asarray(optimal_aes_stiffness(quad, aes_stiffness_min(params, critical_force(traj)),
                                               aes_stiffness_max(params)))
-    return (np.max(a + k_star[:, None] * b, axis=-1), np.max(a, axis=-1), k_star,
+    return (cycle_peak(a + k_star[:, None] * b), cycle_peak(a), k_star,
             np.mean(traj.loads.force_x, axis=-1))
 
 

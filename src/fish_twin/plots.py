@@ -1,0 +1,81 @@
+"""PNG figures for the CLI (matplotlib, Agg backend): cycle plots and heatmaps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fish_twin.model.analysis import StiffnessMap  # noqa: E402
+from fish_twin.model.steady_state import Trajectory  # noqa: E402
+
+__all__ = ["plot_cycle", "plot_map"]
+
+
+def plot_cycle(traj: Trajectory, aes_stiffness: float, path: Path, cycles: int = 2) -> None:
+    """T_m, P_m with its mean, θ1/θ2/θs, thrust and E_aes over ``cycles`` steady cycles."""
+    reps = cycles if traj.steady else 1
+    t0 = traj.time[0]
+    period = 1.0 / traj.frequency_hz[0]
+    t = np.concatenate([t0 + i * period for i in range(reps)]) if traj.steady else t0
+
+    def rep(x: np.ndarray) -> np.ndarray:
+        return np.tile(np.asarray(x)[0], reps)
+
+    power = rep(traj.motor_power(aes_stiffness))
+    ld = traj.loads
+    fig, axes = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
+    axes[0].plot(t, rep(traj.motor_torque(aes_stiffness)), color="tab:blue")
+    axes[0].set_ylabel("T_m [N m]")
+    axes[1].plot(t, power, color="tab:red", label="P_m")
+    axes[1].axhline(power.mean(), color="k", ls="--", lw=1, label=f"mean {power.mean():.2f} W")
+    axes[1].set_ylabel("P_m [W]")
+    axes[1].legend(loc="upper right")
+    for name, label in (("theta1", "θ1"), ("theta2", "θ2"), ("theta_s", "θs")):
+        axes[2].plot(t, rep(getattr(ld, name)), label=label)
+    axes[2].set_ylabel("angle [rad]")
+    axes[2].legend(loc="upper right")
+    axes[3].plot(t, rep(ld.force_x), color="tab:green")
+    axes[3].axhline(float(np.mean(ld.force_x)), color="k", ls="--", lw=1)
+    axes[3].set_ylabel("thrust F_x [N]")
+    axes[4].plot(t, rep(traj.aes_energy(aes_stiffness)), color="tab:purple")
+    axes[4].set_ylabel("E_aes [J]")
+    axes[4].set_xlabel("time [s]")
+    fig.suptitle(f"f = {traj.frequency_hz[0]:g} Hz, κ1 = {aes_stiffness:.4g} N m, "
+                 f"κ2 = {traj.pes_stiffness[0]:.4g} N m ({traj.convention.value})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+_LABELS = {
+    "aes_stiffness_optimal": "κ1* [N m]",
+    "variance_optimal": "var P_m at κ1* [W²]",
+    "variance_rigid": "var P_m, rigid spine [W²]",
+    "eta_r": "relative decline η_r [-]",
+    "eta_a": "absolute decline η_a [W²]",
+    "power_mean": "mean P_m [W]",
+    "joint_torque_peak": "peak |τJ1| [N m]",
+    "amp_theta_s": "θs amplitude [rad]",
+    "phase_lag": "phase lag φs [rad]",
+    "aes_stiffness_min": "κ1_min [N m]",
+}
+
+
+def plot_map(result: StiffnessMap, field: str, path: Path) -> None:
+    """A heatmap of one map field over frequency × PES thickness."""
+    values = getattr(result, field)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    mesh = ax.pcolormesh(result.pes_thickness * 1e3, result.frequency_hz, values, shading="nearest",
+                         cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label=_LABELS.get(field, field))
+    ax.set_xlabel("PES thickness d_T2 [mm]")
+    ax.set_ylabel("frequency f [Hz]")
+    ax.set_title(f"{_LABELS.get(field, field)} ({result.convention})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

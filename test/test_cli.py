@@ -1,0 +1,92 @@
+"""The ``fish-twin`` command: every command end to end, and clear exit-code-2 errors."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fish_twin.cli import main
+from fish_twin.model.analysis import tune
+from fish_twin.model.params import FishParams
+
+from .conftest import CONFIG
+
+
+def run(capsys, *argv: str) -> tuple[int, dict | None, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, (yaml.safe_load(out) if code == 0 else None), err
+
+
+def test_simulate_with_plot(capsys, tmp_path: Path) -> None:
+    png = tmp_path / "cycle.png"
+    code, out, _ = run(capsys, "simulate", "--frequency", "4", "--aes-thickness-mm", "0.3",
+                       "--pes-thickness-mm", "0.4", "--from-rest", "1", "--plot", str(png))
+    assert code == 0
+    assert out["model_convention"] == "paper"
+    assert out["aes_stiffness"] == pytest.approx(0.1495, rel=1e-3)
+    assert out["steady_residual"] < 1e-8
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # refuses to overwrite
+    code, _, err = run(capsys, "simulate", "--frequency", "4", "--plot", str(png))
+    assert code == 2 and "already exists" in err
+
+
+def test_tune_matches_model(capsys, params: FishParams) -> None:
+    code, out, _ = run(capsys, "tune", "--frequency", "6", "--pes-stiffness", "10.51")
+    assert code == 0
+    assert out["aes_stiffness_optimal"] == pytest.approx(tune(params, 6.0, 10.51).aes_stiffness_optimal,
+                                                         rel=1e-12)
+    code, p2p, _ = run(capsys, "tune", "--frequency", "6", "--pes-stiffness", "10.51",
+                       "--objective", "peak-to-peak", "--convention", "energy_consistent")
+    assert code == 0 and p2p["objective"] == "peak-to-peak" and p2p["convention"] == "energy_consistent"
+
+
+def test_map_writes_csv_and_pngs(capsys, tmp_path: Path) -> None:
+    out_dir = tmp_path / "map"
+    code, out, _ = run(capsys, "map", "--frequencies", "2,4", "--pes-thicknesses-mm", "0.4:0.6:0.1",
+                       "--out", str(out_dir), "--quiet")
+    assert code == 0
+    rows = list(csv.DictReader((out_dir / "map.csv").open()))
+    assert len(rows) == 6
+    assert {"aes_stiffness_optimal", "eta_r", "phase_lag"} <= set(rows[0])
+    assert (out_dir / "eta_r.png").is_file()
+    code, _, err = run(capsys, "map", "--frequencies", "2", "--out", str(out_dir), "--quiet")
+    assert code == 2 and "not empty" in err
+
+
+def test_max_frequency(capsys) -> None:
+    code, out, _ = run(capsys, "max-frequency", "--pes-thickness-mm", "0.8", "--f-high", "12")
+    assert code == 0 and out["aes_frequency_hz"] > out["rigid_frequency_hz"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["tune"],
+    ["tune", "--frequency", "abc"],
+    ["tune", "--frequency", "-3"],
+    ["tune", "--frequency", "6", "--pes-thickness-mm", "0"],
+    ["tune", "--frequency", "6", "--pes-thickness-mm", "0.4", "--pes-stiffness", "1"],
+    ["map", "--frequencies", "7:1:1", "--out", "x"],
+    ["simulate", "--frequency", "4", "--convention", "nonsense"],
+    ["fly"],
+])
+def test_bad_arguments_exit_2(capsys, argv: list[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "error" in capsys.readouterr().err
+
+
+def test_bad_parameter_file_exit_2_without_traceback(capsys, tmp_path: Path) -> None:
+    raw = yaml.safe_load((CONFIG / "fish.yaml").read_text())
+    raw["fin_link"]["mass"] = -1.0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(raw))
+    code, _, err = run(capsys, "tune", "--frequency", "6", "--params", str(bad))
+    assert code == 2
+    assert "fin_link.mass = -1.0: must be > 0" in err and "Traceback" not in err
+    code, _, err = run(capsys, "tune", "--frequency", "6", "--params", str(tmp_path / "none.yaml"))
+    assert code == 2 and "cannot read" in err

@@ -9,7 +9,7 @@ import pytest
 
 from fish_twin.model.kinematics import Drive, ReelMotion, drive_from_motor
 from fish_twin.model.params import FishParams
-from fish_twin.model.steady_state import periodic_steady_state, simulate_from_rest
+from fish_twin.model.steady_state import periodic_steady_state, settle_from_rest, simulate_from_rest
 from fish_twin.model.tail import TailConstants, TailState, fin_drive, rk4_step
 
 from ..conftest import drag_free
@@ -157,3 +157,10 @@ def test_free_vibration_at_the_fin_natural_frequency(params: FishParams) -> None
     times = (crossings + frac) * h
     period = np.mean(np.diff(times))
     assert 2 * math.pi / period == pytest.approx(wn, rel=1e-6)
+
+
+def test_settling_from_rest_agrees_with_shooting(params: FishParams) -> None:
+    shot = periodic_steady_state(params, [3.0, 6.0], [1.31, 10.51])
+    settled = settle_from_rest(params, [3.0, 6.0], [1.31, 10.51], steps_per_cycle=shot.steps_per_cycle)
+    assert settled.iterations > 5
+    np.testing.assert_allclose(settled.state.q2, shot.state.q2, atol=1e-7)

@@ -34,7 +34,7 @@ from fish_twin.model.tail import (
 from fish_twin.model.transmission import aes_energy, motor_power, motor_torque, power_split
 
 __all__ = ["MIN_STEPS_PER_CYCLE", "Trajectory", "default_steps_per_cycle",
-           "periodic_steady_state", "simulate_from_rest"]
+           "periodic_steady_state", "settle_from_rest", "simulate_from_rest"]
 
 MIN_STEPS_PER_CYCLE = 256
 """Fewest RK4 steps per motor cycle: enough to resolve P_m's harmonics for the statistics."""
@@ -295,3 +295,34 @@ def simulate_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any
     v = np.stack([*vs, v_end], axis=1)
     return _trajectory(params, tc, f, k2, steps, full_drive, q, v, np.arange(n + 1),
                        False, np.zeros_like(f), 0)
+
+
+def settle_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any, *,
+                     steps_per_cycle: int | None = None, tolerance: float = 1e-8,
+                     max_cycles: int = 2000) -> Trajectory:
+    """The steady state the slow way: integrate from rest, cycle by cycle, until the state at
+    the start of a cycle changes by less than ``tolerance`` [rad] (q̇2 scaled by 1/ω).
+
+    Returns the last cycle as a steady trajectory; ``iterations`` counts the cycles integrated.
+    Raises :class:`SteadyStateError` if it has not settled after ``max_cycles``.
+    """
+    f, k2 = _as_batch(frequency_hz, pes_stiffness)
+    steps = steps_per_cycle or default_steps_per_cycle(params, f, k2)
+    tc = TailConstants.from_params(params)
+    omega = 2.0 * math.pi * f
+    h = (2.0 * math.pi / steps) / omega
+    full_drive, stages = _stage_drives(params, omega, steps)
+    q, v = np.zeros_like(f), np.zeros_like(f)
+    change = np.full_like(f, np.inf)
+    for cycle in range(1, max_cycles + 1):
+        q_new, v_new, _, _ = _integrate(tc, k2, q, v, h, stages, steps)
+        change = np.maximum(np.abs(q_new - q), np.abs(v_new - v) / omega)
+        q, v = q_new, v_new
+        if np.all(change < tolerance):
+            break
+    else:
+        raise SteadyStateError(f"not settled after {max_cycles} cycles (change {np.max(change):.3g} rad)")
+    q_end, v_end, qs, vs = _integrate(tc, k2, q, v, h, stages, steps, record=True)
+    residual = np.maximum(np.abs(q_end - q), np.abs(v_end - v) / omega)
+    return _trajectory(params, tc, f, k2, steps, full_drive, np.stack(qs, axis=1), np.stack(vs, axis=1),
+                       np.arange(steps), True, residual, cycle + 1)

@@ -50,6 +50,7 @@ def test_map_writes_csv_and_pngs(capsys, tmp_path: Path) -> None:
     code, out, _ = run(capsys, "map", "--frequencies", "2,4", "--pes-thicknesses-mm", "0.4:0.6:0.1",
                        "--out", str(out_dir), "--quiet")
     assert code == 0
+    assert out["files"][0] == "map.csv"
     rows = list(csv.DictReader((out_dir / "map.csv").open()))
     assert len(rows) == 6
     assert {"aes_stiffness_optimal", "eta_r", "phase_lag"} <= set(rows[0])

@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from fish_twin.model.analysis import StiffnessMap  # noqa: E402
-from fish_twin.model.steady_state import Trajectory  # noqa: E402
+from fish_twin.model.analysis import StiffnessMap
+from fish_twin.model.steady_state import Trajectory
 
 __all__ = ["plot_cycle", "plot_map"]
 

@@ -314,7 +314,7 @@ def settle_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any, 
     full_drive, stages = _stage_drives(params, omega, steps)
     q, v = np.zeros_like(f), np.zeros_like(f)
     change = np.full_like(f, np.inf)
-    for cycle in range(1, max_cycles + 1):
+    for cycle in range(1, max_cycles + 1):  # noqa: B007 - reported below
         q_new, v_new, _, _ = _integrate(tc, k2, q, v, h, stages, steps)
         change = np.maximum(np.abs(q_new - q), np.abs(v_new - v) / omega)
         q, v = q_new, v_new

@@ -1,0 +1,28 @@
+# Node parameters of the twin (ROS 2 parameter file). Physical parameters live in fish.yaml;
+# every node reads them through its `params_file` parameter (empty = config/fish.yaml).
+# Units are in each parameter's descriptor; `/**/` matches any namespace.
+/**/reel_commander:
+  ros__parameters:
+    frequency_hz: 6.0          # Hz
+    rate_hz: 1000.0            # Hz
+    clock_mode: wall           # wall | sim
+    real_time_factor: 1.0      # sim seconds per wall second (clock_mode: sim)
+    joints: both               # both | motor | reel
+    start_phase: 0.0           # rad
+
+/**/tail_dynamics:
+  ros__parameters:
+    max_step_s: 0.0            # s, 0 = automatic
+    command_timeout_s: 0.5     # s
+
+/**/motor_power:
+  ros__parameters:
+    window_cycles: 6           # whole cycles per motor/power_stats window
+
+/**/stiffness_tuner:
+  ros__parameters:
+    source: live               # live | model
+    frequency_hz: 6.0          # Hz, for source: model
+    objective: variance        # variance | peak-to-peak
+    motor_power_node: motor_power
+    apply_timeout_s: 5.0       # s

@@ -1,0 +1,94 @@
+"""``make demo``: run the twin ~10 s at 6 Hz (0.8 mm PES, 0.4 mm AES), tune, apply, compare.
+
+Starts the graph with the embedded launcher in a private domain, waits for live power
+statistics, calls ``stiffness_tuner/tune`` and ``apply``, waits for a window at the applied
+stiffness, and prints the power variance before and after beside the offline model's values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from fish_twin.model.analysis import tune
+from fish_twin.model.params import load_params
+from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="fish-twin-demo", description=__doc__)
+    ap.add_argument("--frequency", type=float, default=6.0)
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "demo", help="log directory")
+    args = ap.parse_args(argv)
+    domain = random.randint(10, 101)
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    args.out.mkdir(parents=True, exist_ok=True)
+    log_path = args.out / "run_twin.log"
+    fish = load_params()
+    k1_inst = float(aes_stiffness(fish, 0.4e-3))
+    k2 = float(pes_stiffness(fish, 0.8e-3))
+    print(f"fish_twin demo: {args.frequency:g} Hz, PES 0.8 mm (κ2 = {k2:.4g} N m), "
+          f"AES 0.4 mm (κ1 = {k1_inst:.4g} N m); ROS_DOMAIN_ID={domain}; log {log_path}")
+
+    from fish_twin.client import TwinClient, TwinError
+
+    with log_path.open("w") as log:
+        launcher = subprocess.Popen(
+            [sys.executable, str(ROOT / "launch_scripts" / "run_twin.py"), "--domain-id", str(domain),
+             "--frequency", str(args.frequency),
+             "--param", "motor_power:aes_thickness_mm:=0.4", "--param", f"motor_power:pes_stiffness:={k2}",
+             "--param", f"tail_dynamics:pes_stiffness:={k2}"],
+            stdout=log, stderr=subprocess.STDOUT)
+        try:
+            with TwinClient() as twin:
+                twin.wait_until_ready(timeout_s=60)
+                t0 = time.monotonic()
+                twin.wait_for_stats(count=3, timeout_s=60)          # past the start-up transient
+                before = twin.tune()
+                applied = twin.apply()
+                kappa = applied["applied_aes_stiffness"]
+                after = twin.wait_for_stats(count=1, timeout_s=60)
+                while abs(after.aes_stiffness - kappa) > 1e-12:
+                    after = twin.wait_for_stats(count=1, timeout_s=60)
+                elapsed = time.monotonic() - t0
+        except TwinError as exc:
+            print(f"demo failed: {exc} (see {log_path})", file=sys.stderr)
+            return 1
+        finally:
+            launcher.send_signal(signal.SIGINT)
+            launcher.wait(timeout=10)
+
+    traj = periodic_steady_state(fish, args.frequency, k2)
+    a, b = traj.power_split()
+    quad = VarianceQuadratic.from_samples(a[0], b[0])
+    offline = tune(fish, args.frequency, k2, traj=traj)
+    rows = [
+        ("κ1* [N m]", before["aes_stiffness_optimal"], offline.aes_stiffness_optimal),
+        ("stock thickness [mm]", before["stock_thickness_mm"], offline.stock_thickness * 1e3),
+        ("var P_m, AES 0.4 mm [W²]", before["live_power_var"], float(quad.variance(k1_inst))),
+        (f"var P_m, applied κ1 = {kappa:.4g} [W²]", after.power_var, float(quad.variance(kappa))),
+        ("var P_m, rigid spine [W²]", before["variance_rigid"], offline.variance_rigid),
+        ("mean P_m [W]", after.power_mean, float(a[0].mean())),
+    ]
+    print(f"\n{'quantity':<36}{'live twin':>14}{'offline model':>16}{'rel. diff':>12}")
+    for name, live, model in rows:
+        print(f"{name:<36}{live:>14.5g}{model:>16.5g}{live / model - 1:>+12.2e}")
+    drop = 1 - after.power_var / before["live_power_var"]
+    print(f"\napplied the {before['stock_thickness_mm']:.1f} mm AES: power variance down {100 * drop:.1f} % "
+          f"(live, {elapsed:.1f} s of twin time); launcher exit code {launcher.returncode}")
+    return 0 if launcher.returncode == 0 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,221 @@
+"""Embedded launcher: the twin's nodes as separate processes, without ros2 launch.
+
+Each node runs as ``python -m <module> --ros-args ...`` with the parameter files, in its
+namespace, with a private ``ROS_DOMAIN_ID`` and localhost-only discovery unless told otherwise.
+Output is forwarded line by line with a ``[node]`` prefix. Ctrl-C or SIGTERM stops every node
+(SIGINT, then SIGKILL after a grace period) and waits for it: no process is left behind.
+No shell is involved: arguments are passed as lists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from fish_twin.graph import NODES, NodeEntry, config_dir
+
+__all__ = ["Launcher", "main"]
+
+READY = "[fish_twin] ready:"
+GRACE_S = 1.5
+
+
+@dataclass
+class Child:
+    entry: NodeEntry
+    argv: list[str]
+    process: subprocess.Popen[str] | None = None
+    restarts: int = 0
+    ready: threading.Event = field(default_factory=threading.Event)
+    started_at: float = 0.0
+
+
+class Launcher:
+    """Start, watch (optionally respawn) and stop the node processes."""
+
+    def __init__(self, children: list[Child], env: dict[str, str], respawn: bool = False,
+                 out: IO[str] = sys.stdout) -> None:
+        self.children = children
+        self.env = env
+        self.respawn = respawn
+        self.out = out
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+
+    def _say(self, text: str) -> None:
+        with self._lock:
+            self.out.write(text + "\n")
+            self.out.flush()
+
+    def _pump(self, child: Child, proc: subprocess.Popen[str]) -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if line.startswith(READY):
+                child.ready.set()
+            self._say(f"[{child.entry.name}] {line.rstrip()}")
+
+    def start(self, child: Child) -> None:
+        child.ready.clear()
+        child.process = subprocess.Popen(
+            child.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            bufsize=1, start_new_session=True)
+        child.started_at = time.monotonic()
+        threading.Thread(target=self._pump, args=(child, child.process), daemon=True).start()
+        self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})")
+
+    def start_all(self) -> None:
+        for child in self.children:
+            self.start(child)
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        for child in self.children:
+            if not child.ready.wait(max(0.0, deadline - time.monotonic())):
+                return False
+        return True
+
+    def watch(self, until: float | None) -> int:
+        """Watch the children until ``until`` (monotonic) or a stop request; returns an exit code."""
+        code = 0
+        while not self._stopping.is_set():
+            if until is not None and time.monotonic() >= until:
+                break
+            for child in self.children:
+                proc = child.process
+                if proc is None or proc.poll() is None:
+                    continue
+                self._say(f"[run_twin] {child.entry.name} exited with code {proc.returncode}")
+                if self.respawn:
+                    child.restarts += 1
+                    self.start(child)
+                else:
+                    code = proc.returncode or 1
+                    self._stopping.set()
+            self._stopping.wait(0.05)
+        return code
+
+    def request_stop(self) -> None:
+        self._stopping.set()
+
+    def stop_all(self) -> list[int | None]:
+        """SIGINT every child, SIGKILL what is still alive after the grace period; reap all."""
+        alive = [c.process for c in self.children if c.process is not None and c.process.poll() is None]
+        for proc in alive:
+            try:
+                proc.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + GRACE_S
+        for proc in alive:
+            try:
+                proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+                self._say(f"[run_twin] pid {proc.pid} killed after {GRACE_S} s")
+        return [c.process.returncode if c.process else None for c in self.children]
+
+
+def ros_env(domain_id: int | None, isolate: bool) -> dict[str, str]:
+    """The children's environment: private domain + localhost-only discovery unless opted out."""
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    if isolate:
+        env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(10, 101))
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    elif domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    return env
+
+
+def node_argv(entry: NodeEntry, *, namespace: str, params_file: Path, fish_params: Path | None,
+              sim: bool, overrides: Sequence[str]) -> list[str]:
+    argv = [sys.executable, "-m", entry.module, "--ros-args", "-r", f"__ns:={namespace}",
+            "--params-file", str(params_file)]
+    if fish_params is not None:
+        argv += ["-p", f"params_file:={fish_params}"]
+    if sim and entry.role != "commander":
+        argv += ["-p", "use_sim_time:=true"]
+    for item in overrides:
+        node, _, assignment = item.partition(":")
+        if node == entry.name:
+            argv += ["-p", assignment]
+    return argv
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="run_twin", description="Start the fish_twin node graph.")
+    ap.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    ap.add_argument("--namespace", default="/fish", help="namespace of every node (default /fish)")
+    ap.add_argument("--frequency", type=float, default=None, metavar="HZ", help="reel_commander frequency_hz")
+    ap.add_argument("--params-file", type=Path, default=config_dir() / "twin.params.yaml",
+                    help="ROS parameter file (default config/twin.params.yaml)")
+    ap.add_argument("--fish-params", type=Path, default=None,
+                    help="physical parameter file (default config/fish.yaml)")
+    ap.add_argument("--sim", action="store_true", help="simulated time: the commander publishes /clock")
+    ap.add_argument("--real-time-factor", type=float, default=None, metavar="X", help="with --sim")
+    ap.add_argument("--no-commander", action="store_true",
+                    help="leave out reel_commander: follow an external reel/command publisher")
+    ap.add_argument("--respawn", action="store_true", help="restart a node that dies")
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random private one)")
+    ap.add_argument("--no-isolation", action="store_true",
+                    help="use the environment's domain and discovery range (e.g. to reach a real fish)")
+    ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                    help="override a node parameter, e.g. motor_power:window_cycles:=3")
+    ap.add_argument("--ready-timeout", type=float, default=30.0, metavar="S")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print("run_twin: error: --domain-id must be within 0..232", file=sys.stderr)
+        return 2
+    for path in (args.params_file, args.fish_params):
+        if path is not None and not path.is_file():
+            print(f"run_twin: error: {path} is not a file", file=sys.stderr)
+            return 2
+    overrides = list(args.param)
+    if args.frequency is not None:
+        overrides.append(f"reel_commander:frequency_hz:={float(args.frequency)}")
+    if args.sim:
+        overrides.append("reel_commander:clock_mode:=sim")
+        if args.real_time_factor is not None:
+            overrides.append(f"reel_commander:real_time_factor:={float(args.real_time_factor)}")
+    entries = [e for e in NODES if not (args.no_commander and e.role == "commander")]
+    children = [Child(e, node_argv(e, namespace=args.namespace, params_file=args.params_file,
+                                   fish_params=args.fish_params, sim=args.sim, overrides=overrides))
+                for e in entries]
+    env = ros_env(args.domain_id, not args.no_isolation)
+    launcher = Launcher(children, env, respawn=args.respawn)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: launcher.request_stop())
+    launcher._say(f"[run_twin] ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '(unset)')} "
+                  f"discovery={env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '(default)')} namespace={args.namespace}")
+    code = 0
+    try:
+        launcher.start_all()
+        if launcher.wait_ready(args.ready_timeout):
+            launcher._say("[run_twin] all nodes ready")
+        else:
+            launcher._say(f"[run_twin] not every node was ready within {args.ready_timeout} s")
+        until = None if args.duration is None else time.monotonic() + args.duration
+        code = launcher.watch(until)
+    finally:
+        codes = launcher.stop_all()
+        launcher._say(f"[run_twin] stopped; exit codes {dict(zip((c.entry.name for c in children), codes, strict=True))}")
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,249 @@
+"""What every fish_twin node shares: QoS profiles, validated parameters, diagnostics, main().
+
+Parameters are declared from :class:`ParamSpec` with descriptors (range, unit in the
+description); a set that fails validation is refused with a reason, logged, counted in
+``/diagnostics``, and the old value stays.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from fish_twin.model.params import FishParams, load_params
+
+__all__ = [
+    "ERROR",
+    "OK",
+    "WARN",
+    "Diagnostics",
+    "ParamSpec",
+    "TwinNode",
+    "latched_qos",
+    "reliable_qos",
+    "run_node",
+    "s_to_stamp",
+    "stamp_to_s",
+]
+
+OK, WARN, ERROR = 0, 1, 2
+"""diagnostic_msgs/DiagnosticStatus levels as ints (the message field takes a byte)."""
+
+
+def reliable_qos(depth: int = 1000) -> QoSProfile:
+    """Reliable, volatile, keep-last ``depth``: a 1 kHz stream survives a 1 s stall of its reader."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable, transient-local: late joiners get the last ``depth`` messages."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp_to_s(stamp: Any) -> float:
+    """builtin_interfaces/Time → seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def s_to_stamp(t: float, msg_stamp: Any) -> Any:
+    """Write seconds ``t`` into a builtin_interfaces/Time (in place) and return it."""
+    ns = round(t * 1e9)
+    msg_stamp.sec, msg_stamp.nanosec = divmod(ns, 1_000_000_000)
+    return msg_stamp
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter: default, unit, range or choices, and whether it may change at runtime."""
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        unit = f" [{self.unit}]" if self.unit else ""
+        extra = f" (one of: {', '.join(self.choices)})" if self.choices else ""
+        d = ParameterDescriptor(name=self.name, description=f"{self.description}{unit}{extra}",
+                                read_only=self.read_only)
+        if isinstance(self.default, bool):
+            d.type = ParameterType.PARAMETER_BOOL
+        elif isinstance(self.default, int):
+            d.type = ParameterType.PARAMETER_INTEGER
+            if self.low is not None and self.high is not None:
+                d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=1)]
+        elif isinstance(self.default, float):
+            d.type = ParameterType.PARAMETER_DOUBLE
+            if self.low is not None and self.high is not None:
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.low),
+                                                             to_value=float(self.high), step=0.0)]
+        elif isinstance(self.default, str):
+            d.type = ParameterType.PARAMETER_STRING
+        return d
+
+    def check(self, value: Any) -> str | None:
+        """The reason ``value`` is refused, or None."""
+        if isinstance(self.default, bool):
+            return None if isinstance(value, bool) else f"{self.name} must be a bool"
+        if isinstance(self.default, (int, float)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"{self.name} must be a number{self._unit()}"
+            if isinstance(self.default, int) and not isinstance(value, int):
+                return f"{self.name} must be an integer"
+            if not math.isfinite(value):
+                return f"{self.name} = {value}: must be finite"
+            if (self.low is not None and value < self.low) or (self.high is not None and value > self.high):
+                return f"{self.name} = {value}: outside [{self.low:g}, {self.high:g}]{self._unit()}"
+            return None
+        if isinstance(self.default, str) and self.choices and value not in self.choices:
+            return f"{self.name} = {value!r}: must be one of {', '.join(self.choices)}"
+        return None
+
+    def _unit(self) -> str:
+        return f" {self.unit}" if self.unit else ""
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus for a node on ``/diagnostics`` at ``rate_hz``.
+
+    ``report()`` returns (level, message, key-values); refusal counters are added to the values.
+    Nothing is published while the node's clock reads zero (sim time before the first /clock).
+    """
+
+    def __init__(self, node: Node, report: Callable[[], tuple[int, str, dict[str, Any]]],
+                 rate_hz: float = 1.0) -> None:
+        self._node = node
+        self._report = report
+        self.refused: Counter[str] = Counter()
+        self._reported_refusals = 0
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._timer = node.create_timer(1.0 / rate_hz, self.publish)
+
+    def refuse(self, reason: str, detail: str) -> None:
+        """Count a refused input and log why (throttled)."""
+        self.refused[reason] += 1
+        self._node.get_logger().warning(f"refused ({reason}): {detail}", throttle_duration_sec=1.0)
+
+    def publish(self) -> None:
+        now = self._node.get_clock().now()
+        if now.nanoseconds == 0:
+            return
+        level, message, values = self._report()
+        total = sum(self.refused.values())
+        if total > self._reported_refusals:      # WARN while refusals keep coming
+            level = max(level, WARN)
+            message = f"{message}; refused {total - self._reported_refusals} input(s) since last report"
+        self._reported_refusals = total
+        if self.refused:
+            values = {**values, **{f"refused_{k}": v for k, v in sorted(self.refused.items())},
+                      "refused_total": sum(self.refused.values())}
+        status = DiagnosticStatus(level=bytes([level]),
+                                  name=f"{self._node.get_namespace().rstrip('/')}/{self._node.get_name()}",
+                                  message=message, hardware_id="fish_twin",
+                                  values=[KeyValue(key=k, value=_fmt(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = now.to_msg()
+        self._pub.publish(msg)
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+class TwinNode(Node):
+    """A Node with validated parameters, the fish parameter set and diagnostics."""
+
+    def __init__(self, name: str, specs: Sequence[ParamSpec] | Callable[[FishParams], Sequence[ParamSpec]],
+                 **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.declare_parameter("params_file", "", ParameterDescriptor(
+            description="fish parameter file (default config/fish.yaml)", read_only=True))
+        path = self.get_parameter("params_file").value or None
+        self.fish: FishParams = load_params(path)
+        resolved = specs(self.fish) if callable(specs) else specs
+        self._specs = {s.name: s for s in resolved}
+        for spec in resolved:
+            self.declare_parameter(spec.name, spec.default, spec.descriptor())
+        bad = [r for s in resolved if (r := s.check(self.get_parameter(s.name).value))]
+        if bad:
+            raise ValueError("; ".join(bad))
+        self.diagnostics = Diagnostics(self, self.diagnostic_report)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+
+    def p(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            spec = self._specs.get(param.name)
+            if spec is None:
+                continue
+            reason = spec.check(param.value)
+            if reason is None:
+                reason = self.validate_parameter(param.name, param.value)
+            if reason is not None:
+                self.diagnostics.refuse("parameter", reason)
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def validate_parameter(self, name: str, value: Any) -> str | None:
+        """Node-specific check of a new value (after type and range); None accepts it."""
+        return None
+
+    def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        return OK, "running", {}
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Standard main(): init, build the node, print a ready line, spin single-threaded, shut down."""
+    rclpy.init(args=list(args) if args is not None else None)
+    # SIGTERM ends the spin like Ctrl-C so the node shuts down cleanly (bags close, etc.).
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        try:
+            node = factory()
+        except Exception as exc:
+            print(f"[fish_twin] cannot start: {exc}", file=sys.stderr, flush=True)
+            return 2
+        executor.add_node(node)
+        print(f"[fish_twin] ready: {node.get_fully_qualified_name()}", flush=True)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            shutdown = getattr(node, "on_shutdown", None)
+            if shutdown is not None:
+                shutdown()
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,49 @@
+"""Conversions between ROS messages and model values, with the refusal reasons of bad input."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from sensor_msgs.msg import JointState
+
+from fish_twin.model.command import Command, CommandRejected
+from fish_twin.nodes.common import stamp_to_s
+
+__all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
+
+COMMAND_JOINTS = ("motor", "reel")
+
+
+def joint_map(msg: JointState, allowed: tuple[str, ...]) -> dict[str, tuple[float, float | None, float | None]]:
+    """name → (position, velocity or None, effort or None); raises CommandRejected on bad arrays."""
+    names = list(msg.name)
+    n = len(names)
+    if n == 0:
+        raise CommandRejected("empty", "JointState has no joints")
+    if len(set(names)) != n:
+        raise CommandRejected("duplicate_joint", f"duplicate joint names {names}")
+    unknown = [x for x in names if x not in allowed]
+    if unknown:
+        raise CommandRejected("unknown_joint", f"unknown joint(s) {unknown} (expected {', '.join(allowed)})")
+    pos, vel, eff = list(msg.position), list(msg.velocity), list(msg.effort)
+    if len(pos) != n or len(vel) not in (0, n) or len(eff) not in (0, n):
+        raise CommandRejected("mismatched_arrays",
+                              f"{n} names but {len(pos)} positions, {len(vel)} velocities, {len(eff)} efforts")
+    values = [*pos, *vel, *eff]
+    if not all(math.isfinite(v) for v in values):
+        raise CommandRejected("non_finite", "JointState holds NaN or inf")
+    return {name: (pos[i], vel[i] if vel else None, eff[i] if eff else None) for i, name in enumerate(names)}
+
+
+def command_from_joint_state(msg: Any) -> Command:
+    """A ``reel/command`` JointState → :class:`Command`; raises CommandRejected with a reason."""
+    joints = joint_map(msg, COMMAND_JOINTS)
+    stamp = stamp_to_s(msg.header.stamp)
+    if stamp <= 0.0:
+        raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp)")
+    motor = joints.get("motor")
+    reel = joints.get("reel")
+    return Command(stamp_s=stamp,
+                   motor_angle=motor[0] if motor else None, motor_speed=motor[1] if motor else None,
+                   reel_angle=reel[0] if reel else None, reel_rate=reel[1] if reel else None)

@@ -1,0 +1,181 @@
+"""stiffness_tuner: the optimal AES stiffness κ1* from live statistics or from the model.
+
+Services (std_srvs/Trigger):
+- ``~/tune``: κ1* and its report as YAML in the response message. ``source: live`` uses the
+  latest ``motor/power_stats`` window (var A, cov(A,B), var B; M13–M14); ``source: model``
+  runs the offline model at the ``frequency_hz`` and ``pes_stiffness`` parameters.
+- ``~/apply``: sets motor_power's ``aes_stiffness`` to the best stock thickness's κ1 (M19)
+  through its parameter service.
+The last κ1* is published on ``tuner/optimal_aes_stiffness`` (Float64, transient-local).
+Errors (no statistics yet, model failure, motor_power unreachable) answer success=false with
+the reason; the node keeps running.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import yaml
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from fish_twin.model.analysis import Objective, TuneResult, critical_force, tune, tune_from_quadratic
+from fish_twin.model.errors import FishTwinError
+from fish_twin.model.params import FishParams, ModelConvention
+from fish_twin.model.power_window import PowerStats
+from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
+from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, latched_qos, run_node
+
+
+def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    return (
+        ParamSpec("source", "live", "where κ1* comes from", choices=("live", "model")),
+        ParamSpec("frequency_hz", 6.0, "frequency for source model", "Hz", 0.05, 30.0),
+        ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 for source model", "N m", 1e-3, 100.0),
+        ParamSpec("objective", "variance", "what κ1 minimises (peak-to-peak needs source model)",
+                  choices=tuple(o.value for o in Objective)),
+        ParamSpec("model_convention", fish.model.model_convention.value, "convention of the model source",
+                  choices=tuple(c.value for c in ModelConvention)),
+        ParamSpec("motor_power_node", "motor_power", "node whose aes_stiffness ~/apply sets (relative names "
+                  "resolve in this node's namespace)"),
+        ParamSpec("apply_timeout_s", 5.0, "how long ~/apply waits for the parameter service", "s", 0.1, 60.0),
+    )
+
+
+def _yaml(data: dict[str, Any]) -> str:
+    clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in data.items()}
+    return yaml.safe_dump(clean, sort_keys=False, allow_unicode=True)
+
+
+class StiffnessTuner(TwinNode):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("stiffness_tuner", specs, **kwargs)
+        self.stats: PowerStats | None = None
+        self.result: TuneResult | None = None
+        self._bounds_cache: dict[tuple[float, float], float] = {}
+        self._pub = self.create_publisher(Float64, "tuner/optimal_aes_stiffness", latched_qos())
+        self.create_subscription(Float64MultiArray, "motor/power_stats", self.on_stats, latched_qos())
+        self.create_service(Trigger, "~/tune", self.on_tune)
+        self.create_service(Trigger, "~/apply", self.on_apply)
+        target = self.p("motor_power_node")
+        # Its own callback group: the response (and the timeout) must run while ~/apply awaits.
+        self._apply_group = MutuallyExclusiveCallbackGroup()
+        self._set_client = self.create_client(SetParameters, f"{target}/set_parameters",
+                                              callback_group=self._apply_group)
+
+    def on_stats(self, msg: Float64MultiArray) -> None:
+        try:
+            self.stats = PowerStats.from_list(list(msg.data))
+        except ValueError as exc:
+            self.diagnostics.refuse("bad_stats", str(exc))
+
+    def _live(self) -> TuneResult:
+        s = self.stats
+        if s is None:
+            raise FishTwinError("no motor/power_stats received yet (is motor_power running and has a "
+                                "whole window of cycles passed?)")
+        if self.p("objective") != Objective.VARIANCE.value:
+            raise FishTwinError("the peak-to-peak objective needs the cycle's samples: use source model")
+        if s.b_var <= 0.0:
+            raise FishTwinError("statistics have var B = 0 (motor not turning?)")
+        key = (round(s.frequency_hz, 6), round(s.pes_stiffness, 9))
+        if key not in self._bounds_cache:
+            traj = periodic_steady_state(self.fish, s.frequency_hz, s.pes_stiffness)
+            self._bounds_cache[key] = float(aes_stiffness_min(self.fish, critical_force(traj)[0]))
+        quad = VarianceQuadratic(s.a_var, s.ab_cov, s.b_var)
+        return tune_from_quadratic(self.fish, quad, frequency_hz=s.frequency_hz, pes_stiffness=s.pes_stiffness,
+                                   lower=self._bounds_cache[key], upper=aes_stiffness_max(self.fish),
+                                   power_mean=s.a_mean, convention=ModelConvention(self.p("model_convention")))
+
+    def _model(self) -> TuneResult:
+        return tune(self.fish, self.p("frequency_hz"), self.p("pes_stiffness"),
+                    objective=Objective(self.p("objective")),
+                    convention=ModelConvention(self.p("model_convention")))
+
+    def compute(self) -> dict[str, Any]:
+        source = self.p("source")
+        result = self._live() if source == "live" else self._model()
+        self.result = result
+        self._pub.publish(Float64(data=result.aes_stiffness_optimal))
+        report = {"source": source, **result.as_dict(),
+                  "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,
+                  "stock_thickness_mm": result.stock_thickness * 1e3}
+        if source == "live" and self.stats is not None:
+            report.update(window_start_s=self.stats.window_start_s, window_cycles=self.stats.cycles,
+                          installed_aes_stiffness=self.stats.aes_stiffness,
+                          live_power_var=self.stats.power_var)
+        return report
+
+    def on_tune(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        try:
+            response.message = _yaml(self.compute())
+            response.success = True
+        except (FishTwinError, ValueError, ArithmeticError) as exc:
+            response.success, response.message = False, str(exc)
+            self.get_logger().warning(f"tune failed: {exc}")
+        return response
+
+    async def on_apply(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        try:
+            report = self.compute()
+        except (FishTwinError, ValueError, ArithmeticError) as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        kappa = report["stock_stiffness"]
+        if not math.isfinite(kappa):
+            response.success, response.message = False, "no stock thickness fits within the bounds"
+            return response
+        if not self._set_client.service_is_ready():
+            response.success = False
+            response.message = f"parameter service {self._set_client.srv_name} not available"
+            return response
+        req = SetParameters.Request(parameters=[ParameterMsg(
+            name="aes_stiffness", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=kappa))])
+        future = self._set_client.call_async(req)
+
+        def give_up() -> None:
+            timer.cancel()
+            if not future.done():
+                self._set_client.remove_pending_request(future)
+                future.cancel()
+        timer = self.create_timer(self.p("apply_timeout_s"), give_up, callback_group=self._apply_group)
+        result = await future
+        self.destroy_timer(timer)
+        if result is None:
+            response.success = False
+            response.message = f"no answer from {self._set_client.srv_name} within {self.p('apply_timeout_s')} s"
+            return response
+        outcome = result.results[0] if result.results else None
+        if outcome is None or not outcome.successful:
+            response.success = False
+            response.message = f"motor_power refused aes_stiffness = {kappa}: {outcome.reason if outcome else '?'}"
+            return response
+        response.success = True
+        response.message = _yaml({**report, "applied_aes_stiffness": kappa,
+                                  "applied_to": self._set_client.srv_name})
+        self.get_logger().info(f"applied κ1 = {kappa:.6g} N m (stock {report['stock_thickness_mm']:.1f} mm)")
+        return response
+
+    def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        values: dict[str, Any] = {"source": self.p("source"), "have_stats": self.stats is not None}
+        if self.result is not None:
+            values.update(aes_stiffness_optimal=self.result.aes_stiffness_optimal,
+                          eta_r=self.result.eta_r)
+        if self.p("source") == "live" and self.stats is None:
+            return WARN, "waiting for motor/power_stats", values
+        return OK, "ready", values
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(StiffnessTuner, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,123 @@
+"""tail_dynamics: integrates the tail between consecutive ``reel/command`` stamps (M4–M8).
+
+Publishes, per accepted command and stamped with its time, ``tail/joint_states``
+(sensor_msgs/JointState: ``aes`` = θ1, θ̇1, τJ1; ``pes`` = θs, θ̇s, κ2·θs) and ``tail/wrench``
+(geometry_msgs/WrenchStamped in ``tail_base``: force.x = thrust, negative = forward; torque.z
+about the tail base). The tail starts from rest. Hold: if no command arrives for
+``command_timeout_s``, nothing is published, the hold is reported in /diagnostics, and the next
+command restarts the tail from rest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from fish_twin.model.command import CommandRejected
+from fish_twin.model.live import TailIntegrator, TailSample
+from fish_twin.model.params import FishParams
+from fish_twin.nodes.common import ERROR, OK, WARN, ParamSpec, TwinNode, reliable_qos, run_node
+from fish_twin.nodes.messages import command_from_joint_state
+
+
+def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    return (
+        ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 (default: the parameter file's)",
+                  "N m", 1e-3, 100.0),
+        ParamSpec("max_step_s", 0.0, "largest internal RK4 substep; 0 = automatic (ω_n h ≤ 0.25)", "s",
+                  0.0, 0.01),
+        ParamSpec("command_timeout_s", 0.5, "no command for this long = hold", "s", 0.01, 60.0),
+    )
+
+
+class TailDynamics(TwinNode):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("tail_dynamics", specs, **kwargs)
+        self._state_pub = self.create_publisher(JointState, "tail/joint_states", reliable_qos())
+        self._wrench_pub = self.create_publisher(WrenchStamped, "tail/wrench", reliable_qos())
+        self._integrator = self._make_integrator()
+        self.create_subscription(JointState, "reel/command", self.on_command, reliable_qos())
+        self.accepted = 0
+        self.diverged = 0
+        self.holding = False
+        self._last_receive_ns: int | None = None
+        self.create_timer(0.05, self._check_timeout)
+        self.add_post_set_parameters_callback(lambda _: self._rebuild())
+
+    def _make_integrator(self) -> TailIntegrator:
+        return TailIntegrator(self.fish, self.p("pes_stiffness"), max_step_s=self.p("max_step_s"),
+                              max_gap_s=self.p("command_timeout_s"))
+
+    def _rebuild(self) -> None:
+        # κ2 or the step changed: keep the tail's state, continue the stream with the new values.
+        old = self._integrator
+        self._integrator = self._make_integrator()
+        self._integrator.track, self._integrator.state = old.track, old.state
+        self._integrator.track.max_gap_s = self.p("command_timeout_s")
+
+    def _check_timeout(self) -> None:
+        if self._last_receive_ns is None or self.holding:
+            return
+        idle = (self.get_clock().now().nanoseconds - self._last_receive_ns) * 1e-9
+        if idle > self.p("command_timeout_s"):
+            self.holding = True
+            self._integrator.reset()
+            self.get_logger().warning(f"no command for {idle:.2f} s: hold (next command restarts from rest)")
+
+    def on_command(self, msg: JointState) -> None:
+        try:
+            sample = self._integrator.push(command_from_joint_state(msg))
+        except CommandRejected as exc:
+            self.diagnostics.refuse(exc.reason, str(exc))
+            return
+        except FloatingPointError as exc:
+            self.diverged += 1
+            self.diagnostics.refuse("diverged", str(exc))
+            return
+        self._last_receive_ns = self.get_clock().now().nanoseconds
+        if self.holding:
+            self.holding = False
+            self.get_logger().info("commands resumed: tail restarted from rest")
+        self.accepted += 1
+        self._publish(msg, sample)
+
+    def _publish(self, cmd: JointState, s: TailSample) -> None:
+        ld = s.loads
+        k2 = self._integrator.pes_stiffness
+        out = JointState()
+        out.header.stamp = cmd.header.stamp
+        out.name = ["aes", "pes"]
+        out.position = [float(ld.theta1), float(ld.theta_s)]
+        out.velocity = [float(ld.theta1_rate), float(ld.theta_s_rate)]
+        out.effort = [float(ld.joint_torque), float(k2 * ld.theta_s)]
+        self._state_pub.publish(out)
+        wrench = WrenchStamped()
+        wrench.header.stamp = cmd.header.stamp
+        wrench.header.frame_id = "tail_base"
+        wrench.wrench.force.x = float(ld.force_x)
+        wrench.wrench.force.y = float(ld.force_y)
+        wrench.wrench.torque.z = float(ld.moment_z)
+        self._wrench_pub.publish(wrench)
+
+    def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        values = {"commands_accepted": self.accepted, "holding": self.holding,
+                  "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
+                  "integrator_restarts_nan": self.diverged}
+        if self.diverged:
+            return ERROR, "integrator diverged (NaN guard restarted the tail)", values
+        if self.holding:
+            return WARN, "hold: command stream stopped", values
+        if self._last_receive_ns is None:
+            return OK, "waiting for reel/command", values
+        return OK, "integrating", values
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(TailDynamics, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

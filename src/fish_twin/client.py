@@ -17,6 +17,7 @@ from typing import Any
 
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -61,6 +62,8 @@ class TwinClient:
         self.stats: list[PowerStats] = []
         self.node.create_subscription(Float64MultiArray, f"{self.namespace}/motor/power_stats",
                                       self._on_stats, latched_qos(depth=1))
+        self.diagnostics: dict[str, list[tuple[float, int, dict[str, str]]]] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self._tune = self.node.create_client(Trigger, f"{self.namespace}/stiffness_tuner/tune")
         self._apply = self.node.create_client(Trigger, f"{self.namespace}/stiffness_tuner/apply")
 
@@ -74,6 +77,17 @@ class TwinClient:
         self._executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self._context)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        for status in msg.status:
+            entry = (stamp, int.from_bytes(status.level, "little") if isinstance(status.level, bytes)
+                     else int(status.level), {kv.key: kv.value for kv in status.values})
+            self.diagnostics.setdefault(status.name, []).append(entry)
+
+    def node_status(self, node: str) -> list[tuple[float, int, dict[str, str]]]:
+        """Diagnostics received from ``node`` (stamp [s], level, values), oldest first."""
+        return self.diagnostics.get(f"{self.namespace}/{node}", [])
 
     def _on_stats(self, msg: Float64MultiArray) -> None:
         try:

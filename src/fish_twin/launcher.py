@@ -213,7 +213,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = launcher.watch(until)
     finally:
         codes = launcher.stop_all()
-        launcher._say(f"[run_twin] stopped; exit codes {dict(zip((c.entry.name for c in children), codes, strict=True))}")
+        names = (c.entry.name for c in children)
+        launcher._say(f"[run_twin] stopped; exit codes {dict(zip(names, codes, strict=True))}")
     return code
 
 

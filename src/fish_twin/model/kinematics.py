@@ -7,10 +7,12 @@ Angles in rad, rates in rad/s, accelerations in rad/s², lengths in m.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
+from fish_twin.model.elementwise import arcsin, cos, sin, sqrt
 from fish_twin.model.params import ChordLength, FishParams
 
 __all__ = [
@@ -74,11 +76,12 @@ def reel_from_motor_angle(phi_m: ArrayLike, eccentric_ratio: float) -> tuple[Arr
     (φD [rad], dφD/dφm [-], d²φD/dφm² [1/rad])
     """
     a = eccentric_ratio
-    s = a * np.sin(phi_m)
-    cos_d = np.sqrt(1.0 - s * s)
-    d1 = a * np.cos(phi_m) / cos_d
-    d2 = a * (a * a - 1.0) * np.sin(phi_m) / (cos_d * cos_d * cos_d)
-    return np.arcsin(s), d1, d2
+    sin_m = sin(phi_m)
+    s = a * sin_m
+    cos_d = sqrt(1.0 - s * s)
+    d1 = a * cos(phi_m) / cos_d
+    d2 = a * (a * a - 1.0) * sin_m / (cos_d * cos_d * cos_d)
+    return arcsin(s), d1, d2
 
 
 def reel_from_motor(phi_m: ArrayLike, omega: ArrayLike, eccentric_ratio: float,
@@ -97,6 +100,9 @@ def motor_angle_from_reel(reel_angle: ArrayLike, reel_rate: ArrayLike,
 
     cos φm has the sign of φ̇D because dφD/dφm = a cos φm / cos φD and ω > 0.
     """
+    if type(reel_angle) is float and type(reel_rate) is float:
+        sm = min(1.0, max(-1.0, math.sin(reel_angle) / eccentric_ratio))
+        return math.atan2(sm, math.copysign(math.sqrt(1.0 - sm * sm), reel_rate if reel_rate else 1.0))
     sin_m = np.clip(np.sin(reel_angle) / eccentric_ratio, -1.0, 1.0)
     cos_m = np.sqrt(1.0 - sin_m * sin_m) * np.where(np.asarray(reel_rate) < 0.0, -1.0, 1.0)
     result: ArrayLike = np.arctan2(sin_m, cos_m)
@@ -113,10 +119,20 @@ def chord_length(q1: ArrayLike, aes_length: float,
     -------
     (l1 [m], ∂l1/∂q1 [m/rad], ∂²l1/∂q1² [m/rad²])
     """
-    q = np.asarray(q1, dtype=float)
     if mode is ChordLength.CONSTANT:
-        zero = np.zeros_like(q)
+        if type(q1) is float:
+            return aes_length, 0.0, 0.0
+        zero = np.zeros_like(np.asarray(q1, dtype=float))
         return aes_length + zero, zero, zero
+    if type(q1) is float:
+        if abs(q1) < _SERIES_BELOW:
+            q2 = q1 * q1
+            return (aes_length * (1.0 - q2 / 6.0), aes_length * (-q1 / 3.0 + q2 * q1 / 30.0),
+                    aes_length * (-1.0 / 3.0 + q2 / 10.0))
+        sq, cq = math.sin(q1), math.cos(q1)
+        return (aes_length * sq / q1, aes_length * (q1 * cq - sq) / (q1 * q1),
+                aes_length * (-sq / q1 - 2.0 * cq / (q1 * q1) + 2.0 * sq / (q1 * q1 * q1)))
+    q = np.asarray(q1, dtype=float)
     small = np.abs(q) < _SERIES_BELOW
     qs = np.where(small, 1.0, q)
     sin_q, cos_q = np.sin(qs), np.cos(qs)

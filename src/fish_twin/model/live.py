@@ -75,14 +75,18 @@ class TailIntegrator:
             n = max(1, math.ceil((t1 - t0) / self.max_step_s - 1e-9))
             h = (t1 - t0) / n
             state = self.state
-            start = fin_drive(self.track.drive_at(t0))
-            for k in range(n):
-                t = t0 + k * h
-                mid = fin_drive(self.track.drive_at(t + 0.5 * h))
-                drive = self.track.drive_at(t1 if k == n - 1 else t + h)
-                end = fin_drive(drive)
-                state = rk4_step(self.tc, self.pes_stiffness, state, h, start, mid, end)
-                start = end
+            try:
+                start = fin_drive(self.track.drive_at(t0))
+                for k in range(n):
+                    t = t0 + k * h
+                    mid = fin_drive(self.track.drive_at(t + 0.5 * h))
+                    drive = self.track.drive_at(t1 if k == n - 1 else t + h)
+                    end = fin_drive(drive)
+                    state = rk4_step(self.tc, self.pes_stiffness, state, h, start, mid, end)
+                    start = end
+            except (ValueError, OverflowError, ZeroDivisionError) as exc:   # math on a diverged state
+                self.track.reset()
+                raise FloatingPointError(f"tail integration failed ({exc}); restarting from rest") from None
             self.substeps = n
         q2, v2 = float(state.q2), float(state.q2_rate)
         if not (math.isfinite(q2) and math.isfinite(v2)):

@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fish_twin.model.elementwise import cos, signed_square, sin
 from fish_twin.model.kinematics import ArrayLike, Drive
 from fish_twin.model.params import FishParams, Hydrodynamics
 
@@ -126,7 +127,7 @@ class _FinKinematics(NamedTuple):
 
 
 def _fin_kinematics(fd: FinDrive, q2: ArrayLike, q2_rate: ArrayLike) -> _FinKinematics:
-    c, s = np.cos(q2), np.sin(q2)
+    c, s = cos(q2), sin(q2)
     return _FinKinematics(c, s, fd.q1_rate + q2_rate,
                           fd.hinge_speed * c - fd.chord_rate * s,
                           fd.a_o2_y * c - fd.a_o2_x * s)
@@ -139,7 +140,7 @@ def _fin_normal_drag(tc: TailConstants, k: _FinKinematics) -> tuple[ArrayLike, A
     power: ArrayLike = 0.0
     for s_k, w_k in zip(tc.strip_points, tc.strip_weights, strict=True):
         v_nk = k.v_n0 + s_k * k.theta2_rate
-        f_nk = -(tc.fin_normal_drag * w_k) * v_nk * np.abs(v_nk)
+        f_nk = -(tc.fin_normal_drag * w_k) * signed_square(v_nk)
         normal = normal + f_nk
         moment = moment + s_k * f_nk
         power = power + f_nk * v_nk
@@ -236,7 +237,7 @@ def tail_loads(tc: TailConstants, pes_stiffness: ArrayLike, drive: Drive,
 
     # Axial (e2) forces: tangential drag (M6) and the Lighthill reactive force ½ m_TE v_lat² (§9).
     v_t = fd.chord_rate * c + fd.hinge_speed * s
-    f_t = -tc.fin_tangential_drag * v_t * np.abs(v_t)
+    f_t = -tc.fin_tangential_drag * signed_square(v_t)
     drag_power = drag_power + f_t * v_t
     if tc.half_te_added_mass:
         v_lat = k.v_n0 + tc.trailing_edge * k.theta2_rate
@@ -252,7 +253,7 @@ def tail_loads(tc: TailConstants, pes_stiffness: ArrayLike, drive: Drive,
     inertial = (tc.link1_inertia_o * drive.q1_acc + tc.fin_inertia * th2_acc
                 + tc.fin_mass * (a2_t * ct + a2_n * (cn + tc.fin_com)))
     v1 = tc.link1_com * w1
-    f1_drag = -tc.link1_normal_drag * v1 * np.abs(v1)
+    f1_drag = -tc.link1_normal_drag * signed_square(v1)
     q1_drag = tc.link1_com * f1_drag + f_t * ct + f_n * cn + drag_moment
     joint_torque = inertial - pes_stiffness * theta_s - q1_drag
 
@@ -263,7 +264,7 @@ def tail_loads(tc: TailConstants, pes_stiffness: ArrayLike, drive: Drive,
     link1_y = -tc.link1_added_mass * tc.link1_com * drive.q1_acc + f1_drag
     fin_x1 = fin_t * c - fin_n * s
     fin_y1 = fin_t * s + fin_n * c
-    cq1, sq1 = np.cos(q1), np.sin(q1)
+    cq1, sq1 = cos(q1), sin(q1)
     fx1, fy1 = link1_x + fin_x1, link1_y + fin_y1
     # Moment about O: link 1 at l_c1 e1; fin forces at O2 + s e2 (O2 = l1 e1).
     moment_z = (tc.link1_com * link1_y + l1 * fin_y1

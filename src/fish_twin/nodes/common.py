@@ -66,6 +66,69 @@ def stamp_to_s(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
+def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                                 qos: QoSProfile, max_batch: int = 50) -> Any:
+    """A subscription whose callback also takes every message already queued behind the first.
+
+    Each executor wake-up costs far more than handling a message here (~0.5 ms on a busy
+    2-core machine); when messages queue up, one wake-up serves up to ``max_batch`` of them, so
+    a node keeps up at 1 kHz instead of falling behind, and a node with two busy subscriptions
+    still alternates between them. Order within a topic is preserved.
+    """
+    holder: list[Any] = []
+    guarded_callback = guarded(node, callback)
+
+    def on_message(msg: Any) -> None:
+        guarded_callback(msg)
+        sub = holder[0]
+        for _ in range(max_batch):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            guarded_callback(taken[0])
+
+    holder.append(node.create_subscription(msg_type, topic, on_message, qos))
+    return holder[0]
+
+
+def guarded(node: Node, callback: Callable[..., Any]) -> Callable[..., Any]:
+    """``callback`` that never takes the node down: an unexpected exception is logged and
+    counted as a refused input (``internal_error``), and the node goes on."""
+    def run(*args: Any) -> Any:
+        try:
+            return callback(*args)
+        except Exception as exc:
+            diagnostics = getattr(node, "diagnostics", None)
+            if diagnostics is not None:
+                diagnostics.refuse("internal_error", f"{type(exc).__name__}: {exc}")
+            else:
+                node.get_logger().error(f"callback failed: {type(exc).__name__}: {exc}")
+            return None
+    return run
+
+
+class StampOrigin:
+    """Seconds since a node's first stamp, from integer nanoseconds.
+
+    Epoch stamps as float seconds (~1.8e9 s) resolve only ~0.24 µs, a 2.4e-4 error on a 1 ms
+    step; the model therefore sees times relative to the first stamp it was given.
+    """
+
+    def __init__(self) -> None:
+        self.origin_ns: int | None = None
+
+    def seconds(self, stamp: Any) -> float:
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if self.origin_ns is None:
+            self.origin_ns = ns - ns % 1_000_000_000
+        return (ns - self.origin_ns) * 1e-9
+
+    def absolute(self, t: float) -> float:
+        """Back to seconds since the clock's epoch (for reports)."""
+        return t + (self.origin_ns or 0) * 1e-9
+
+
 def s_to_stamp(t: float, msg_stamp: Any) -> Any:
     """Write seconds ``t`` into a builtin_interfaces/Time (in place) and return it."""
     ns = round(t * 1e9)
@@ -193,21 +256,32 @@ class TwinNode(Node):
         if bad:
             raise ValueError("; ".join(bad))
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
+        self.add_pre_set_parameters_callback(self._count_refusals)
         self.add_on_set_parameters_callback(self._validate_parameters)
 
     def p(self, name: str) -> Any:
         return self.get_parameter(name).value
 
-    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    def _reason(self, param: Parameter) -> str | None:
+        spec = self._specs.get(param.name)
+        if spec is None:
+            return None
+        if spec.read_only:
+            return f"{param.name} is read-only"
+        return spec.check(param.value) or self.validate_parameter(param.name, param.value)
+
+    def _count_refusals(self, params: list[Parameter]) -> list[Parameter]:
+        # Runs before rclpy's own descriptor checks, so every refusal is logged and counted once.
         for param in params:
-            spec = self._specs.get(param.name)
-            if spec is None:
-                continue
-            reason = spec.check(param.value)
-            if reason is None:
-                reason = self.validate_parameter(param.name, param.value)
+            reason = self._reason(param)
             if reason is not None:
                 self.diagnostics.refuse("parameter", reason)
+        return params
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            reason = self._reason(param)
+            if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 

@@ -8,7 +8,7 @@ from typing import Any
 from sensor_msgs.msg import JointState
 
 from fish_twin.model.command import Command, CommandRejected
-from fish_twin.nodes.common import stamp_to_s
+from fish_twin.nodes.common import StampOrigin
 
 __all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
 
@@ -36,12 +36,13 @@ def joint_map(msg: JointState, allowed: tuple[str, ...]) -> dict[str, tuple[floa
     return {name: (pos[i], vel[i] if vel else None, eff[i] if eff else None) for i, name in enumerate(names)}
 
 
-def command_from_joint_state(msg: Any) -> Command:
-    """A ``reel/command`` JointState → :class:`Command`; raises CommandRejected with a reason."""
+def command_from_joint_state(msg: Any, origin: StampOrigin) -> Command:
+    """A ``reel/command`` JointState → :class:`Command` (time relative to ``origin``);
+    raises CommandRejected with a reason."""
     joints = joint_map(msg, COMMAND_JOINTS)
-    stamp = stamp_to_s(msg.header.stamp)
-    if stamp <= 0.0:
+    if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
         raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp)")
+    stamp = origin.seconds(msg.header.stamp)
     motor = joints.get("motor")
     reel = joints.get("reel")
     return Command(stamp_s=stamp,

@@ -12,6 +12,7 @@ wins. A change drops the open statistics window (its P_m would mix two stiffness
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -32,11 +33,12 @@ from fish_twin.nodes.common import (
     OK,
     WARN,
     ParamSpec,
+    StampOrigin,
     TwinNode,
+    create_draining_subscription,
     latched_qos,
     reliable_qos,
     run_node,
-    stamp_to_s,
 )
 from fish_twin.nodes.messages import command_from_joint_state, joint_map
 
@@ -76,6 +78,7 @@ class MotorPower(TwinNode):
         self.installed = float(self.p("aes_stiffness"))
         self._convention = ModelConvention(self.p("model_convention"))
         self._track = DriveTrack(self.fish)
+        self._origin = StampOrigin()
         self._pending: OrderedDict[int, tuple[Drive, float, float]] = OrderedDict()
         self._early: OrderedDict[int, JointState] = OrderedDict()
         self._last_phase: tuple[float, float] | None = None
@@ -85,8 +88,8 @@ class MotorPower(TwinNode):
         self._power_pub = self.create_publisher(Float64, "motor/power", reliable_qos())
         self._energy_pub = self.create_publisher(Float64, "aes/energy", reliable_qos())
         self._stats_pub = self.create_publisher(Float64MultiArray, "motor/power_stats", latched_qos())
-        self.create_subscription(JointState, "reel/command", self.on_command, reliable_qos())
-        self.create_subscription(JointState, "tail/joint_states", self.on_tail_state, reliable_qos())
+        create_draining_subscription(self, JointState, "reel/command", self.on_command, reliable_qos())
+        create_draining_subscription(self, JointState, "tail/joint_states", self.on_tail_state, reliable_qos())
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
         self.windows = 0
@@ -112,7 +115,7 @@ class MotorPower(TwinNode):
 
     def on_command(self, msg: JointState) -> None:
         try:
-            cmd = command_from_joint_state(msg)
+            cmd = command_from_joint_state(msg, self._origin)
             self._track.push(cmd)
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
@@ -178,8 +181,9 @@ class MotorPower(TwinNode):
         self._power_pub.publish(Float64(data=power))
         self._energy_pub.publish(Float64(data=float(aes_energy(self.installed, drive.beta))))
         self.samples += 1
-        stats = self._window.add(stamp_to_s(msg.header.stamp), phase, float(a), float(b), power, omega)
+        stats = self._window.add(self._origin.seconds(msg.header.stamp), phase, float(a), float(b), power, omega)
         if stats is not None:
+            stats = dataclasses.replace(stats, window_start_s=self._origin.absolute(stats.window_start_s))
             self.windows += 1
             self.last_stats = stats
             self._stats_pub.publish(stats_message(stats))

@@ -8,6 +8,7 @@ with ``use_sim_time`` goes faster than real time. A frequency change keeps φm c
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -18,7 +19,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from fish_twin.model.kinematics import reel_from_motor
-from fish_twin.nodes.common import OK, ParamSpec, TwinNode, reliable_qos, run_node, s_to_stamp
+from fish_twin.nodes.common import OK, ParamSpec, TwinNode, reliable_qos, run_node
 
 SPECS = (
     ParamSpec("frequency_hz", 6.0, "tail-beat (motor) frequency f; 0 stops the motor", "Hz", 0.0, 20.0),
@@ -28,11 +29,13 @@ SPECS = (
     ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second (clock_mode sim)", "-", 0.1, 100.0),
     ParamSpec("joints", "both", "joints sent: both, motor only, or reel only (like a reel encoder)",
               choices=("both", "motor", "reel")),
+    ParamSpec("burst", 1, "wall mode: commands published together per wake-up (their stamps stay on the "
+              "rate_hz grid); >1 trades latency for CPU in every subscriber", "commands", 1, 100),
     ParamSpec("start_phase", 0.0, "motor angle at the first command", "rad", 0.0, 2.0 * math.pi,
               read_only=True),
 )
 
-# Wall-clock callbacks per second at most in sim mode; faster command rates batch several ticks.
+# Sim mode: wall-clock callbacks per second at most; faster command rates batch several ticks.
 _MAX_CALLBACK_HZ = 1000.0
 # Wall mode: ticks published late at most (a longer stall restarts the tick grid).
 _MAX_CATCH_UP = 200
@@ -49,52 +52,88 @@ class ReelCommander(TwinNode):
         self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self._omega = 2.0 * math.pi * self.p("frequency_hz")
         self._phase0 = self.p("start_phase")
-        self._t_ref: float | None = None          # time at which φm = _phase0
-        self._sim_t = 0.0
-        self._next_tick: float | None = None
+        self._t_ref_ns: int | None = None         # time at which φm = _phase0
+        self._sim_ns = 0
+        self._sim_origin_ns = 0
+        self._tick_index = 0
+        self._grid_origin_ns: int | None = None
+        self._last_ns: int | None = None
         self.sent = 0
         self._timer = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
         self._make_timer()
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
     def _make_timer(self) -> None:
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-        rate = self.p("rate_hz") * (self.p("real_time_factor") if self._sim else 1.0)
-        self._ticks_per_callback = max(1, math.ceil(rate / _MAX_CALLBACK_HZ)) if self._sim else 1
-        self._timer = self.create_timer(self._ticks_per_callback / rate, self._on_timer, clock=self._wall)
+        if self._sim:
+            if self._timer is not None:
+                self.destroy_timer(self._timer)
+            rate = self.p("rate_hz") * self.p("real_time_factor")
+            self._ticks_per_callback = max(1, math.ceil(rate / _MAX_CALLBACK_HZ))
+            self._timer = self.create_timer(self._ticks_per_callback / rate, self._on_timer, clock=self._wall)
+        elif self._thread is None:
+            # Wall mode: a plain thread sleeps to the next due tick and publishes. At 1 kHz an
+            # rclpy timer costs ~2x the CPU (an executor wake-up per tick); the executor thread
+            # stays free for parameters and diagnostics.
+            self._thread = threading.Thread(target=self._run_wall, name="reel_commander", daemon=True)
+            self._thread.start()
 
-    def _now(self) -> float:
-        return self._sim_t if self._sim else self._wall.now().nanoseconds * 1e-9
+    def _run_wall(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            with self._lock:
+                self._catch_up()
+                due = self._tick_index + self.p("burst") - 1
+                wait = (self._tick_ns(due, self._grid_origin_ns or 0) - self._now_ns()) * 1e-9
+            if wait > 0:
+                self._stop.wait(wait)
 
-    def motor_angle(self, t: float) -> float:
-        """φm(t) [rad], continuous across frequency changes."""
-        if self._t_ref is None:
-            self._t_ref = t
-        return self._phase0 + self._omega * (t - self._t_ref)
+    def on_shutdown(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+
+    def destroy_node(self) -> None:
+        self.on_shutdown()
+        super().destroy_node()
+
+    def _now_ns(self) -> int:
+        return self._sim_ns if self._sim else self._wall.now().nanoseconds
+
+    def motor_angle(self, t_ns: int) -> float:
+        """φm(t) [rad], continuous across frequency changes (times in integer ns: no rounding)."""
+        if self._t_ref_ns is None:
+            self._t_ref_ns = t_ns
+        return self._phase0 + self._omega * (t_ns - self._t_ref_ns) * 1e-9
 
     def _on_parameters_set(self, params: list[Parameter]) -> None:
-        names = {p.name for p in params}
+        with self._lock:
+            self._apply_parameters({p.name for p in params})
+
+    def _apply_parameters(self, names: set[str]) -> None:
         if "frequency_hz" in names:
-            t = self._now()
+            t = self._last_ns if self._last_ns is not None else self._now_ns()
             self._phase0 = self.motor_angle(t) % (2.0 * math.pi)
-            self._t_ref = t
+            self._t_ref_ns = t
             self._omega = 2.0 * math.pi * self.p("frequency_hz")
         if names & {"rate_hz", "real_time_factor"}:
-            self._next_tick = None
+            self._grid_origin_ns = None                       # wall: a new grid from now
+            self._sim_origin_ns, self._tick_index = self._sim_ns, 0   # sim: continue from here
             self._make_timer()
 
     def _on_timer(self) -> None:
-        if not self._sim:
-            self._catch_up()
-            return
         for _ in range(self._ticks_per_callback):
-            self._sim_t += 1.0 / self.p("rate_hz")
-            self._publish(self._sim_t)
+            self._sim_ns = self._tick_ns(self._tick_index + 1, origin=self._sim_origin_ns)
+            self._tick_index += 1
+            self._publish(self._sim_ns)
         if self._clock_pub is not None:
             clock = ClockMsg()
-            s_to_stamp(self._sim_t, clock.clock)
+            clock.clock.sec, clock.clock.nanosec = divmod(self._sim_ns, 1_000_000_000)
             self._clock_pub.publish(clock)
+
+    def _tick_ns(self, k: int, origin: int) -> int:
+        return origin + round(k * 1e9 / self.p("rate_hz"))
 
     def _catch_up(self) -> None:
         """Wall mode: publish every tick of the nominal grid t_k = t_0 + k/rate that is due.
@@ -102,19 +141,23 @@ class ReelCommander(TwinNode):
         Stamps stay on a uniform grid even when the timer fires late (a busy machine), so the
         stream has no gaps; after a stall longer than _MAX_CATCH_UP ticks the grid restarts.
         """
-        now = self._now()
-        period = 1.0 / self.p("rate_hz")
-        if self._next_tick is None or now - self._next_tick > _MAX_CATCH_UP * period:
-            self._next_tick = now
-        while self._next_tick <= now:
-            self._publish(self._next_tick)
-            self._next_tick += period
+        now = self._now_ns()
+        if self._grid_origin_ns is None or now - self._tick_ns(self._tick_index, self._grid_origin_ns) > \
+                _MAX_CATCH_UP * 1e9 / self.p("rate_hz"):
+            self._grid_origin_ns, self._tick_index = now, 0
+        burst = self.p("burst")
+        # Due ticks go out when a whole burst is due (burst = 1: every tick as soon as it is due).
+        while self._tick_ns(self._tick_index + burst - 1, self._grid_origin_ns) <= now:
+            for _ in range(burst):
+                self._publish(self._tick_ns(self._tick_index, self._grid_origin_ns))
+                self._tick_index += 1
 
-    def _publish(self, t: float) -> None:
-        phi = self.motor_angle(t) % (2.0 * math.pi)
+    def _publish(self, t_ns: int) -> None:
+        self._last_ns = t_ns
+        phi = self.motor_angle(t_ns) % (2.0 * math.pi)
         reel = reel_from_motor(phi, self._omega, self.fish.transmission.eccentric_ratio)
         msg = JointState()
-        s_to_stamp(t, msg.header.stamp)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
         joints = self.p("joints")
         if joints in ("both", "motor"):
             msg.name.append("motor")

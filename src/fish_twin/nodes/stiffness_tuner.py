@@ -31,7 +31,7 @@ from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.power_window import PowerStats
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
-from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, latched_qos, run_node
+from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, guarded, latched_qos, run_node
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -49,6 +49,10 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
     )
 
 
+def _reason(exc: Exception) -> str:
+    return str(exc) if isinstance(exc, (FishTwinError, ValueError)) else f"{type(exc).__name__}: {exc}"
+
+
 def _yaml(data: dict[str, Any]) -> str:
     clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in data.items()}
     return yaml.safe_dump(clean, sort_keys=False, allow_unicode=True)
@@ -61,7 +65,7 @@ class StiffnessTuner(TwinNode):
         self.result: TuneResult | None = None
         self._bounds_cache: dict[tuple[float, float], float] = {}
         self._pub = self.create_publisher(Float64, "tuner/optimal_aes_stiffness", latched_qos())
-        self.create_subscription(Float64MultiArray, "motor/power_stats", self.on_stats, latched_qos())
+        self.create_subscription(Float64MultiArray, "motor/power_stats", guarded(self, self.on_stats), latched_qos())
         self.create_service(Trigger, "~/tune", self.on_tune)
         self.create_service(Trigger, "~/apply", self.on_apply)
         target = self.p("motor_power_node")
@@ -117,16 +121,16 @@ class StiffnessTuner(TwinNode):
         try:
             response.message = _yaml(self.compute())
             response.success = True
-        except (FishTwinError, ValueError, ArithmeticError) as exc:
-            response.success, response.message = False, str(exc)
-            self.get_logger().warning(f"tune failed: {exc}")
+        except Exception as exc:
+            response.success, response.message = False, _reason(exc)
+            self.get_logger().warning(f"tune failed: {response.message}")
         return response
 
     async def on_apply(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         try:
             report = self.compute()
-        except (FishTwinError, ValueError, ArithmeticError) as exc:
-            response.success, response.message = False, str(exc)
+        except Exception as exc:
+            response.success, response.message = False, _reason(exc)
             return response
         kappa = report["stock_stiffness"]
         if not math.isfinite(kappa):

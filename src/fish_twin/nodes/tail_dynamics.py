@@ -19,7 +19,17 @@ from sensor_msgs.msg import JointState
 from fish_twin.model.command import CommandRejected
 from fish_twin.model.live import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
-from fish_twin.nodes.common import ERROR, OK, WARN, ParamSpec, TwinNode, reliable_qos, run_node
+from fish_twin.nodes.common import (
+    ERROR,
+    OK,
+    WARN,
+    ParamSpec,
+    StampOrigin,
+    TwinNode,
+    create_draining_subscription,
+    reliable_qos,
+    run_node,
+)
 from fish_twin.nodes.messages import command_from_joint_state
 
 
@@ -39,7 +49,8 @@ class TailDynamics(TwinNode):
         self._state_pub = self.create_publisher(JointState, "tail/joint_states", reliable_qos())
         self._wrench_pub = self.create_publisher(WrenchStamped, "tail/wrench", reliable_qos())
         self._integrator = self._make_integrator()
-        self.create_subscription(JointState, "reel/command", self.on_command, reliable_qos())
+        self._origin = StampOrigin()
+        create_draining_subscription(self, JointState, "reel/command", self.on_command, reliable_qos())
         self.accepted = 0
         self.diverged = 0
         self.holding = False
@@ -69,7 +80,7 @@ class TailDynamics(TwinNode):
 
     def on_command(self, msg: JointState) -> None:
         try:
-            sample = self._integrator.push(command_from_joint_state(msg))
+            sample = self._integrator.push(command_from_joint_state(msg, self._origin))
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
             return

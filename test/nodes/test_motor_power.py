@@ -1,0 +1,108 @@
+"""motor_power in-process: P_m, T_m, E_aes and window statistics equal the model's; the installed
+AES can be changed at runtime and bad values are refused."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from fish_twin.model.command import Command
+from fish_twin.model.live import TailIntegrator
+from fish_twin.model.power_window import PowerStats, PowerWindow
+from fish_twin.model.transmission import aes_energy, motor_power, motor_torque, power_split
+from fish_twin.nodes.common import StampOrigin, latched_qos, s_to_stamp
+from fish_twin.nodes.motor_power import MotorPower
+
+from ..ros_helpers import ros_context, spin_until
+
+F_HZ = 6.0
+OMEGA = 2 * math.pi * F_HZ
+
+
+@pytest.fixture
+def graph(params):
+    with ros_context() as (context, executor, _):
+        node = MotorPower(context=context, parameter_overrides=[Parameter("window_cycles", value=1)])
+        peer = Node("probe", context=context)
+        got: dict[str, list] = {"power": [], "state": [], "energy": [], "stats": []}
+        cmd_pub = peer.create_publisher(JointState, "reel/command", 1000)
+        tail_pub = peer.create_publisher(JointState, "tail/joint_states", 1000)
+        peer.create_subscription(Float64, "motor/power", got["power"].append, 1000)
+        peer.create_subscription(JointState, "motor/state", got["state"].append, 1000)
+        peer.create_subscription(Float64, "aes/energy", got["energy"].append, 1000)
+        peer.create_subscription(Float64MultiArray, "motor/power_stats", got["stats"].append, latched_qos(10))
+        executor.add_node(node)
+        executor.add_node(peer)
+        assert spin_until(executor, lambda: cmd_pub.get_subscription_count() > 0
+                          and tail_pub.get_subscription_count() > 0 and node.count_subscribers("motor/power") > 0
+                          and node.count_subscribers("motor/power_stats") > 0)
+        integ = TailIntegrator(params, params.pes_stiffness)
+        yield node, (cmd_pub, tail_pub), got, executor, integ
+
+
+def feed(integ, pubs, n: int, start: float, tail_first: bool = False) -> list:
+    """Publish n commands and their tail states; return the model samples."""
+    cmd_pub, tail_pub = pubs
+    samples = []
+    origin = StampOrigin()
+    for k in range(n):
+        t = start + k * 1e-3
+        cmd = JointState()
+        s_to_stamp(t, cmd.header.stamp)
+        cmd.name, cmd.position, cmd.velocity = ["motor"], [(OMEGA * t) % (2 * math.pi)], [OMEGA]
+        sample = integ.push(Command(origin.seconds(cmd.header.stamp), motor_angle=cmd.position[0],
+                                    motor_speed=OMEGA))
+        tail = JointState()
+        tail.header.stamp = cmd.header.stamp
+        tail.name = ["aes", "pes"]
+        tail.position = [float(sample.loads.theta1), float(sample.loads.theta_s)]
+        tail.velocity = [float(sample.loads.theta1_rate), float(sample.loads.theta_s_rate)]
+        tail.effort = [float(sample.loads.joint_torque), 0.0]
+        for pub, msg in ((tail_pub, tail), (cmd_pub, cmd)) if tail_first else ((cmd_pub, cmd), (tail_pub, tail)):
+            pub.publish(msg)
+        samples.append(sample)
+    return samples
+
+
+@pytest.mark.parametrize("tail_first", [False, True])
+def test_outputs_equal_the_model(params, graph, tail_first: bool) -> None:
+    node, pubs, got, executor, integ = graph
+    samples = feed(integ, pubs, 400, 1.0, tail_first)
+    assert spin_until(executor, lambda: len(got["power"]) == 400 and len(got["energy"]) == 400)
+    k1 = node.installed
+    assert k1 == pytest.approx(params.aes_stiffness)
+    window = PowerWindow(1, aes_stiffness=k1, pes_stiffness=params.pes_stiffness)
+    expected_stats = []
+    for s, p, st, e in zip(samples, got["power"], got["state"], got["energy"], strict=True):
+        tau = s.loads.joint_torque
+        assert p.data == pytest.approx(float(motor_power(tau, s.drive, k1, params)), rel=1e-12, abs=1e-12)
+        assert st.effort[0] == pytest.approx(float(motor_torque(tau, s.drive, k1, params)), rel=1e-12, abs=1e-12)
+        assert e.data == pytest.approx(float(aes_energy(k1, s.drive.beta)), rel=1e-12, abs=1e-15)
+        a, b = power_split(tau, s.drive, params)
+        phase = (OMEGA * (s.stamp_s + 1.0)) % (2 * math.pi)      # the feed started at 1.0 s
+        out = window.add(s.stamp_s, phase, float(a), float(b), p.data, OMEGA)
+        if out:
+            expected_stats.append(out)
+    assert spin_until(executor, lambda: len(got["stats"]) == len(expected_stats) >= 1)
+    live = PowerStats.from_list(list(got["stats"][-1].data))
+    assert live.cycles == 1 and live.aes_stiffness == k1
+    assert live.power_var == pytest.approx(expected_stats[-1].power_var, rel=1e-6)
+    assert live.ab_cov == pytest.approx(expected_stats[-1].ab_cov, rel=1e-6)
+
+
+def test_installed_aes_changes_at_runtime_and_bad_values_are_refused(params, graph) -> None:
+    node, *_ = graph
+    assert node.set_parameters([Parameter("aes_thickness_mm", value=0.8)])[0].successful
+    assert node.installed == pytest.approx(2.8355, rel=1e-4)
+    assert node.set_parameters([Parameter("aes_stiffness", value=1.5)])[0].successful
+    assert node.installed == 1.5
+    for name, value in (("aes_stiffness", -0.1), ("aes_stiffness", float("nan")), ("aes_thickness_mm", 0.0),
+                        ("model_convention", "imaginary"), ("window_cycles", 0)):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and result.reason
+    assert node.installed == 1.5

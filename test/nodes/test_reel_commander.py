@@ -1,0 +1,86 @@
+"""reel_commander in-process: M1 kinematics, continuous motor angle across a frequency change,
+sim mode with /clock, reel-only output, parameter validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from fish_twin.nodes.reel_commander import ReelCommander
+
+from ..ros_helpers import ros_context, spin_until
+
+
+def start(context, executor, **overrides):
+    node = ReelCommander(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    peer = Node("probe", context=context)
+    got: list[JointState] = []
+    clocks: list[Clock] = []
+    peer.create_subscription(JointState, "reel/command", got.append, 1000)
+    peer.create_subscription(Clock, "/clock", clocks.append, QoSProfile(depth=10,
+                                                                        reliability=ReliabilityPolicy.BEST_EFFORT))
+    executor.add_node(node)
+    executor.add_node(peer)
+    return node, got, clocks
+
+
+def test_kinematics_and_continuity(params) -> None:
+    with ros_context() as (context, executor, _):
+        node, got, _ = start(context, executor, rate_hz=500.0, frequency_hz=2.0)
+        assert spin_until(executor, lambda: len(got) >= 100)
+        assert node.set_parameters([Parameter("frequency_hz", value=5.0)])[0].successful
+        n0 = len(got)
+        assert spin_until(executor, lambda: len(got) >= n0 + 100)
+        t_ns = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
+        phi = np.array([m.position[0] for m in got])
+        omega = np.array([m.velocity[0] for m in got])
+        reel = np.array([m.position[1] for m in got])
+        assert got[0].name == ["motor", "reel"]
+        a = params.transmission.eccentric_ratio
+        np.testing.assert_allclose(reel, np.arcsin(a * np.sin(phi)), atol=1e-12)          # M1
+        assert np.all(np.diff(t_ns) == 2_000_000)                                        # uniform 2 ms grid
+        # φm advances by ω dt at every step, across the frequency change (no jump).
+        step = np.angle(np.exp(1j * np.diff(phi)))
+        np.testing.assert_allclose(step, omega[1:] * 2e-3, atol=1e-9)
+        assert {round(w / (2 * math.pi), 9) for w in omega} == {2.0, 5.0}
+
+
+def test_sim_mode_publishes_clock_faster_than_real_time() -> None:
+    with ros_context() as (context, executor, _):
+        # 500 Hz of sim time at 4x: 2 kHz of commands (this test's one thread also receives them).
+        node, got, clocks = start(context, executor, clock_mode="sim", real_time_factor=4.0, rate_hz=500.0)
+        assert spin_until(executor, lambda: len(got) >= 1000 and len(clocks) > 10, timeout_s=20)
+        stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
+        assert stamps[0] > 0                                          # nothing stamped 0
+        assert np.all(np.diff(stamps) == 2_000_000)                   # exact 2 ms sim-time grid
+        ticks = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks])
+        assert np.all(np.diff(ticks) > 0) and np.all(ticks % 2_000_000 == 0)
+        assert node._ticks_per_callback == 2                          # 2 kHz of commands, 1 kHz callbacks
+
+
+def test_reel_only_and_parameter_validation() -> None:
+    with ros_context() as (context, executor, _):
+        node, got, _ = start(context, executor, joints="reel", rate_hz=200.0)
+        assert spin_until(executor, lambda: len(got) >= 5)
+        assert got[-1].name == ["reel"] and len(got[-1].velocity) == 1
+        for name, value in (("frequency_hz", 50.0), ("frequency_hz", -1.0), ("rate_hz", 0.0),
+                            ("joints", "elbow"), ("frequency_hz", "fast")):
+            result = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful, (name, value)
+        assert node.get_parameter("frequency_hz").value == 6.0
+        assert node.diagnostics.refused["parameter"] == 5
+
+
+@pytest.mark.parametrize("name", ["clock_mode", "start_phase"])
+def test_read_only_parameters(name: str) -> None:
+    with ros_context() as (context, executor, _):
+        node, *_ = start(context, executor)
+        value = "sim" if name == "clock_mode" else 1.0
+        assert not node.set_parameters([Parameter(name, value=value)])[0].successful

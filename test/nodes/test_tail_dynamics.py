@@ -1,0 +1,96 @@
+"""tail_dynamics in-process: it publishes exactly what the model's per-step integrator computes,
+refuses bad commands without losing its state, and validates its parameters."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from fish_twin.model.command import Command
+from fish_twin.model.live import TailIntegrator
+from fish_twin.nodes.common import StampOrigin, s_to_stamp
+from fish_twin.nodes.tail_dynamics import TailDynamics
+
+from ..ros_helpers import ros_context, spin_until
+
+OMEGA = 2 * math.pi * 6.0
+
+
+def command(t: float, phase: float | None = None, speed: float | None = OMEGA) -> JointState:
+    msg = JointState()
+    s_to_stamp(t, msg.header.stamp)
+    msg.name = ["motor"]
+    msg.position = [(OMEGA * t) % (2 * math.pi) if phase is None else phase]
+    msg.velocity = [] if speed is None else [speed]
+    return msg
+
+
+@pytest.fixture
+def graph():
+    with ros_context() as (context, executor, _):
+        node = TailDynamics(context=context)
+        peer = Node("probe", context=context)
+        received: list[JointState] = []
+        pub = peer.create_publisher(JointState, "reel/command", 1000)
+        peer.create_subscription(JointState, "tail/joint_states", received.append, 1000)
+        executor.add_node(node)
+        executor.add_node(peer)
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0
+                          and node.count_subscribers("tail/joint_states") > 0)
+        yield node, pub, received, executor
+
+
+def test_publishes_the_model_integration(params, graph) -> None:
+    _, pub, received, executor = graph
+    stamps = [1.0 + k * 1e-3 for k in range(300)]
+    for t in stamps:
+        pub.publish(command(t))
+    assert spin_until(executor, lambda: len(received) == len(stamps))
+    offline = TailIntegrator(params, params.pes_stiffness)
+    origin = StampOrigin()
+    for t, msg in zip(stamps, received, strict=True):
+        # The offline integrator gets exactly what the message carried (stamps in ns).
+        sample = offline.push(Command(origin.seconds(msg.header.stamp), motor_angle=(OMEGA * t) % (2 * math.pi),
+                                      motor_speed=OMEGA))
+        assert msg.name == ["aes", "pes"]
+        assert msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec == pytest.approx(t * 1e9, abs=1)
+        assert msg.effort[0] == pytest.approx(float(sample.loads.joint_torque), rel=1e-12, abs=1e-12)
+        assert msg.position[1] == pytest.approx(float(sample.loads.theta_s), rel=1e-12, abs=1e-15)
+
+
+def test_bad_commands_are_refused_and_state_kept(graph) -> None:
+    node, pub, received, executor = graph
+    for k in range(10):
+        pub.publish(command(2.0 + k * 1e-3))
+    assert spin_until(executor, lambda: len(received) == 10)
+    state = node._integrator.state
+    bad = [command(2.0 + 9e-3, speed=float("nan")), command(1.5), command(2.02, phase=float("inf"))]
+    empty = command(2.03)
+    empty.name, empty.position, empty.velocity = [], [], []
+    mismatched = command(2.04)
+    mismatched.position = [0.1, 0.2]
+    unknown = command(2.05)
+    unknown.name = ["elbow"]
+    for msg in [*bad, empty, mismatched, unknown]:
+        pub.publish(msg)
+    assert spin_until(executor, lambda: sum(node.diagnostics.refused.values()) == 6)
+    assert node._integrator.state == state and len(received) == 10
+    assert set(node.diagnostics.refused) == {"non_finite", "stamp_not_increasing", "empty",
+                                             "mismatched_arrays", "unknown_joint"}
+    pub.publish(command(2.0 + 10e-3))          # the stream continues
+    assert spin_until(executor, lambda: len(received) == 11)
+
+
+def test_parameters_are_validated(graph) -> None:
+    node, *_ = graph
+    bad = node.set_parameters([Parameter("pes_stiffness", value=-1.0)])[0]
+    assert not bad.successful and "pes_stiffness" in bad.reason
+    wrong_type = node.set_parameters([Parameter("command_timeout_s", value="soon")])[0]
+    assert not wrong_type.successful
+    assert node.get_parameter("pes_stiffness").value > 0
+    good = node.set_parameters([Parameter("pes_stiffness", value=2.57)])[0]
+    assert good.successful and node._integrator.pes_stiffness == 2.57

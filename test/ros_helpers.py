@@ -1,0 +1,54 @@
+"""Helpers for ROS tests: a private domain per test, localhost discovery, bounded waits."""
+
+from __future__ import annotations
+
+import os
+import random
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+
+def private_domain() -> int:
+    """A domain id for one test graph (the launcher's default range is 10..101 too; tests
+    pick at random and set it explicitly, so two graphs never share one in a run)."""
+    return random.randint(1, 101)
+
+
+@contextmanager
+def ros_context(domain: int | None = None) -> Iterator[tuple[Context, SingleThreadedExecutor, int]]:
+    """An rclpy context in its own domain with localhost-only discovery; always shut down."""
+    domain = private_domain() if domain is None else domain
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        yield context, executor, domain
+    finally:
+        executor.shutdown()
+        for node in list(executor.get_nodes()):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def spin_until(executor: SingleThreadedExecutor, predicate: Callable[[], Any], timeout_s: float = 10.0) -> bool:
+    """Spin until ``predicate()`` is true or the timeout passes (never a fixed sleep)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return bool(predicate())

@@ -1,0 +1,111 @@
+"""The full node graph in subprocesses, in its own domain: rates, live statistics against the
+offline model, tune and apply, refused parameters, clean shutdown with no orphans."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+from std_msgs.msg import Float64
+
+from fish_twin.client import TwinClient
+from fish_twin.model.analysis import tune
+from fish_twin.model.params import FishParams
+from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.stiffness import VarianceQuadratic
+from fish_twin.nodes.common import reliable_qos
+
+from .graph_helpers import alive, running_graph
+from .ros_helpers import private_domain
+
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.fixture
+def domain(monkeypatch) -> int:
+    d = private_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return d
+
+
+def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -> None:
+    with running_graph(domain, "--frequency", "6") as graph, TwinClient() as twin:
+        twin.wait_until_ready(timeout_s=60)
+        twin.wait_for_stats(count=2, timeout_s=60)               # past the start-up transient
+
+        # Topic rates (1 kHz configured): publish counters from each node's /diagnostics over
+        # ~4 s (this test process does not subscribe to the 1 kHz topics, so it does not load
+        # the 2-core machine), and one topic received here directly as a delivery check.
+        counters = {"reel_commander": ("commands_sent", ["reel/command"]),
+                    "tail_dynamics": ("commands_accepted", ["tail/joint_states", "tail/wrench"]),
+                    "motor_power": ("samples", ["motor/state", "motor/power", "aes/energy"])}
+        first = {n: twin.node_status(n)[-1] for n in counters}
+        assert twin.spin_until(lambda: all(twin.node_status(n)[-1][0] >= first[n][0] + 4.0 for n in counters), 15)
+        for node, (key, topics) in counters.items():
+            (t0, _, v0), (t1, _, v1) = first[node], twin.node_status(node)[-1]
+            rate = (int(v1[key]) - int(v0[key])) / (t1 - t0)
+            assert rate == pytest.approx(1000.0, rel=0.10), (node, topics, rate)
+        arrivals: list[float] = []
+        sub = twin.node.create_subscription(Float64, "/fish/motor/power", lambda _m: arrivals.append(
+            time.monotonic()), reliable_qos(), raw=True)
+        assert twin.spin_until(lambda: sub.get_publisher_count() > 0, 10)
+        start = time.monotonic() + 0.5
+        twin.spin_until(lambda: time.monotonic() > start + 2.0, 10)
+        assert len([t for t in arrivals if start <= t < start + 2.0]) / 2.0 == pytest.approx(1000.0, rel=0.10)
+        twin.node.destroy_subscription(sub)
+
+        # Live statistics against the offline model at the same parameters.
+        stats = twin.wait_for_stats(count=1, timeout_s=30)
+        traj = periodic_steady_state(params, 6.0, params.pes_stiffness)
+        a, b = traj.power_split()
+        quad = VarianceQuadratic.from_samples(a[0], b[0])
+        k1 = params.aes_stiffness
+        assert stats.aes_stiffness == pytest.approx(k1)
+        assert stats.power_mean == pytest.approx(float((a + k1 * b).mean()), rel=0.02)
+        assert stats.power_var == pytest.approx(float(quad.variance(k1)), rel=0.02)
+
+        # tune: κ1* against the offline closed form; apply: the next window at the predicted optimum.
+        offline = tune(params, 6.0, params.pes_stiffness, traj=traj)
+        report = twin.tune()
+        assert report["source"] == "live"
+        assert report["aes_stiffness_optimal"] == pytest.approx(offline.aes_stiffness_optimal, rel=0.02)
+        applied = twin.apply()["applied_aes_stiffness"]
+        assert applied == pytest.approx(offline.stock_stiffness, rel=1e-12)
+        after = twin.wait_for_stats(count=1, timeout_s=30)
+        while after.aes_stiffness != applied:
+            after = twin.wait_for_stats(count=1, timeout_s=30)
+        assert after.power_var == pytest.approx(offline.stock_variance, rel=0.05)
+
+        # Out-of-range parameters are refused and the old values stay.
+        for node, values in (("reel_commander", {"frequency_hz": 100.0}), ("motor_power", {"aes_stiffness": -1.0}),
+                             ("tail_dynamics", {"command_timeout_s": "never"})):
+            (ok, reason), = twin.set_parameters(node, values)
+            assert not ok and reason, (node, values)
+        assert twin.get_parameters("reel_commander", ["frequency_hz"]) == [6.0]
+        assert twin.get_parameters("motor_power", ["aes_stiffness"]) == [applied]
+
+        pids = [pid for p in graph.pids.values() for pid in p]
+        assert len(pids) == 4
+        code = graph.stop()
+    assert code == 0, graph.output()
+    assert "exit codes {'reel_commander': 0, 'tail_dynamics': 0, 'motor_power': 0, 'stiffness_tuner': 0}" \
+        in graph.output()
+    assert not [pid for pid in pids if alive(pid)]
+    assert os.environ["ROS_DOMAIN_ID"] == str(domain)
+
+
+def test_launcher_stops_everything_on_sigterm(domain: int) -> None:
+    import signal
+
+    with running_graph(domain, "--frequency", "2") as graph:
+        assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
+        pids = [pid for p in graph.pids.values() for pid in p]
+        t0 = time.monotonic()
+        graph.proc.send_signal(signal.SIGTERM)
+        code = graph.proc.wait(10)
+        elapsed = time.monotonic() - t0
+    assert code == 0
+    assert elapsed < 3.0, f"stop took {elapsed:.2f} s"   # 1.5 s grace, then SIGKILL
+    assert not [pid for pid in pids if alive(pid)]

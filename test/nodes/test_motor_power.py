@@ -1,5 +1,6 @@
-"""motor_power in-process: P_m, T_m, E_aes and window statistics equal the model's; the installed
-AES can be changed at runtime and bad values are refused."""
+"""motor_power in-process: from tail/joint_states alone, P_m, T_m, E_aes and window statistics
+equal the model's (which knows the exact drive); the installed AES can be changed at runtime and
+bad values are refused."""
 
 from __future__ import annotations
 
@@ -30,7 +31,6 @@ def graph(params):
         node = MotorPower(context=context, parameter_overrides=[Parameter("window_cycles", value=1)])
         peer = Node("probe", context=context)
         got: dict[str, list] = {"power": [], "state": [], "energy": [], "stats": []}
-        cmd_pub = peer.create_publisher(JointState, "reel/command", 1000)
         tail_pub = peer.create_publisher(JointState, "tail/joint_states", 1000)
         peer.create_subscription(Float64, "motor/power", got["power"].append, 1000)
         peer.create_subscription(JointState, "motor/state", got["state"].append, 1000)
@@ -38,16 +38,15 @@ def graph(params):
         peer.create_subscription(Float64MultiArray, "motor/power_stats", got["stats"].append, latched_qos(10))
         executor.add_node(node)
         executor.add_node(peer)
-        assert spin_until(executor, lambda: cmd_pub.get_subscription_count() > 0
-                          and tail_pub.get_subscription_count() > 0 and node.count_subscribers("motor/power") > 0
+        assert spin_until(executor, lambda: tail_pub.get_subscription_count() > 0
+                          and node.count_subscribers("motor/power") > 0
                           and node.count_subscribers("motor/power_stats") > 0)
         integ = TailIntegrator(params, params.pes_stiffness)
-        yield node, (cmd_pub, tail_pub), got, executor, integ
+        yield node, tail_pub, got, executor, integ
 
 
-def feed(integ, pubs, n: int, start: float, tail_first: bool = False) -> list:
-    """Publish n commands and their tail states; return the model samples."""
-    cmd_pub, tail_pub = pubs
+def feed(integ, tail_pub, n: int, start: float) -> list:
+    """Publish the tail states of n commands (as tail_dynamics would); return the model samples."""
     samples = []
     origin = StampOrigin()
     for k in range(n):
@@ -63,16 +62,14 @@ def feed(integ, pubs, n: int, start: float, tail_first: bool = False) -> list:
         tail.position = [float(sample.loads.theta1), float(sample.loads.theta_s)]
         tail.velocity = [float(sample.loads.theta1_rate), float(sample.loads.theta_s_rate)]
         tail.effort = [float(sample.loads.joint_torque), 0.0]
-        for pub, msg in ((tail_pub, tail), (cmd_pub, cmd)) if tail_first else ((cmd_pub, cmd), (tail_pub, tail)):
-            pub.publish(msg)
+        tail_pub.publish(tail)
         samples.append(sample)
     return samples
 
 
-@pytest.mark.parametrize("tail_first", [False, True])
-def test_outputs_equal_the_model(params, graph, tail_first: bool) -> None:
+def test_outputs_equal_the_model(params, graph) -> None:
     node, pubs, got, executor, integ = graph
-    samples = feed(integ, pubs, 400, 1.0, tail_first)
+    samples = feed(integ, pubs, 400, 1.0)
     assert spin_until(executor, lambda: len(got["power"]) == 400 and len(got["energy"]) == 400)
     k1 = node.installed
     assert k1 == pytest.approx(params.aes_stiffness)
@@ -80,8 +77,10 @@ def test_outputs_equal_the_model(params, graph, tail_first: bool) -> None:
     expected_stats = []
     for s, p, st, e in zip(samples, got["power"], got["state"], got["energy"], strict=True):
         tau = s.loads.joint_torque
-        assert p.data == pytest.approx(float(motor_power(tau, s.drive, k1, params)), rel=1e-12, abs=1e-12)
-        assert st.effort[0] == pytest.approx(float(motor_torque(tau, s.drive, k1, params)), rel=1e-12, abs=1e-12)
+        # The node rebuilds φ̈D from the reel track (cubic Hermite), the model has it exactly.
+        assert p.data == pytest.approx(float(motor_power(tau, s.drive, k1, params)), rel=1e-5, abs=1e-6)
+        assert st.effort[0] == pytest.approx(float(motor_torque(tau, s.drive, k1, params)), rel=1e-5, abs=1e-6)
+        assert st.position[0] == pytest.approx((OMEGA * (s.stamp_s + 1.0)) % (2 * math.pi), abs=1e-7)
         assert e.data == pytest.approx(float(aes_energy(k1, s.drive.beta)), rel=1e-12, abs=1e-15)
         a, b = power_split(tau, s.drive, params)
         phase = (OMEGA * (s.stamp_s + 1.0)) % (2 * math.pi)      # the feed started at 1.0 s
@@ -91,8 +90,9 @@ def test_outputs_equal_the_model(params, graph, tail_first: bool) -> None:
     assert spin_until(executor, lambda: len(got["stats"]) == len(expected_stats) >= 1)
     live = PowerStats.from_list(list(got["stats"][-1].data))
     assert live.cycles == 1 and live.aes_stiffness == k1
-    assert live.power_var == pytest.approx(expected_stats[-1].power_var, rel=1e-6)
-    assert live.ab_cov == pytest.approx(expected_stats[-1].ab_cov, rel=1e-6)
+    assert live.power_var == pytest.approx(expected_stats[-1].power_var, rel=1e-5)
+    assert live.ab_cov == pytest.approx(expected_stats[-1].ab_cov, rel=1e-5)
+    assert live.frequency_hz == pytest.approx(F_HZ, rel=1e-6)
 
 
 def test_installed_aes_changes_at_runtime_and_bad_values_are_refused(params, graph) -> None:

@@ -1,7 +1,7 @@
 """motor_power: motor torque, power and AES energy for the installed κ1 (M9–M12, MODEL.md §5).
 
-Pairs each ``tail/joint_states`` message (τJ1) with the ``reel/command`` of the same stamp
-(the drive), and publishes ``motor/state`` (JointState ``motor``: φm, ω, T_m), ``motor/power``
+From each ``tail/joint_states`` message (θ1, θ̇1, τJ1; the drive follows from θ1 by M1–M2)
+it publishes ``motor/state`` (JointState ``motor``: φm, ω, T_m), ``motor/power``
 (Float64, P_m [W]), ``aes/energy`` (Float64, E_aes [J]) and, per window of ``window_cycles``
 whole motor cycles, ``motor/power_stats`` (Float64MultiArray, transient-local) laid out as
 :data:`fish_twin.model.power_window.POWER_STATS_FIELDS`.
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
@@ -22,11 +21,13 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from fish_twin.model.command import CommandRejected, DriveTrack
-from fish_twin.model.kinematics import Drive
+from fish_twin.model.command import CommandRejected
+from fish_twin.model.kinematics import Drive, drive_from_motor, motor_angle_from_reel, reel_from_motor_angle
+from fish_twin.model.latency import LatencyHistogram
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
+from fish_twin.model.stream import StreamMonitor
 from fish_twin.model.transmission import aes_energy, motor_torque, power_split
 from fish_twin.nodes.common import (
     ERROR,
@@ -40,9 +41,7 @@ from fish_twin.nodes.common import (
     reliable_qos,
     run_node,
 )
-from fish_twin.nodes.messages import command_from_joint_state, joint_map
-
-_PENDING = 2000          # commands kept while their joint state is on its way
+from fish_twin.nodes.messages import joint_map
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -57,6 +56,9 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 reported with the statistics",
                   "N m", 1e-3, 100.0),
     )
+
+
+_MAX_GAP_S = 0.5        # a longer gap between tail states: the speed is not re-estimated across it
 
 
 def _key(msg: JointState) -> int:
@@ -77,10 +79,9 @@ class MotorPower(TwinNode):
         super().__init__("motor_power", specs, **kwargs)
         self.installed = float(self.p("aes_stiffness"))
         self._convention = ModelConvention(self.p("model_convention"))
-        self._track = DriveTrack(self.fish)
+        self._omega = 0.0
+        self.stream = StreamMonitor()
         self._origin = StampOrigin()
-        self._pending: OrderedDict[int, tuple[Drive, float, float]] = OrderedDict()
-        self._early: OrderedDict[int, JointState] = OrderedDict()
         self._last_phase: tuple[float, float] | None = None
         self._window = PowerWindow(self.p("window_cycles"), aes_stiffness=self.installed,
                                    pes_stiffness=self.p("pes_stiffness"))
@@ -88,7 +89,6 @@ class MotorPower(TwinNode):
         self._power_pub = self.create_publisher(Float64, "motor/power", reliable_qos())
         self._energy_pub = self.create_publisher(Float64, "aes/energy", reliable_qos())
         self._stats_pub = self.create_publisher(Float64MultiArray, "motor/power_stats", latched_qos())
-        create_draining_subscription(self, JointState, "reel/command", self.on_command, reliable_qos())
         create_draining_subscription(self, JointState, "tail/joint_states", self.on_tail_state, reliable_qos())
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
@@ -96,6 +96,8 @@ class MotorPower(TwinNode):
         self.last_stats: PowerStats | None = None
         self.peak_torque = 0.0
         self.peak_power = -math.inf
+        self.latency = LatencyHistogram()          # command stamp → motor/power, whole run
+        self.latency_recent = LatencyHistogram()   # the same, since the last diagnostics report
 
     def _on_parameters_set(self, params: list[Parameter]) -> None:
         names = [p.name for p in params]
@@ -113,57 +115,48 @@ class MotorPower(TwinNode):
                                    f"(d_T1 = {aes_thickness(self.fish, self.installed) * 1e3:.4g} mm); "
                                    "statistics restart at the next cycle")
 
-    def on_command(self, msg: JointState) -> None:
+    def on_tail_state(self, msg: JointState) -> None:
+        """One tail state → the drive it implies → T_m, P_m, E_aes, statistics.
+
+        The reel follows from the AES joint: φD = β/g = 2θ1/g, φ̇D = 2θ̇1/g (M2); the motor angle
+        from inverting M1 (branch by the sign of φ̇D), ω from its advance since the last state,
+        and the drive (φ̈D, dφD/dφm) from M1 at that motor angle and speed. One subscription
+        instead of two keeps this node within its CPU budget at 1 kHz.
+        """
         try:
-            cmd = command_from_joint_state(msg, self._origin)
-            self._track.push(cmd)
+            theta1, rate1, tau = joint_map(msg, ("aes", "pes"))["aes"]
+        except KeyError:
+            self.diagnostics.refuse("bad_tail_state", "tail/joint_states without the aes joint")
+            return
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
             return
-        drive = self._track.drive_at(cmd.stamp_s)
-        phase = self._track.motor_angle()
-        omega = cmd.motor_speed if cmd.motor_speed is not None else self._phase_rate(cmd.stamp_s, phase)
-        self._last_phase = (cmd.stamp_s, phase)
-        key = _key(msg)
-        early = self._early.pop(key, None)
-        if early is not None:                      # its tail state overtook it
-            self._pair(early, (drive, phase, omega))
+        if rate1 is None or tau is None:
+            self.diagnostics.refuse("bad_tail_state", "tail/joint_states without aes velocity and effort")
             return
-        self._pending[key] = (drive, phase, omega)
-        while len(self._pending) > _PENDING:
-            self._pending.popitem(last=False)
+        t = self._origin.seconds(msg.header.stamp)
+        if self._last_phase is not None and t <= self._last_phase[0]:
+            self.diagnostics.refuse("stamp_not_increasing", f"tail state at {t:.9f} s is not after the last")
+            return
+        g, a = self.fish.transmission.reel_ratio, self.fish.transmission.eccentric_ratio
+        phase = float(motor_angle_from_reel(2.0 * theta1 / g, 2.0 * rate1 / g, a)) % (2.0 * math.pi)
+        if self._last_phase is None or t - self._last_phase[0] > _MAX_GAP_S:
+            self.stream.reset()
+        self.stream.add(t)
+        omega = self._phase_rate(t, phase, 2.0 * rate1 / g)
+        self._last_phase = (t, phase)
+        self._publish(msg, drive_from_motor(phase, omega, self.fish), phase, omega, tau)
 
-    def _phase_rate(self, t: float, phase: float) -> float:
-        if self._last_phase is None:
-            return 0.0
+    def _phase_rate(self, t: float, phase: float, reel_rate: float) -> float:
+        """ω [rad/s]: the motor angle's advance since the last state, or, for the first state
+        (or after a gap), φ̇D / (dφD/dφm) from M1."""
+        if self._last_phase is None or t - self._last_phase[0] > _MAX_GAP_S:
+            ratio = float(reel_from_motor_angle(phase, self.fish.transmission.eccentric_ratio)[1])
+            self._omega = reel_rate / ratio if abs(ratio) > 1e-3 else self._omega
+            return self._omega
         t0, p0 = self._last_phase
-        return ((phase - p0) % (2.0 * math.pi)) / (t - t0)
-
-    def on_tail_state(self, msg: JointState) -> None:
-        key = _key(msg)
-        entry = self._pending.pop(key, None)
-        if entry is None:
-            # The two topics are delivered independently: keep the state until its command comes.
-            self._early[key] = msg
-            while len(self._early) > _PENDING:
-                self._early.popitem(last=False)
-                self.diagnostics.refuse("unpaired_state", "tail/joint_states with no reel/command of that stamp")
-            return
-        while self._pending and next(iter(self._pending)) < key:   # older commands will never pair
-            self._pending.popitem(last=False)
-        self._pair(msg, entry)
-
-    def _pair(self, msg: JointState, entry: tuple[Drive, float, float]) -> None:
-        try:
-            effort = joint_map(msg, ("aes", "pes"))["aes"][2]
-        except (CommandRejected, KeyError):
-            self.diagnostics.refuse("bad_tail_state", "tail/joint_states without a valid aes joint")
-            return
-        if effort is None:
-            self.diagnostics.refuse("bad_tail_state", "tail/joint_states without efforts")
-            return
-        drive, phase, omega = entry
-        self._publish(msg, drive, phase, omega, effort)
+        self._omega = ((phase - p0) % (2.0 * math.pi)) / (t - t0)
+        return self._omega
 
     def _publish(self, msg: JointState, drive: Drive, phase: float, omega: float, tau: float) -> None:
         a, b = power_split(tau, drive, self.fish, self._convention)
@@ -179,6 +172,9 @@ class MotorPower(TwinNode):
         state.effort = [torque]
         self._state_pub.publish(state)
         self._power_pub.publish(Float64(data=power))
+        latency = (self.get_clock().now().nanoseconds - _key(msg)) * 1e-9
+        self.latency.add(latency)
+        self.latency_recent.add(latency)
         self._energy_pub.publish(Float64(data=float(aes_energy(self.installed, drive.beta))))
         self.samples += 1
         stats = self._window.add(self._origin.seconds(msg.header.stamp), phase, float(a), float(b), power, omega)
@@ -192,11 +188,17 @@ class MotorPower(TwinNode):
         limits = self.fish.motor
         values: dict[str, Any] = {
             "aes_stiffness": self.installed, "samples": self.samples, "windows": self.windows,
+            "tail_states_missing": self.stream.missing, "tail_state_rate_hz": self.stream.rate_hz,
             "peak_torque": self.peak_torque, "torque_max": limits.torque_max,
             "peak_power": self.peak_power if self.samples else 0.0, "power_allowable": limits.power_allowable,
             "convention": self._convention.value}
         if self.last_stats is not None:
             values.update(power_mean=self.last_stats.power_mean, power_var=self.last_stats.power_var)
+        recent = self.latency_recent
+        if recent.count:
+            values.update(latency_p50_ms=1e3 * recent.quantile(0.5), latency_p99_ms=1e3 * recent.quantile(0.99),
+                          latency_max_ms=1e3 * recent.max_s)
+            recent.reset()
         level, message = OK, "ok"
         if self.samples and self.peak_power > limits.power_allowable:
             level, message = ERROR, f"peak power {self.peak_power:.1f} W above P_allow {limits.power_allowable:g} W"
@@ -204,6 +206,13 @@ class MotorPower(TwinNode):
             level, message = WARN, f"peak torque {self.peak_torque:.2f} N m above T_m,max {limits.torque_max:g}"
         self.peak_torque, self.peak_power = 0.0, -math.inf      # peaks per report period
         return level, message, values
+
+
+    def on_shutdown(self) -> None:
+        print(f"[fish_twin] motor_power published {self.samples} samples, {self.stream.missing} tail states "
+              f"missing in the stream; latency from command stamp "
+              f"p50 {1e3 * self.latency.quantile(0.5):.3f} ms p99 {1e3 * self.latency.quantile(0.99):.3f} ms "
+              f"max {1e3 * self.latency.max_s:.3f} ms", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -90,9 +90,12 @@ class ReelCommander(TwinNode):
                 self._stop.wait(wait)
 
     def on_shutdown(self) -> None:
+        if self._stop.is_set():
+            return
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
+        print(f"[fish_twin] reel_commander sent {self.sent} commands", flush=True)
 
     def destroy_node(self) -> None:
         self.on_shutdown()

@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 from fish_twin.model.command import CommandRejected
 from fish_twin.model.live import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
+from fish_twin.model.stream import StreamMonitor
 from fish_twin.nodes.common import (
     ERROR,
     OK,
@@ -50,6 +51,7 @@ class TailDynamics(TwinNode):
         self._wrench_pub = self.create_publisher(WrenchStamped, "tail/wrench", reliable_qos())
         self._integrator = self._make_integrator()
         self._origin = StampOrigin()
+        self.stream = StreamMonitor()
         create_draining_subscription(self, JointState, "reel/command", self.on_command, reliable_qos())
         self.accepted = 0
         self.diverged = 0
@@ -80,7 +82,8 @@ class TailDynamics(TwinNode):
 
     def on_command(self, msg: JointState) -> None:
         try:
-            sample = self._integrator.push(command_from_joint_state(msg, self._origin))
+            command = command_from_joint_state(msg, self._origin)
+            sample = self._integrator.push(command)
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
             return
@@ -89,6 +92,9 @@ class TailDynamics(TwinNode):
             self.diagnostics.refuse("diverged", str(exc))
             return
         self._last_receive_ns = self.get_clock().now().nanoseconds
+        if sample.restarted:
+            self.stream.reset()
+        self.stream.add(command.stamp_s)
         if self.holding:
             self.holding = False
             self.get_logger().info("commands resumed: tail restarted from rest")
@@ -114,7 +120,8 @@ class TailDynamics(TwinNode):
         self._wrench_pub.publish(wrench)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
-        values = {"commands_accepted": self.accepted, "holding": self.holding,
+        values = {"commands_accepted": self.accepted, "commands_missing": self.stream.missing,
+                  "command_rate_hz": self.stream.rate_hz, "holding": self.holding,
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}
         if self.diverged:
@@ -124,6 +131,11 @@ class TailDynamics(TwinNode):
         if self._last_receive_ns is None:
             return OK, "waiting for reel/command", values
         return OK, "integrating", values
+
+
+    def on_shutdown(self) -> None:
+        print(f"[fish_twin] tail_dynamics accepted {self.accepted} commands, {self.stream.missing} missing "
+              "in the stream", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

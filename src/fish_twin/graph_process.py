@@ -1,4 +1,4 @@
-"""Run the node graph in subprocesses for integration tests, and make sure nothing is left behind."""
+"""Run the embedded launcher as a subprocess (tests, benchmarks, scripts) and leave nothing behind."""
 
 from __future__ import annotations
 
@@ -13,10 +13,13 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
-class Graph:
+__all__ = ["GraphProcess", "alive", "running_graph"]
+
+
+class GraphProcess:
     """The embedded launcher as a subprocess; its output collected, its children's PIDs known."""
 
     def __init__(self, domain: int, args: Sequence[str]) -> None:
@@ -80,9 +83,9 @@ def alive(pid: int) -> bool:
 
 
 @contextmanager
-def running_graph(domain: int, *args: str) -> Iterator[Graph]:
+def running_graph(domain: int, *args: str) -> Iterator[GraphProcess]:
     """Start the graph; on exit stop it and kill (by PID) anything it left behind."""
-    graph = Graph(domain, args)
+    graph = GraphProcess(domain, args)
     try:
         yield graph
     finally:

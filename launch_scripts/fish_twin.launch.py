@@ -1,0 +1,43 @@
+"""The fish_twin graph for ``ros2 launch`` (a sourced ROS 2 installation with fish_twin installed).
+
+    ros2 launch launch_scripts/fish_twin.launch.py namespace:=/fish frequency_hz:=6.0
+
+The node list comes from :data:`fish_twin.graph.NODES`, the same list the embedded launcher
+(``launch_scripts/run_twin.py``) uses, and the parameter files are the same
+(``config/twin.params.yaml`` plus ``config/fish.yaml`` through each node's ``params_file``).
+Each node is started through its console script (``pip install -e .`` puts them on PATH).
+"""
+
+from __future__ import annotations
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import UnlessCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from fish_twin.graph import NODES, config_dir
+
+
+def generate_launch_description() -> LaunchDescription:
+    namespace = LaunchConfiguration("namespace")
+    fish_params = LaunchConfiguration("fish_params")
+    args = [
+        DeclareLaunchArgument("namespace", default_value="/fish"),
+        DeclareLaunchArgument("params_file", default_value=str(config_dir() / "twin.params.yaml")),
+        DeclareLaunchArgument("fish_params", default_value=str(config_dir() / "fish.yaml")),
+        DeclareLaunchArgument("frequency_hz", default_value="6.0"),
+        DeclareLaunchArgument("no_commander", default_value="false",
+                              description="true: follow an external reel/command publisher"),
+    ]
+    nodes = []
+    for entry in NODES:
+        overrides: dict[str, object] = {"params_file": fish_params}
+        if entry.name == "reel_commander":
+            overrides["frequency_hz"] = LaunchConfiguration("frequency_hz")
+        nodes.append(Node(
+            executable=entry.executable, name=entry.name, namespace=namespace, output="screen",
+            parameters=[LaunchConfiguration("params_file"), overrides],
+            condition=UnlessCondition(LaunchConfiguration("no_commander")) if entry.role == "commander" else None,
+        ))
+    return LaunchDescription([*args, *nodes])

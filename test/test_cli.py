@@ -40,6 +40,9 @@ def test_tune_matches_model(capsys, params: FishParams) -> None:
     assert code == 0
     assert out["aes_stiffness_optimal"] == pytest.approx(tune(params, 6.0, 10.51).aes_stiffness_optimal,
                                                          rel=1e-12)
+    code, ranged, _ = run(capsys, "tune", "--frequency", "6", "--pes-stiffness", "10.51", "--variance-max", "200")
+    lo, hi = ranged["aes_stiffness_range"]
+    assert lo < ranged["aes_stiffness_optimal"] < hi
     code, p2p, _ = run(capsys, "tune", "--frequency", "6", "--pes-stiffness", "10.51",
                        "--objective", "peak-to-peak", "--convention", "energy_consistent")
     assert code == 0 and p2p["objective"] == "peak-to-peak" and p2p["convention"] == "energy_consistent"

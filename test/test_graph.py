@@ -41,6 +41,7 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         counters = {"reel_commander": ("commands_sent", ["reel/command"]),
                     "tail_dynamics": ("commands_accepted", ["tail/joint_states", "tail/wrench"]),
                     "motor_power": ("samples", ["motor/state", "motor/power", "aes/energy"])}
+        assert twin.spin_until(lambda: all(twin.node_status(n) for n in counters), 15)
         first = {n: twin.node_status(n)[-1] for n in counters}
         assert twin.spin_until(lambda: all(twin.node_status(n)[-1][0] >= first[n][0] + 4.0 for n in counters), 15)
         for node, (key, topics) in counters.items():

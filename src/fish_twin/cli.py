@@ -37,7 +37,13 @@ from fish_twin.model.params import (
     load_params,
 )
 from fish_twin.model.steady_state import periodic_steady_state
-from fish_twin.model.stiffness import aes_stiffness, pes_stiffness
+from fish_twin.model.stiffness import (
+    VarianceQuadratic,
+    aes_stiffness,
+    aes_thickness,
+    pes_stiffness,
+    variance_range,
+)
 
 __all__ = ["build_parser", "main"]
 
@@ -176,9 +182,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     params = _params(args)
     k2 = _pes(args, params)
-    result = tune(params, args.frequency, k2, objective=Objective(args.objective)).as_dict()
+    traj = periodic_steady_state(params, args.frequency, k2)
+    result = tune(params, args.frequency, k2, objective=Objective(args.objective), traj=traj).as_dict()
     result["aes_thickness_optimal_mm"] = result["aes_thickness_optimal"] * 1e3
     result["stock_thickness_mm"] = result["stock_thickness"] * 1e3
+    if args.variance_max is not None:
+        a, b = traj.power_split()
+        interval = variance_range(VarianceQuadratic.from_samples(a[0], b[0]), args.variance_max,
+                                  result["aes_stiffness_min"], result["aes_stiffness_max"])
+        result["variance_max"] = args.variance_max
+        result["aes_stiffness_range"] = list(interval) if interval is not None else None
+        result["aes_thickness_range_mm"] = ([float(aes_thickness(params, k)) * 1e3 for k in interval]
+                                            if interval is not None else None)
     _emit({**_options(params), **result})
     return 0
 
@@ -265,6 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frequency", type=positive_float, required=True, metavar="HZ")
     _add_pes(p)
     p.add_argument("--objective", choices=[o.value for o in Objective], default="variance")
+    p.add_argument("--variance-max", type=positive_float, metavar="W2",
+                   help="also report the κ1 range with var(P_m) <= W2 [W²] within the bounds (M16)")
     _add_model_options(p)
     p.set_defaults(handler=cmd_tune)
 

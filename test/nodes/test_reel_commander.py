@@ -62,7 +62,9 @@ def test_sim_mode_publishes_clock_faster_than_real_time() -> None:
         assert np.all(np.diff(stamps) == 2_000_000)                   # exact 2 ms sim-time grid
         ticks = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks])
         assert np.all(np.diff(ticks) > 0) and np.all(ticks % 2_000_000 == 0)
-        assert node._ticks_per_callback == 2                          # 2 kHz of commands, 1 kHz callbacks
+        assert node._ticks_per_callback == 4                          # 2 kHz of commands, 500 Hz callbacks
+        # /clock at about clock_rate_hz (100 Hz wall), not once per command: far fewer messages.
+        assert len(clocks) < len(got) / 5
 
 
 def test_reel_only_and_parameter_validation() -> None:

@@ -106,7 +106,7 @@ class CycleMetrics:
     """Steady-state metrics at (f, κ1, κ2) over one whole cycle; every field is an array (B,).
 
     Units: W for power, N m for torques and stiffnesses, rad for angles, N for thrust, J for energy.
-    ``phase_lag`` is θ1's fundamental phase minus θ2's (φs).
+    ``phase_lag`` is θ1's fundamental phase minus θ2's (φs); ``phase_lag_s`` θ1's minus θs's.
     """
 
     frequency_hz: np.ndarray
@@ -124,6 +124,7 @@ class CycleMetrics:
     amp_theta2: np.ndarray
     amp_theta_s: np.ndarray
     phase_lag: np.ndarray
+    phase_lag_s: np.ndarray
     thrust_mean: np.ndarray
     joint_torque_peak: np.ndarray
     aes_energy_max: np.ndarray
@@ -154,6 +155,7 @@ def cycle_metrics(traj: Trajectory, aes_stiffness: Any,
         amp_theta1=amplitude(np.asarray(ld.theta1)), amp_theta2=amplitude(np.asarray(ld.theta2)),
         amp_theta_s=amplitude(np.asarray(ld.theta_s)),
         phase_lag=phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase),
+        phase_lag_s=phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta_s), traj.phase),
         thrust_mean=np.mean(ld.force_x, axis=-1),
         joint_torque_peak=cycle_peak(np.abs(np.asarray(ld.joint_torque))),
         aes_energy_max=cycle_peak(traj.aes_energy(k1)),

@@ -21,7 +21,7 @@ from fish_twin.model.kinematics import (
 )
 from fish_twin.model.params import FishParams
 
-__all__ = ["Command", "CommandRejected", "DriveTrack", "hermite"]
+__all__ = ["Command", "CommandRejected", "DriveTrack", "cubic", "hermite"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -57,6 +57,20 @@ def hermite(t: float, t0: float, t1: float, x0: float, v0: float, x1: float, v1:
     return value, rate, acc
 
 
+def cubic(t: float, ts: tuple[float, ...], xs: tuple[float, ...]) -> tuple[float, float, float]:
+    """The cubic through four points (Newton form): value, rate and acceleration at t."""
+    t0, t1, t2, t3 = ts
+    c0 = xs[0]
+    d01, d12, d23 = (xs[1] - xs[0]) / (t1 - t0), (xs[2] - xs[1]) / (t2 - t1), (xs[3] - xs[2]) / (t3 - t2)
+    d012, d123 = (d12 - d01) / (t2 - t0), (d23 - d12) / (t3 - t1)
+    c1, c2, c3 = d01, d012, (d123 - d012) / (t3 - t0)
+    u0, u1, u2 = t - t0, t - t1, t - t2
+    value = c0 + u0 * (c1 + u1 * (c2 + u2 * c3))
+    rate = c1 + c2 * (u0 + u1) + c3 * (u0 * u1 + u0 * u2 + u1 * u2)
+    acc = 2.0 * c2 + 2.0 * c3 * (u0 + u1 + u2)
+    return value, rate, acc
+
+
 def _derivative(x: tuple[float, ...], t: tuple[float, ...]) -> float:
     """Rate at the newest sample from the last two or three (non-uniform backward difference)."""
     if len(x) == 2:
@@ -72,6 +86,7 @@ class _Knot:
     mode: str            # "motor" or "reel"
     angle: float         # φm unwrapped (motor) or φD (reel) [rad]
     rate: float          # ω or φ̇D [rad/s]
+    derived: bool        # the rate was derived from the stamps
 
 
 class DriveTrack:
@@ -104,8 +119,12 @@ class DriveTrack:
         self._knots.clear()
         self._raw.clear()
 
-    def push(self, cmd: Command) -> None:
-        """Accept a command (or raise :class:`CommandRejected` and keep the state)."""
+    def push(self, cmd: Command) -> bool:
+        """Accept a command (or raise :class:`CommandRejected` and keep the state).
+
+        Returns False for a first motor command without a speed: it is kept to derive the next
+        command's speed but defines no drive yet.
+        """
         values = (cmd.stamp_s, cmd.motor_angle, cmd.motor_speed, cmd.reel_angle, cmd.reel_rate)
         if any(v is not None and not math.isfinite(v) for v in values):
             raise CommandRejected("non_finite", "command holds NaN or inf")
@@ -121,6 +140,9 @@ class DriveTrack:
         if rate is not None and abs(rate) > self.max_rate:
             raise CommandRejected("out_of_range", f"rate {rate:.4g} rad/s beyond ±{self.max_rate:g}")
         self.restarted = False
+        if not self._knots and self._raw and cmd.stamp_s <= self._raw[-1][0]:
+            raise CommandRejected("stamp_not_increasing",
+                                  f"stamp {cmd.stamp_s:.9f} s is not after the last {self._raw[-1][0]:.9f} s")
         last = self._knots[-1] if self._knots else None
         if last is not None:
             dt = cmd.stamp_s - last.stamp_s
@@ -136,18 +158,27 @@ class DriveTrack:
             guess = last.angle + 0.5 * (last.rate + (rate if rate is not None else last.rate)) * (
                 cmd.stamp_s - last.stamp_s)
             angle = angle + TWO_PI * round((guess - angle) / TWO_PI)
-        history = [*self._raw[-2:], (cmd.stamp_s, angle)]
+        if mode == "motor" and last is None and self._raw and rate is None:
+            # The motor angle before this one came without a speed: unwrap against it.
+            prev = self._raw[-1][1]
+            angle = angle + TWO_PI * round((prev - angle) / TWO_PI)
+            if angle <= prev:
+                angle += TWO_PI
+        history = [*self._raw[-3:], (cmd.stamp_s, angle)]
+        derived = rate is None
         if rate is None:
             if len(history) < 2:
-                rate = 0.0 if mode == "reel" else None
+                if mode == "motor":
+                    self._raw = history
+                    return False
+                rate = 0.0
             else:
-                rate = _derivative(tuple(a for _, a in history), tuple(s for s, _ in history))
-            if rate is None:
-                raise CommandRejected("no_rate", "first motor command without a speed: rate unknown yet")
+                rate = _derivative(tuple(a for _, a in history[-3:]), tuple(s for s, _ in history[-3:]))
             if abs(rate) > self.max_rate:
                 raise CommandRejected("out_of_range", f"derived rate {rate:.4g} rad/s beyond ±{self.max_rate:g}")
         self._raw = history
-        self._knots = [*self._knots[-1:], _Knot(cmd.stamp_s, mode, angle, float(rate))]
+        self._knots = [*self._knots[-1:], _Knot(cmd.stamp_s, mode, angle, float(rate), derived)]
+        return True
 
     def interval(self) -> tuple[float, float]:
         """(t0, t1) [s] of the current interval."""
@@ -160,7 +191,13 @@ class DriveTrack:
             k = self._knots[0]
             return self._drive(k.mode, k.angle, k.rate, 0.0)
         k0, k1 = self._knots
-        x, v, a = hermite(t, k0.stamp_s, k1.stamp_s, k0.angle, k0.rate, k1.angle, k1.rate)
+        if k1.derived and k1.mode == "reel" and len(self._raw) == 4:
+            # Rates derived from positions: the cubic through the last four positions gives
+            # consistent value, rate and acceleration (Hermite's acceleration would amplify
+            # the derived rates' error by 4/h).
+            x, v, a = cubic(t, tuple(s for s, _ in self._raw), tuple(x for _, x in self._raw))
+        else:
+            x, v, a = hermite(t, k0.stamp_s, k1.stamp_s, k0.angle, k0.rate, k1.angle, k1.rate)
         return self._drive(k0.mode, x, v, a)
 
     def motor_angle(self) -> float:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from fish_twin.model.command import Command, DriveTrack
 from fish_twin.model.kinematics import Drive
 from fish_twin.model.params import FishParams
-from fish_twin.model.tail import TailConstants, TailLoads, TailState, fin_drive, rk4_step, tail_loads
+from fish_twin.model.tail import FinDrive, TailConstants, TailLoads, TailState, fin_drive, rk4_step, tail_loads
 
 __all__ = ["TailIntegrator", "TailSample"]
 
@@ -53,6 +53,8 @@ class TailIntegrator:
         self.track = DriveTrack(params, max_gap_s=max_gap_s)
         self.state = TailState(0.0, 0.0)
         self.substeps = 0
+        self._end: FinDrive | None = None
+        self._end_stamp: float | None = None
 
     def _rest(self, drive: Drive) -> TailState:
         return TailState(float(drive.q1), 0.0)
@@ -61,22 +63,27 @@ class TailIntegrator:
         """Forget the stream; the next command restarts the tail from rest."""
         self.track.reset()
 
-    def push(self, cmd: Command) -> TailSample:
+    def push(self, cmd: Command) -> TailSample | None:
         """Advance to ``cmd``'s stamp; raises :class:`~fish_twin.model.command.CommandRejected`
-        (state untouched) for a command the stream cannot accept."""
+        (state untouched) for a command the stream cannot accept. None when the command defines
+        no drive yet (a first motor angle without a speed)."""
         fresh = self.track.last_stamp is None
-        self.track.push(cmd)
+        if not self.track.push(cmd):
+            return None
         restarted = fresh or self.track.restarted
         if restarted:
             drive = self.track.drive_at(cmd.stamp_s)
             state = self._rest(drive)
+            self._end = None
         else:
             t0, t1 = self.track.interval()
             n = max(1, math.ceil((t1 - t0) / self.max_step_s - 1e-9))
             h = (t1 - t0) / n
             state = self.state
             try:
-                start = fin_drive(self.track.drive_at(t0))
+                # The drive at t0 was the previous step's end drive (cached), else computed.
+                start = self._end if self._end_stamp == t0 and self._end is not None else fin_drive(
+                    self.track.drive_at(t0))
                 for k in range(n):
                     t = t0 + k * h
                     mid = fin_drive(self.track.drive_at(t + 0.5 * h))
@@ -84,6 +91,7 @@ class TailIntegrator:
                     end = fin_drive(drive)
                     state = rk4_step(self.tc, self.pes_stiffness, state, h, start, mid, end)
                     start = end
+                self._end, self._end_stamp = end, t1
             except (ValueError, OverflowError, ZeroDivisionError) as exc:   # math on a diverged state
                 self.track.reset()
                 raise FloatingPointError(f"tail integration failed ({exc}); restarting from rest") from None

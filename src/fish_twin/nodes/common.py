@@ -49,8 +49,9 @@ OK, WARN, ERROR = 0, 1, 2
 """diagnostic_msgs/DiagnosticStatus levels as ints (the message field takes a byte)."""
 
 
-def reliable_qos(depth: int = 1000) -> QoSProfile:
-    """Reliable, volatile, keep-last ``depth``: a 1 kHz stream survives a 1 s stall of its reader."""
+def reliable_qos(depth: int = 5000) -> QoSProfile:
+    """Reliable, volatile, keep-last ``depth``: a 1 kHz stream survives a 5 s stall of its reader
+    (1 s at 5x real time)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 

@@ -27,6 +27,8 @@ SPECS = (
     ParamSpec("clock_mode", "wall", "time source: wall clock, or simulated time published on /clock",
               choices=("wall", "sim"), read_only=True),
     ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second (clock_mode sim)", "-", 0.1, 100.0),
+    ParamSpec("clock_rate_hz", 100.0, "clock_mode sim: /clock messages per wall second (every node with "
+              "use_sim_time wakes for each; commands carry their own stamps)", "Hz", 1.0, 1000.0),
     ParamSpec("joints", "both", "joints sent: both, motor only, or reel only (like a reel encoder)",
               choices=("both", "motor", "reel")),
     ParamSpec("burst", 1, "wall mode: commands published together per wake-up (their stamps stay on the "
@@ -36,7 +38,7 @@ SPECS = (
 )
 
 # Sim mode: wall-clock callbacks per second at most; faster command rates batch several ticks.
-_MAX_CALLBACK_HZ = 1000.0
+_MAX_CALLBACK_HZ = 500.0
 # Wall mode: ticks published late at most (a longer stall restarts the tick grid).
 _MAX_CATCH_UP = 200
 
@@ -55,6 +57,7 @@ class ReelCommander(TwinNode):
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
         self._sim_ns = 0
         self._sim_origin_ns = 0
+        self._next_clock_ns = 0
         self._tick_index = 0
         self._grid_origin_ns: int | None = None
         self._last_ns: int | None = None
@@ -130,7 +133,9 @@ class ReelCommander(TwinNode):
             self._sim_ns = self._tick_ns(self._tick_index + 1, origin=self._sim_origin_ns)
             self._tick_index += 1
             self._publish(self._sim_ns)
-        if self._clock_pub is not None:
+        now_wall = self._wall.now().nanoseconds
+        if self._clock_pub is not None and now_wall >= self._next_clock_ns:
+            self._next_clock_ns = now_wall + round(1e9 / self.p("clock_rate_hz"))
             clock = ClockMsg()
             clock.clock.sec, clock.clock.nanosec = divmod(self._sim_ns, 1_000_000_000)
             self._clock_pub.publish(clock)

@@ -92,6 +92,8 @@ class TailDynamics(TwinNode):
             self.diagnostics.refuse("diverged", str(exc))
             return
         self._last_receive_ns = self.get_clock().now().nanoseconds
+        if sample is None:                     # a first motor angle without speed: nothing to show yet
+            return
         if sample.restarted:
             self.stream.reset()
         self.stream.add(command.stamp_s)

@@ -1,0 +1,90 @@
+"""The message-by-message path (DriveTrack, TailIntegrator, PowerWindow) reproduces the batch
+steady state, whichever joints the commands carry, and refuses bad commands without side effects."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fish_twin.model.command import Command, CommandRejected, DriveTrack
+from fish_twin.model.kinematics import reel_from_motor
+from fish_twin.model.live import TailIntegrator
+from fish_twin.model.params import FishParams
+from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
+from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.stiffness import VarianceQuadratic
+from fish_twin.model.transmission import power_split
+
+F_HZ = 6.0
+OMEGA = 2 * math.pi * F_HZ
+
+
+def commands(params: FishParams, mode: str, seconds: float, jitter: float = 0.2):
+    rng = np.random.default_rng(1)
+    t = 0.0
+    while t < seconds:
+        phi = (OMEGA * t) % (2 * math.pi)
+        reel = reel_from_motor(phi, OMEGA, params.transmission.eccentric_ratio)
+        if mode == "motor":
+            yield Command(t, motor_angle=phi, motor_speed=OMEGA)
+        elif mode == "motor_no_speed":
+            yield Command(t, motor_angle=phi)
+        elif mode == "reel":
+            yield Command(t, reel_angle=float(reel.angle), reel_rate=float(reel.rate))
+        else:
+            yield Command(t, reel_angle=float(reel.angle))
+        t += 1e-3 * (1 + jitter * (rng.random() - 0.5))
+
+
+@pytest.mark.parametrize(("mode", "tol"), [("motor", 1e-4), ("motor_no_speed", 1e-3), ("reel", 1e-4),
+                                            ("reel_no_rate", 2e-3)])
+def test_live_path_matches_steady_state(params: FishParams, mode: str, tol: float) -> None:
+    k2, k1 = params.pes_stiffness, params.aes_stiffness
+    integ = TailIntegrator(params, k2)
+    window = PowerWindow(6, aes_stiffness=k1, pes_stiffness=k2)
+    last = None
+    for cmd in commands(params, mode, 4.0):
+        sample = integ.push(cmd)
+        if sample is None:                               # the first motor angle alone has no speed
+            assert mode == "motor_no_speed" and cmd.stamp_s == 0.0
+            continue
+        a, b = power_split(sample.loads.joint_torque, sample.drive, params)
+        out = window.add(cmd.stamp_s, integ.track.motor_angle(), float(a), float(b), float(a + k1 * b), OMEGA)
+        last = out or last
+    assert last is not None and last.cycles == 6
+    traj = periodic_steady_state(params, F_HZ, k2)
+    a, b = traj.power_split()
+    quad = VarianceQuadratic.from_samples(a[0], b[0])
+    assert last.power_mean == pytest.approx(float((a + k1 * b).mean()), rel=tol)
+    assert last.power_var == pytest.approx(float(quad.variance(k1)), rel=tol)
+    assert -last.ab_cov / last.b_var == pytest.approx(float(quad.unconstrained_optimum), rel=tol)
+    assert last.window_duration_s == pytest.approx(1.0, rel=1e-9)
+
+
+def test_track_refuses_without_changing_state(params: FishParams) -> None:
+    track = DriveTrack(params, max_gap_s=0.5)
+    track.push(Command(1.0, motor_angle=0.1, motor_speed=OMEGA))
+    track.push(Command(1.001, motor_angle=0.1 + OMEGA * 1e-3, motor_speed=OMEGA))
+    before = track.drive_at(1.001)
+    for bad, reason in ((Command(1.0005, motor_angle=0.2, motor_speed=OMEGA), "stamp_not_increasing"),
+                        (Command(1.002, motor_angle=math.nan, motor_speed=OMEGA), "non_finite"),
+                        (Command(1.002, motor_angle=0.3, motor_speed=1e6), "out_of_range"),
+                        (Command(1.002, reel_angle=1.5, reel_rate=0.0), "out_of_range"),
+                        (Command(1.002), "no_position")):
+        with pytest.raises(CommandRejected) as err:
+            track.push(bad)
+        assert err.value.reason == reason
+    assert track.drive_at(1.001) == before
+    track.push(Command(2.0, motor_angle=1.0, motor_speed=OMEGA))        # a gap: the track restarts
+    assert track.restarted and not track.ready
+
+
+def test_stats_layout_roundtrip() -> None:
+    values = [float(i) for i in range(len(POWER_STATS_FIELDS))]
+    assert PowerStats.from_list(values).to_list() == values
+    with pytest.raises(ValueError, match="need"):
+        PowerStats.from_list(values[:-1])
+    with pytest.raises(ValueError, match="NaN"):
+        PowerStats.from_list([math.nan] * len(values))

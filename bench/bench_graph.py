@@ -56,7 +56,10 @@ def final_counts(out: str) -> dict[str, int]:
 
 def stop_and_count(graph: Any, twin: TwinClient, drain_s: float) -> dict[str, int]:
     """Stop the commander, let the graph drain, stop the graph; the nodes' final counters."""
-    os.kill(graph.pids["reel_commander"][-1], 2)
+    try:
+        os.kill(graph.pids["reel_commander"][-1], 2)
+    except ProcessLookupError:
+        pass                                                   # it died: its counts are missing
     graph.wait_for_line(r"reel_commander sent \d+ commands", 10)
     twin.spin_until(lambda: False, drain_s)
     graph.stop()
@@ -139,8 +142,8 @@ def bare_subscriber_floor(seconds: float = 8.0) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=30.0)
-    ap.add_argument("--bursts", default="1,5")
-    ap.add_argument("--rtf", default="2,5,10")
+    ap.add_argument("--bursts", default="1,2,5")
+    ap.add_argument("--rtf", default="2,3,5")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     report: dict[str, Any] = {"bare_subscriber_cpu_1khz": bare_subscriber_floor()}

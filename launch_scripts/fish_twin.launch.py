@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.conditions import UnlessCondition
-from launch.substitutions import LaunchConfiguration
+from launch.conditions import IfCondition, UnlessCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 from fish_twin.graph import NODES, config_dir
@@ -29,15 +29,22 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("frequency_hz", default_value="6.0"),
         DeclareLaunchArgument("no_commander", default_value="false",
                               description="true: follow an external reel/command publisher"),
+        DeclareLaunchArgument("record", default_value="", description="bag directory to record into"),
     ]
     nodes = []
     for entry in NODES:
         overrides: dict[str, object] = {"params_file": fish_params}
         if entry.name == "reel_commander":
             overrides["frequency_hz"] = LaunchConfiguration("frequency_hz")
+        condition = None
+        if entry.role == "commander":
+            condition = UnlessCondition(LaunchConfiguration("no_commander"))
+        elif entry.role == "recorder":
+            overrides["output_dir"] = LaunchConfiguration("record")
+            condition = IfCondition(PythonExpression(["'", LaunchConfiguration("record"), "' != ''"]))
         nodes.append(Node(
             executable=entry.executable, name=entry.name, namespace=namespace, output="screen",
             parameters=[LaunchConfiguration("params_file"), overrides],
-            condition=UnlessCondition(LaunchConfiguration("no_commander")) if entry.role == "commander" else None,
+            condition=condition,
         ))
     return LaunchDescription([*args, *nodes])

@@ -15,10 +15,11 @@ class NodeEntry:
     name: str
     module: str
     executable: str
-    role: str          # "core", "commander" (left out beside a real controller), "recorder"
+    role: str          # "core"; "commander" (left out beside a real controller); "recorder" (only to record)
 
 
 NODES: tuple[NodeEntry, ...] = (
+    NodeEntry("bag_recorder", "fish_twin.nodes.bag_recorder", "fish-twin-bag-recorder", "recorder"),
     NodeEntry("reel_commander", "fish_twin.nodes.reel_commander", "fish-twin-reel-commander", "commander"),
     NodeEntry("tail_dynamics", "fish_twin.nodes.tail_dynamics", "fish-twin-tail-dynamics", "core"),
     NodeEntry("motor_power", "fish_twin.nodes.motor_power", "fish-twin-motor-power", "core"),

@@ -166,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--real-time-factor", type=float, default=None, metavar="X", help="with --sim")
     ap.add_argument("--no-commander", action="store_true",
                     help="leave out reel_commander: follow an external reel/command publisher")
+    ap.add_argument("--record", type=Path, default=None, metavar="DIR",
+                    help="also run bag_recorder into the new bag directory DIR (must not exist)")
     ap.add_argument("--respawn", action="store_true", help="restart a node that dies")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random private one)")
     ap.add_argument("--no-isolation", action="store_true",
@@ -192,7 +194,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:
             overrides.append(f"reel_commander:real_time_factor:={float(args.real_time_factor)}")
-    entries = [e for e in NODES if not (args.no_commander and e.role == "commander")]
+    if args.record is not None:
+        if args.record.exists():
+            print(f"run_twin: error: {args.record} already exists (a bag is never overwritten)", file=sys.stderr)
+            return 2
+        overrides.append(f"bag_recorder:output_dir:={args.record.resolve()}")
+    entries = [e for e in NODES if not (args.no_commander and e.role == "commander")
+               and (e.role != "recorder" or args.record is not None)]
     children = [Child(e, node_argv(e, namespace=args.namespace, params_file=args.params_file,
                                    fish_params=args.fish_params, sim=args.sim, overrides=overrides))
                 for e in entries]

@@ -68,7 +68,7 @@ def stamp_to_s(stamp: Any) -> float:
 
 
 def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                                 qos: QoSProfile, max_batch: int = 50) -> Any:
+                                 qos: QoSProfile, max_batch: int = 50, raw: bool = False) -> Any:
     """A subscription whose callback also takes every message already queued behind the first.
 
     Each executor wake-up costs far more than handling a message here (~0.5 ms on a busy
@@ -83,13 +83,16 @@ def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback
         guarded_callback(msg)
         sub = holder[0]
         for _ in range(max_batch):
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:
+                return
             if taken is None:
                 return
             guarded_callback(taken[0])
 
-    holder.append(node.create_subscription(msg_type, topic, on_message, qos))
+    holder.append(node.create_subscription(msg_type, topic, on_message, qos, raw=raw))
     return holder[0]
 
 
@@ -262,6 +265,10 @@ class TwinNode(Node):
 
     def p(self, name: str) -> Any:
         return self.get_parameter(name).value
+
+    def create_timer(self, timer_period_sec: float, callback: Any, *args: Any, **kwargs: Any) -> Any:
+        """Timers whose callbacks cannot take the node down either (see :func:`guarded`)."""
+        return super().create_timer(timer_period_sec, guarded(self, callback), *args, **kwargs)
 
     def _reason(self, param: Parameter) -> str | None:
         spec = self._specs.get(param.name)

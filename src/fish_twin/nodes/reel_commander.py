@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from fish_twin.model.kinematics import reel_from_motor
-from fish_twin.nodes.common import OK, ParamSpec, TwinNode, reliable_qos, run_node
+from fish_twin.nodes.common import OK, ParamSpec, TwinNode, guarded, reliable_qos, run_node
 
 SPECS = (
     ParamSpec("frequency_hz", 6.0, "tail-beat (motor) frequency f; 0 stops the motor", "Hz", 0.0, 20.0),
@@ -84,9 +84,10 @@ class ReelCommander(TwinNode):
             self._thread.start()
 
     def _run_wall(self) -> None:
+        catch_up = guarded(self, self._catch_up)
         while not self._stop.is_set() and self.context.ok():
             with self._lock:
-                self._catch_up()
+                catch_up()
                 due = self._tick_index + self.p("burst") - 1
                 wait = (self._tick_ns(due, self._grid_origin_ns or 0) - self._now_ns()) * 1e-9
             if wait > 0:

@@ -1,0 +1,164 @@
+"""bag_recorder: records topics into a rosbag2 bag (MCAP by default, sqlite3 as an option).
+
+The twin's topics (and ``/diagnostics``) are subscribed at start-up with their known types, so
+nothing published after the recorder is up is missed; further topics matching ``topic_regex``
+(or listed in ``topics``) are discovered from the graph every ``discovery_period_s`` with the
+QoS their publishers offer. Messages are stored as received (raw CDR, no re-serialization),
+with the receive time as the log time. The bag carries the twin's parameters in its metadata
+(``custom_data``: both parameter files and the installed κ1). SIGINT/SIGTERM close the bag;
+after a SIGKILL at most ``flush_period_s`` of data is lost and ``fish-twin bag recover``
+rebuilds the bag.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from std_msgs.msg import Float64MultiArray
+
+from fish_twin.bag.writer import BagWriter
+from fish_twin.graph import config_dir
+from fish_twin.interfaces import RECORDED_ABSOLUTE, TWIN_TOPICS
+from fish_twin.model.params import FishParams, default_params_path
+from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, create_draining_subscription, guarded, run_node
+
+
+def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    return (
+        ParamSpec("output_dir", "", "bag directory to create (must not exist)", read_only=True),
+        ParamSpec("storage", "mcap", "rosbag2 storage", choices=("mcap", "sqlite3"), read_only=True),
+        ParamSpec("topics", "", "extra topics, comma separated (relative names resolve in the namespace)",
+                  read_only=True),
+        ParamSpec("topic_regex", "", "also record discovered topics matching this regex", read_only=True),
+        ParamSpec("twin_topics", True, "record the twin's topics and /diagnostics", read_only=True),
+        ParamSpec("split_duration_s", 0.0, "start a new bag part after this long; 0 = never", "s", 0.0, 1e6,
+                  read_only=True),
+        ParamSpec("split_size_mb", 0.0, "start a new bag part after this much data; 0 = never", "MB", 0.0, 1e6,
+                  read_only=True),
+        ParamSpec("flush_period_s", 1.0, "data time between flushes to disk (bounds the loss on a crash)", "s",
+                  0.05, 60.0, read_only=True),
+        ParamSpec("discovery_period_s", 1.0, "how often the graph is searched for topics", "s", 0.1, 60.0),
+        ParamSpec("twin_params_file", str(config_dir() / "twin.params.yaml"), "node parameter file stored in the "
+                  "bag's metadata", read_only=True),
+    )
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """rclpy QoS → the rosbags metadata form (offered_qos_profiles)."""
+    zero = QosTime(0, 0)
+    return Qos(history=QosHistory.KEEP_LAST, depth=profile.depth,
+               reliability=QosReliability.RELIABLE if profile.reliability == ReliabilityPolicy.RELIABLE
+               else QosReliability.BEST_EFFORT,
+               durability=QosDurability.TRANSIENT_LOCAL if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+               else QosDurability.VOLATILE,
+               deadline=zero, lifespan=zero, liveliness=QosLiveliness.AUTOMATIC,
+               liveliness_lease_duration=zero, avoid_ros_namespace_conventions=False)
+
+
+def message_class(type_name: str) -> Any:
+    """``pkg/msg/Type`` → the Python message class."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class BagRecorder(TwinNode):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("bag_recorder", specs, **kwargs)
+        out = self.p("output_dir")
+        if not out:
+            raise ValueError("output_dir is required (the bag directory to create)")
+        fish_file = Path(self.get_parameter("params_file").value or default_params_path())
+        custom = {"fish_twin.fish_params": fish_file.read_text(encoding="utf-8"),
+                  "fish_twin.fish_params_file": str(fish_file),
+                  "fish_twin.aes_stiffness": repr(self.fish.aes_stiffness),
+                  "fish_twin.namespace": self.get_namespace()}
+        twin_file = Path(self.p("twin_params_file"))
+        if twin_file.is_file():
+            custom["fish_twin.twin_params"] = twin_file.read_text(encoding="utf-8")
+        self.writer = BagWriter(Path(out), storage=self.p("storage"), flush_period_s=self.p("flush_period_s"),
+                                split_duration_s=self.p("split_duration_s"),
+                                split_size_bytes=int(self.p("split_size_mb") * 1e6), custom_data=custom)
+        self.bad_types: dict[str, str] = {}
+        self._subs: dict[str, Any] = {}
+        ns = self.get_namespace().rstrip("/")
+        self._regex = re.compile(self.p("topic_regex")) if self.p("topic_regex") else None
+        self._wanted = {self._resolve(t.strip()) for t in self.p("topics").split(",") if t.strip()}
+        if self.p("twin_topics"):
+            for rel, type_name in TWIN_TOPICS.items():
+                self._subscribe(f"{ns}/{rel}", type_name, None)
+            for topic, type_name in RECORDED_ABSOLUTE.items():
+                self._subscribe(topic, type_name, None)
+        self._stats_topic = f"{ns}/motor/power_stats"
+        self.create_timer(self.p("discovery_period_s"), guarded(self, self._discover))
+
+    def _resolve(self, name: str) -> str:
+        return name if name.startswith("/") else f"{self.get_namespace().rstrip('/')}/{name}"
+
+    def _qos_for(self, topic: str, known: str | None) -> QoSProfile:
+        """Reliable unless a publisher is best effort; transient-local only if every publisher is."""
+        infos = self.get_publishers_info_by_topic(topic)
+        if infos:
+            reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+        else:   # not published yet: what the twin offers on it
+            latched = topic.endswith(("motor/power_stats", "tuner/optimal_aes_stiffness"))
+            reliable = topic != "/clock"
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10 if latched else 5000,
+                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+    def _subscribe(self, topic: str, type_name: str, qos: QoSProfile | None) -> None:
+        if topic in self._subs or topic in self.bad_types:
+            return
+        try:
+            cls = message_class(type_name)
+            profile = qos or self._qos_for(topic, type_name)
+            self.writer.add_topic(topic, type_name, [bag_qos(profile)])
+        except Exception as exc:
+            self.bad_types[topic] = type_name
+            self.diagnostics.refuse("unknown_type", f"{topic} ({type_name}): {exc}")
+            return
+        self._subs[topic] = create_draining_subscription(
+            self, cls, topic, lambda data, t=topic: self._on_message(t, data), profile, raw=True)
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not types:
+                continue
+            if topic in self._wanted or (self._regex is not None and self._regex.search(topic)):
+                self._subscribe(topic, types[0], self._qos_for(topic, types[0]))
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        if topic == self._stats_topic:
+            stats = deserialize_message(data, Float64MultiArray)
+            if len(stats.data) > 8:
+                self.writer.set_custom_data("fish_twin.aes_stiffness", repr(float(stats.data[8])))
+
+    def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        values: dict[str, Any] = {"written": self.writer.written, "topics": len(self._subs),
+                                  "parts": len(self.writer.parts), "unknown_types": len(self.bad_types)}
+        values.update({f"count {t}": n for t, n in self.writer.counts().items()})
+        level = WARN if self.bad_types else OK
+        return level, f"recording to {self.writer.path}", values
+
+    def on_shutdown(self) -> None:
+        parts = self.writer.close()
+        counts = ", ".join(f"{t}={n}" for t, n in sorted(self.writer.counts().items()))
+        print(f"[fish_twin] bag_recorder closed {', '.join(map(str, parts))}: {self.writer.written} messages "
+              f"({counts})", flush=True)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(BagRecorder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

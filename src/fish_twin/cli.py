@@ -160,6 +160,8 @@ def _refuse_existing(path: Path, force: bool) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     params = _params(args)
     k2, k1 = _pes(args, params), _aes(args, params)
+    if args.bag is not None:
+        return _simulate_bag(args, params, k1, k2)
     if args.plot is not None:
         _refuse_existing(args.plot, args.force)
     traj = periodic_steady_state(params, args.frequency, k2)
@@ -176,6 +178,49 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         plot_cycle(traj, k1, args.plot, cycles=args.cycles)
         out["plot"] = str(args.plot)
     _emit(out)
+    return 0
+
+
+def _simulate_bag(args: argparse.Namespace, params: FishParams, k1: float, k2: float) -> int:
+    from fish_twin.bag.simulate import write_simulated_bag
+
+    if args.bag.exists():
+        raise CliError(f"{args.bag} already exists (a bag is never overwritten)")
+    result = write_simulated_bag(params, args.bag, frequency_hz=args.frequency, duration_s=args.duration,
+                                 aes_stiffness=k1, pes_stiffness=k2, rate_hz=args.rate_hz,
+                                 window_cycles=args.window_cycles, namespace=args.namespace, storage=args.storage)
+    _emit({**_options(params), "bag": str(result.path), "messages": result.messages, "commands": result.commands,
+           "windows": result.windows, "seconds_simulated": result.seconds_simulated,
+           "seconds_wall": result.seconds_wall, "real_time_factor": result.seconds_simulated / result.seconds_wall,
+           "aes_stiffness": k1, "pes_stiffness": k2, "frequency_hz": args.frequency})
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from fish_twin.bag.analyze import analyze_bag, write_outputs
+
+    if args.out is not None and args.out.exists():
+        raise CliError(f"{args.out} already exists (nothing is overwritten)")
+    params = load_params(args.params) if args.params is not None else None
+    analysis = analyze_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s)
+    rows = analysis.windows
+    print(f"{'start [s]':>10} {'f [Hz]':>8} {'mean P [W]':>11} {'var P [W²]':>11} {'κ1 inst':>9} {'κ1*':>9}",
+          file=sys.stderr)
+    for w in rows:
+        print(f"{w.window_start_s:>10.3f} {w.frequency_hz:>8.4f} {w.power_mean:>11.4f} {w.power_var:>11.3f} "
+              f"{w.aes_stiffness:>9.4f} {-w.ab_cov / w.b_var:>9.4f}", file=sys.stderr)
+    summary = dict(analysis.summary)
+    if args.out is not None:
+        summary["files"] = write_outputs(analysis, args.out, params or load_params())
+        summary["out"] = str(args.out)
+    _emit(summary)
+    return 0
+
+
+def cmd_bag_recover(args: argparse.Namespace) -> int:
+    from fish_twin.bag.recover import recover_bag
+
+    _emit(recover_bag(args.dir, args.out))
     return 0
 
 
@@ -271,8 +316,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw T_m, P_m, angles, thrust, E_aes")
     p.add_argument("--cycles", type=int, default=2, help="cycles drawn by --plot (default 2)")
     p.add_argument("--force", action="store_true", help="overwrite an existing plot file")
+    g = p.add_argument_group("bag (--bag): the live graph's topics from the model")
+    g.add_argument("--bag", type=Path, metavar="DIR", help="write a rosbag2 bag (must not exist)")
+    g.add_argument("--duration", type=positive_float, default=60.0, metavar="S", help="simulated seconds")
+    g.add_argument("--rate-hz", type=positive_float, default=1000.0, help="command rate")
+    g.add_argument("--window-cycles", type=int, default=6, help="cycles per motor/power_stats window")
+    g.add_argument("--namespace", default="/fish")
+    g.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     _add_model_options(p)
     p.set_defaults(handler=cmd_simulate)
+
+    p = sub.add_parser("analyze", help="power statistics and κ1* recomputed from a bag",
+                       description="Per-window power statistics, κ1* from A = P − κ1,inst·B, η_r, thrust, "
+                                   "amplitudes; plots and tables with --out.")
+    p.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or a directory of split parts)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write summary.yaml, windows.csv, PNGs (new dir)")
+    p.add_argument("--aes-stiffness", type=nonnegative_float, metavar="N_M",
+                   help="installed κ1 (default: from the bag's motor/power_stats or metadata)")
+    p.add_argument("--skip-s", type=nonnegative_float, default=1.0, metavar="S",
+                   help="ignore windows starting in the first S seconds (start-up transient)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (default: the one stored in the bag, else config/fish.yaml)")
+    p.set_defaults(handler=cmd_analyze)
+
+    p = sub.add_parser("bag", help="bag tools: recover", description="Bag tools.")
+    bag_sub = p.add_subparsers(dest="bag_command", required=True, metavar="BAGCOMMAND")
+    q = bag_sub.add_parser("recover", help="rebuild a readable bag from a crashed recording",
+                           description="Reads the MCAP chunks a killed recorder left and writes a complete bag.")
+    q.add_argument("dir", type=Path, metavar="DIR")
+    q.add_argument("--out", type=Path, default=None, metavar="OUT", help="new bag (default DIR_recovered)")
+    q.set_defaults(handler=cmd_bag_recover)
 
     p = sub.add_parser("tune", help="optimal AES stiffness κ1* with bounds and stock thickness",
                        description="κ1* (M14 closed form or M15 exact LP), bounds (M17, M18), best stock "

@@ -13,7 +13,7 @@ import numpy as np
 from fish_twin.model.analysis import StiffnessMap
 from fish_twin.model.steady_state import Trajectory
 
-__all__ = ["plot_cycle", "plot_map"]
+__all__ = ["plot_bag", "plot_cycle", "plot_map"]
 
 
 def plot_cycle(traj: Trajectory, aes_stiffness: float, path: Path, cycles: int = 2) -> None:
@@ -78,4 +78,55 @@ def plot_map(result: StiffnessMap, field: str, path: Path) -> None:
     ax.set_title(f"{_LABELS.get(field, field)} ({result.convention})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_bag(analysis: object, out: Path, params: object = None) -> None:
+    """power.png (P_m with its mean), variance.png (var vs κ1: optimum, bounds, stock), angles.png."""
+    from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness
+
+    s = analysis.summary  # type: ignore[attr-defined]
+    series = analysis.series  # type: ignore[attr-defined]
+    t, power = series["t"], series["power"]
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.plot(t, power, lw=0.6, color="tab:red", label="P_m")
+    ax.axhline(float(np.mean(power)), color="k", ls="--", lw=1, label=f"mean {np.mean(power):.2f} W")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("P_m [W]")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "power.png", dpi=110)
+    plt.close(fig)
+
+    windows = analysis.windows  # type: ignore[attr-defined]
+    last = windows[-1]
+    quad = VarianceQuadratic(last.a_var, last.ab_cov, last.b_var)
+    hi = max(2.5 * s["aes_stiffness_optimal"], 1.0)
+    k = np.linspace(0.0, hi, 400)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(k, quad.variance(k), color="tab:blue", label="var P_m (last window)")
+    ax.axvline(s["aes_stiffness_optimal"], color="tab:green", label=f"κ1* = {s['aes_stiffness_optimal']:.3g} N m")
+    ax.axvspan(0, s["aes_stiffness_min"], color="0.85", label="below κ1_min (buckling)")
+    if s["aes_stiffness_max"] < hi:
+        ax.axvspan(s["aes_stiffness_max"], hi, color="0.7", label="above κ1_max")
+    if params is not None:
+        stocks = np.arange(1, 30) * 1e-4
+        ks = np.asarray(aes_stiffness(params, stocks))
+        inside = ks <= hi
+        ax.plot(ks[inside], quad.variance(ks[inside]), "o", ms=3, color="k", label="stock thicknesses")
+    ax.set_xlabel("AES stiffness κ1 [N m]")
+    ax.set_ylabel("var P_m [W²]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "variance.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for name, label in (("theta1", "θ1"), ("theta2", "θ2"), ("theta_s", "θs")):
+        ax.plot(t, series[name], lw=0.7, label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [rad]")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "angles.png", dpi=110)
     plt.close(fig)

@@ -22,13 +22,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from fish_twin.model.command import CommandRejected
-from fish_twin.model.kinematics import Drive, drive_from_motor, motor_angle_from_reel, reel_from_motor_angle
 from fish_twin.model.latency import LatencyHistogram
+from fish_twin.model.motor_from_tail import MAX_GAP_S, MotorFromTail
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
 from fish_twin.model.stream import StreamMonitor
-from fish_twin.model.transmission import aes_energy, motor_torque, power_split
 from fish_twin.nodes.common import (
     ERROR,
     OK,
@@ -58,9 +57,6 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
     )
 
 
-_MAX_GAP_S = 0.5        # a longer gap between tail states: the speed is not re-estimated across it
-
-
 def _key(msg: JointState) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
@@ -79,10 +75,9 @@ class MotorPower(TwinNode):
         super().__init__("motor_power", specs, **kwargs)
         self.installed = float(self.p("aes_stiffness"))
         self._convention = ModelConvention(self.p("model_convention"))
-        self._omega = 0.0
+        self._motor = MotorFromTail(self.fish)
         self.stream = StreamMonitor()
         self._origin = StampOrigin()
-        self._last_phase: tuple[float, float] | None = None
         self._window = PowerWindow(self.p("window_cycles"), aes_stiffness=self.installed,
                                    pes_stiffness=self.p("pes_stiffness"))
         self._state_pub = self.create_publisher(JointState, "motor/state", reliable_qos())
@@ -116,13 +111,7 @@ class MotorPower(TwinNode):
                                    "statistics restart at the next cycle")
 
     def on_tail_state(self, msg: JointState) -> None:
-        """One tail state → the drive it implies → T_m, P_m, E_aes, statistics.
-
-        The reel follows from the AES joint: φD = β/g = 2θ1/g, φ̇D = 2θ̇1/g (M2); the motor angle
-        from inverting M1 (branch by the sign of φ̇D), ω from its advance since the last state,
-        and the drive (φ̈D, dφD/dφm) from M1 at that motor angle and speed. One subscription
-        instead of two keeps this node within its CPU budget at 1 kHz.
-        """
+        """One tail state → T_m, P_m, E_aes, statistics (:class:`MotorFromTail`, M1–M12)."""
         try:
             theta1, rate1, tau = joint_map(msg, ("aes", "pes"))["aes"]
         except KeyError:
@@ -135,49 +124,29 @@ class MotorPower(TwinNode):
             self.diagnostics.refuse("bad_tail_state", "tail/joint_states without aes velocity and effort")
             return
         t = self._origin.seconds(msg.header.stamp)
-        if self._last_phase is not None and t <= self._last_phase[0]:
+        if self.stream.last_stamp is not None and t <= self.stream.last_stamp:
             self.diagnostics.refuse("stamp_not_increasing", f"tail state at {t:.9f} s is not after the last")
             return
-        g, a = self.fish.transmission.reel_ratio, self.fish.transmission.eccentric_ratio
-        phase = float(motor_angle_from_reel(2.0 * theta1 / g, 2.0 * rate1 / g, a)) % (2.0 * math.pi)
-        if self._last_phase is None or t - self._last_phase[0] > _MAX_GAP_S:
+        if self.stream.last_stamp is not None and t - self.stream.last_stamp > MAX_GAP_S:
             self.stream.reset()
         self.stream.add(t)
-        omega = self._phase_rate(t, phase, 2.0 * rate1 / g)
-        self._last_phase = (t, phase)
-        self._publish(msg, drive_from_motor(phase, omega, self.fish), phase, omega, tau)
-
-    def _phase_rate(self, t: float, phase: float, reel_rate: float) -> float:
-        """ω [rad/s]: the motor angle's advance since the last state, or, for the first state
-        (or after a gap), φ̇D / (dφD/dφm) from M1."""
-        if self._last_phase is None or t - self._last_phase[0] > _MAX_GAP_S:
-            ratio = float(reel_from_motor_angle(phase, self.fish.transmission.eccentric_ratio)[1])
-            self._omega = reel_rate / ratio if abs(ratio) > 1e-3 else self._omega
-            return self._omega
-        t0, p0 = self._last_phase
-        self._omega = ((phase - p0) % (2.0 * math.pi)) / (t - t0)
-        return self._omega
-
-    def _publish(self, msg: JointState, drive: Drive, phase: float, omega: float, tau: float) -> None:
-        a, b = power_split(tau, drive, self.fish, self._convention)
-        power = float(a) + self.installed * float(b)
-        torque = float(motor_torque(tau, drive, self.installed, self.fish, self._convention))
-        self.peak_torque = max(self.peak_torque, abs(torque))
-        self.peak_power = max(self.peak_power, power)
+        s = self._motor.sample(t, theta1, rate1, tau, self.installed, self._convention)
+        self.peak_torque = max(self.peak_torque, abs(s.torque))
+        self.peak_power = max(self.peak_power, s.power)
         state = JointState()
         state.header.stamp = msg.header.stamp
         state.name = ["motor"]
-        state.position = [phase]
-        state.velocity = [omega]
-        state.effort = [torque]
+        state.position = [s.phase]
+        state.velocity = [s.omega]
+        state.effort = [s.torque]
         self._state_pub.publish(state)
-        self._power_pub.publish(Float64(data=power))
+        self._power_pub.publish(Float64(data=s.power))
         latency = (self.get_clock().now().nanoseconds - _key(msg)) * 1e-9
         self.latency.add(latency)
         self.latency_recent.add(latency)
-        self._energy_pub.publish(Float64(data=float(aes_energy(self.installed, drive.beta))))
+        self._energy_pub.publish(Float64(data=s.energy))
         self.samples += 1
-        stats = self._window.add(self._origin.seconds(msg.header.stamp), phase, float(a), float(b), power, omega)
+        stats = self._window.add(t, s.phase, s.a, s.b, s.power, s.omega)
         if stats is not None:
             stats = dataclasses.replace(stats, window_start_s=self._origin.absolute(stats.window_start_s))
             self.windows += 1

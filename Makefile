@@ -9,7 +9,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo test lint typecheck bench bench-model bench-graph clean
+.PHONY: install demo test lint typecheck bench bench-model bench-graph bench-bags clean
 
 install: $(STAMP)
 
@@ -42,7 +42,7 @@ lint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-graph
+bench: bench-model bench-graph bench-bags
 
 bench-model: install
 	@mkdir -p bench/results
@@ -51,6 +51,10 @@ bench-model: install
 bench-graph: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_graph.py --json bench/results/graph.json
+
+bench-bags: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_bags.py --json bench/results/bags.json
 
 clean:
 	rm -rf $(VENV) out bench/results .pytest_cache .mypy_cache .ruff_cache

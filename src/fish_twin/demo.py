@@ -1,8 +1,9 @@
 """``make demo``: run the twin ~10 s at 6 Hz (0.8 mm PES, 0.4 mm AES), tune, apply, compare.
 
-Starts the graph with the embedded launcher in a private domain, waits for live power
-statistics, calls ``stiffness_tuner/tune`` and ``apply``, waits for a window at the applied
-stiffness, and prints the power variance before and after beside the offline model's values.
+Starts the graph with the embedded launcher in a private domain, recording a bag, waits for
+live power statistics, calls ``stiffness_tuner/tune`` and ``apply``, waits for a window at the
+applied stiffness, and prints the power variance before and after beside the offline model's
+values, then κ1* recomputed from the recorded bag.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     args.out.mkdir(parents=True, exist_ok=True)
     log_path = args.out / "run_twin.log"
+    bag = args.out / time.strftime("bag_%Y%m%d_%H%M%S")
     fish = load_params()
     k1_inst = float(aes_stiffness(fish, 0.4e-3))
     k2 = float(pes_stiffness(fish, 0.8e-3))
@@ -46,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with log_path.open("w") as log:
         launcher = subprocess.Popen(
             [sys.executable, str(ROOT / "launch_scripts" / "run_twin.py"), "--domain-id", str(domain),
-             "--frequency", str(args.frequency),
+             "--frequency", str(args.frequency), "--record", str(bag),
              "--param", "motor_power:aes_thickness_mm:=0.4", "--param", f"motor_power:pes_stiffness:={k2}",
              "--param", f"tail_dynamics:pes_stiffness:={k2}"],
             stdout=log, stderr=subprocess.STDOUT)
@@ -84,6 +86,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"\n{'quantity':<36}{'live twin':>14}{'offline model':>16}{'rel. diff':>12}")
     for name, live, model in rows:
         print(f"{name:<36}{live:>14.5g}{model:>16.5g}{live / model - 1:>+12.2e}")
+    from fish_twin.bag.analyze import analyze_bag
+
+    recorded = analyze_bag(bag).summary
+    print(f"\nrecorded {bag}: {recorded['samples']} samples, {recorded['windows']} windows; κ1* from the bag "
+          f"{recorded['aes_stiffness_optimal']:.5g} N m (fish-twin analyze {bag})")
     drop = 1 - after.power_var / before["live_power_var"]
     print(f"\napplied the {before['stock_thickness_mm']:.1f} mm AES: power variance down {100 * drop:.1f} % "
           f"(live, {elapsed:.1f} s of twin time); launcher exit code {launcher.returncode}")

@@ -13,7 +13,6 @@ Usage: python bench/bench_bags.py [--seconds 20] [--json FILE]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import sys
@@ -23,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from bench_common import cpu_seconds, save_report
 from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.analyze import analyze_bag
@@ -30,14 +30,6 @@ from fish_twin.bag.simulate import write_simulated_bag
 from fish_twin.bag.writer import BagWriter, typestore
 from fish_twin.graph_process import running_graph
 from fish_twin.model.params import load_params
-
-TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
 
 
 def write_rate(tmp: Path, storage: str, n: int = 200_000) -> float:
@@ -114,9 +106,7 @@ def main() -> int:
         shares = ", ".join(f"{k} {100 * v:.3f} %" for k, v in live["recorded_share"].items())
         print(f"bag_recorder beside the graph ({args.seconds:g} s): CPU {100 * live['recorder_cpu']:.0f} %; "
               f"recorded {shares}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=2)
+    save_report(report, args.json)
     return 0
 
 

@@ -16,7 +16,6 @@ Usage: python bench/bench_graph.py [--seconds 30] [--bursts 1,5] [--rtf 2,5,10] 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import re
@@ -25,16 +24,10 @@ import sys
 import time
 from typing import Any
 
+from bench_common import cpu_seconds, save_report
+
 from fish_twin.client import TwinClient
 from fish_twin.graph_process import running_graph
-
-TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
 
 
 def status_value(twin: TwinClient, node: str, key: str) -> int:
@@ -169,9 +162,7 @@ def main() -> int:
     ok = [r["rtf"] for r in report["sim"] if r["lossless"]]
     report["max_lossless_rtf"] = max(ok) if ok else None
     print(f"highest lossless real-time factor tried: {report['max_lossless_rtf']}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=2)
+    save_report(report, args.json)
     return 0
 
 

@@ -16,7 +16,6 @@ Usage: python bench/bench_model.py [--repeats N] [--json FILE]
 from __future__ import annotations
 
 import argparse
-import json
 import resource
 import statistics
 import sys
@@ -26,6 +25,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from bench_common import save_report
 from scipy.optimize import minimize_scalar
 
 from fish_twin.model.analysis import critical_force, stiffness_map, tune
@@ -127,9 +127,7 @@ def main() -> int:
     width = max(map(len, report))
     for key, value in report.items():
         print(f"{key:<{width}}  {value:.6g}" if isinstance(value, float) else f"{key:<{width}}  {value}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=2)
+    save_report(report, args.json)
     return 0
 
 

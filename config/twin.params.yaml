@@ -8,8 +8,8 @@
     clock_mode: wall           # wall | sim
     real_time_factor: 1.0      # sim seconds per wall second (clock_mode: sim)
     joints: both               # both | motor | reel
-    burst: 2                   # commands per wake-up (stamps stay on the 1 kHz grid): +1 ms latency,
-                               # ~40 % less CPU in every subscriber on a 2-core machine (make bench-graph)
+    burst: 1                   # commands published per wake-up (stamps stay on the rate_hz grid):
+                               # 5 cuts the graph's CPU ~40 % for ~4 ms more latency (make bench-graph)
     start_phase: 0.0           # rad
 
 /**/tail_dynamics:

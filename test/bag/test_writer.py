@@ -17,7 +17,7 @@ from rosbags.highlevel import AnyReader
 from fish_twin.bag.analyze import custom_data
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.recover import recover_bag
-from fish_twin.bag.writer import BagWriter, safe_bag_path, typestore
+from fish_twin.bag.writer import BagWriter, typestore
 
 
 def joint_state(stamp_ns: int, value: float) -> bytes:
@@ -66,14 +66,10 @@ def test_split_by_duration(tmp_path: Path) -> None:
         assert sum(1 for _ in reader.messages()) == 3500
 
 
-def test_never_overwrites_and_paths_stay_inside(tmp_path: Path) -> None:
+def test_never_overwrites_and_refuses_unknown_types(tmp_path: Path) -> None:
     (tmp_path / "bag").mkdir()
     with pytest.raises(BagError, match="already exists"):
         BagWriter(tmp_path / "bag")
-    assert safe_bag_path(tmp_path, "run_01") == (tmp_path / "run_01").resolve()
-    for bad in ("../x", "a/b", "..", ""):
-        with pytest.raises(BagError):
-            safe_bag_path(tmp_path, bad)
     with pytest.raises(BagError, match="not in the ROS 2"):
         BagWriter(tmp_path / "new").add_topic("/x", "nonexistent_msgs/msg/Thing")
 

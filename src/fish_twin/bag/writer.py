@@ -9,7 +9,6 @@ the output directory, each a complete rosbag2 bag.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from fish_twin.bag.errors import BagError
 
-__all__ = ["BagWriter", "safe_bag_path", "typestore"]
+__all__ = ["BagWriter", "typestore"]
 
 _TYPESTORE = None
 
@@ -30,16 +29,6 @@ def typestore() -> Any:
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_KILTED)
     return _TYPESTORE
-
-
-def safe_bag_path(root: Path, name: str) -> Path:
-    """``root/name`` for a name of letters, digits, ``_``, ``-``, ``.``: never outside ``root``."""
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in (".", ".."):
-        raise BagError(f"bag name {name!r}: use letters, digits, '_', '-', '.' only")
-    path = (root / name).resolve()
-    if path.parent != root.resolve():
-        raise BagError(f"bag name {name!r} escapes {root}")
-    return path
 
 
 @dataclass

@@ -42,7 +42,6 @@ __all__ = [
     "reliable_qos",
     "run_node",
     "s_to_stamp",
-    "stamp_to_s",
 ]
 
 OK, WARN, ERROR = 0, 1, 2
@@ -60,11 +59,6 @@ def latched_qos(depth: int = 1) -> QoSProfile:
     """Reliable, transient-local: late joiners get the last ``depth`` messages."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def stamp_to_s(stamp: Any) -> float:
-    """builtin_interfaces/Time → seconds."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
 def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],

@@ -23,6 +23,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from fish_twin.model.command import CommandRejected
 from fish_twin.model.latency import LatencyHistogram
+from fish_twin.model.measured import MeasuredPower
 from fish_twin.model.motor_from_tail import MAX_GAP_S, MotorFromTail
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
@@ -54,6 +55,9 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
                   choices=tuple(c.value for c in ModelConvention)),
         ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 reported with the statistics",
                   "N m", 1e-3, 100.0),
+        ParamSpec("power_source", "model", "motor/power_stats from the twin's P_m, or from the measured motor "
+                  "power (motor/power_measured, or effort x velocity of motor/state_measured)",
+                  choices=("model", "measured")),
     )
 
 
@@ -85,6 +89,9 @@ class MotorPower(TwinNode):
         self._energy_pub = self.create_publisher(Float64, "aes/energy", reliable_qos())
         self._stats_pub = self.create_publisher(Float64MultiArray, "motor/power_stats", latched_qos())
         create_draining_subscription(self, JointState, "tail/joint_states", self.on_tail_state, reliable_qos())
+        self._measured = self._make_measured()
+        create_draining_subscription(self, JointState, "motor/state_measured", self.on_measured_state, reliable_qos())
+        create_draining_subscription(self, Float64, "motor/power_measured", self.on_measured_power, reliable_qos())
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
         self.windows = 0
@@ -103,9 +110,10 @@ class MotorPower(TwinNode):
         if "model_convention" in names:
             self._convention = ModelConvention(self.p("model_convention"))
         if set(names) & {"aes_thickness_mm", "aes_stiffness", "model_convention", "pes_stiffness",
-                         "window_cycles"}:
+                         "window_cycles", "power_source"}:
             self._window = PowerWindow(self.p("window_cycles"), aes_stiffness=self.installed,
                                        pes_stiffness=self.p("pes_stiffness"))
+            self._measured = self._make_measured()
             self.get_logger().info(f"installed AES κ1 = {self.installed:.6g} N m "
                                    f"(d_T1 = {aes_thickness(self.fish, self.installed) * 1e3:.4g} mm); "
                                    "statistics restart at the next cycle")
@@ -147,11 +155,50 @@ class MotorPower(TwinNode):
         self._energy_pub.publish(Float64(data=s.energy))
         self.samples += 1
         stats = self._window.add(t, s.phase, s.a, s.b, s.power, s.omega)
-        if stats is not None:
-            stats = dataclasses.replace(stats, window_start_s=self._origin.absolute(stats.window_start_s))
-            self.windows += 1
-            self.last_stats = stats
-            self._stats_pub.publish(stats_message(stats))
+        measured = self._measured.add_tail(t, s.phase, s.omega, s.b)
+        if self.p("power_source") == "measured":
+            for m in measured:
+                self._emit(m)
+        elif stats is not None:
+            self._emit(stats)
+
+    def _make_measured(self) -> MeasuredPower:
+        return MeasuredPower(self.p("window_cycles"), aes_stiffness=self.installed,
+                             pes_stiffness=self.p("pes_stiffness"))
+
+    def _emit(self, stats: PowerStats) -> None:
+        stats = dataclasses.replace(stats, window_start_s=self._origin.absolute(stats.window_start_s))
+        self.windows += 1
+        self.last_stats = stats
+        self._stats_pub.publish(stats_message(stats))
+
+    def on_measured_state(self, msg: JointState) -> None:
+        """Measured motor state (joint ``motor``: effort T_m [N m] × velocity ω [rad/s] = P [W])."""
+        try:
+            _, velocity, effort = joint_map(msg, ("motor",))["motor"]
+        except (CommandRejected, KeyError) as exc:
+            self.diagnostics.refuse("bad_measured", str(exc))
+            return
+        if velocity is None or effort is None:
+            self.diagnostics.refuse("bad_measured", "motor/state_measured needs velocity and effort")
+            return
+        self._measured_sample(self._origin.seconds(msg.header.stamp), effort * velocity)
+
+    def on_measured_power(self, msg: Float64) -> None:
+        """Measured motor power [W], unstamped: timed by this node's clock at reception."""
+        now = self.get_clock().now().nanoseconds
+        origin = self._origin.origin_ns
+        if origin is None:
+            return
+        self._measured_sample((now - origin) * 1e-9, float(msg.data))
+
+    def _measured_sample(self, t: float, power: float) -> None:
+        if not math.isfinite(power) or abs(power) > 1e5:
+            self.diagnostics.refuse("bad_measured", f"measured power {power!r} W refused")
+            return
+        for stats in self._measured.add_measured(t, power):
+            if self.p("power_source") == "measured":
+                self._emit(stats)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         limits = self.fish.motor

@@ -36,7 +36,9 @@ from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, guarded, latch
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
     return (
-        ParamSpec("source", "live", "where κ1* comes from", choices=("live", "model")),
+        ParamSpec("source", "live", "where κ1* comes from: the latest statistics (live), the same but required "
+                  "to come from measured motor power (measured), or the offline model", choices=("live", "measured",
+                                                                                                "model")),
         ParamSpec("frequency_hz", 6.0, "frequency for source model", "Hz", 0.05, 30.0),
         ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 for source model", "N m", 1e-3, 100.0),
         ParamSpec("objective", "variance", "what κ1 minimises (peak-to-peak needs source model)",
@@ -87,6 +89,9 @@ class StiffnessTuner(TwinNode):
                                 "whole window of cycles passed?)")
         if self.p("objective") != Objective.VARIANCE.value:
             raise FishTwinError("the peak-to-peak objective needs the cycle's samples: use source model")
+        if self.p("source") == "measured" and s.power_source != 1.0:
+            raise FishTwinError("the latest statistics come from the twin's own power: set motor_power's "
+                                "power_source to measured and publish motor/power_measured or motor/state_measured")
         if s.b_var <= 0.0:
             raise FishTwinError("statistics have var B = 0 (motor not turning?)")
         key = (round(s.frequency_hz, 6), round(s.pes_stiffness, 9))
@@ -105,16 +110,17 @@ class StiffnessTuner(TwinNode):
 
     def compute(self) -> dict[str, Any]:
         source = self.p("source")
-        result = self._live() if source == "live" else self._model()
+        result = self._model() if source == "model" else self._live()
         self.result = result
         self._pub.publish(Float64(data=result.aes_stiffness_optimal))
         report = {"source": source, **result.as_dict(),
                   "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,
                   "stock_thickness_mm": result.stock_thickness * 1e3}
-        if source == "live" and self.stats is not None:
+        if source != "model" and self.stats is not None:
             report.update(window_start_s=self.stats.window_start_s, window_cycles=self.stats.cycles,
                           installed_aes_stiffness=self.stats.aes_stiffness,
-                          live_power_var=self.stats.power_var)
+                          live_power_var=self.stats.power_var,
+                          power_source="measured" if self.stats.power_source == 1.0 else "twin")
         return report
 
     def on_tune(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -172,7 +178,7 @@ class StiffnessTuner(TwinNode):
         if self.result is not None:
             values.update(aes_stiffness_optimal=self.result.aes_stiffness_optimal,
                           eta_r=self.result.eta_r)
-        if self.p("source") == "live" and self.stats is None:
+        if self.p("source") != "model" and self.stats is None:
             return WARN, "waiting for motor/power_stats", values
         return OK, "ready", values
 

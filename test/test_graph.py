@@ -7,7 +7,7 @@ import os
 import time
 
 import pytest
-from std_msgs.msg import Float64
+from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient
 from fish_twin.graph_process import alive, running_graph
@@ -48,13 +48,16 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
             (t0, _, v0), (t1, _, v1) = first[node], twin.node_status(node)[-1]
             rate = (int(v1[key]) - int(v0[key])) / (t1 - t0)
             assert rate == pytest.approx(1000.0, rel=0.10), (node, topics, rate)
-        arrivals: list[float] = []
-        sub = twin.node.create_subscription(Float64, "/fish/motor/power", lambda _m: arrivals.append(
-            time.monotonic()), reliable_qos(), raw=True)
-        assert twin.spin_until(lambda: sub.get_publisher_count() > 0, 10)
-        start = time.monotonic() + 0.5
-        twin.spin_until(lambda: time.monotonic() > start + 2.0, 10)
-        assert len([t for t in arrivals if start <= t < start + 2.0]) / 2.0 == pytest.approx(1000.0, rel=0.10)
+        # Delivery to another process, by stamps (independent of when this process gets CPU):
+        # every 1 ms command stamp of a 2 s span arrives here on motor/state.
+        stamps: list[int] = []
+        sub = twin.node.create_subscription(JointState, "/fish/motor/state", lambda m: stamps.append(
+            m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), reliable_qos())
+        assert twin.spin_until(lambda: sub.get_publisher_count() > 0 and len(stamps) > 500, 20)
+        s0 = stamps[-1] + 500_000_000
+        assert twin.spin_until(lambda: bool(stamps) and stamps[-1] > s0 + 2_100_000_000, 20)
+        span = [s for s in stamps if s0 <= s < s0 + 2_000_000_000]
+        assert len(span) == pytest.approx(2000, abs=2), len(span)
         twin.node.destroy_subscription(sub)
 
         # Live statistics against the offline model at the same parameters.

@@ -123,15 +123,22 @@ class TwinClient:
             raise TwinError(f"no motor/power_stats window within {timeout_s} s")
         return self.stats[-1]
 
-    def _call(self, client: Any, request: Any, timeout_s: float) -> Any:
+    def _call(self, client: Any, request: Any, timeout_s: float, attempt_s: float = 5.0) -> Any:
+        """Call a service, retrying unanswered requests: right after a server (re)starts, its
+        reply to a request sent as soon as it was discovered can be lost. Every call this client
+        makes is idempotent, so a retry is safe."""
+        deadline = time.monotonic() + timeout_s
         if not self.spin_until(client.service_is_ready, timeout_s):
             raise TwinError(f"service {client.srv_name} not available")
-        future = client.call_async(request)
-        self._executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        if not future.done():
+        while True:
+            future = client.call_async(request)
+            wait = min(attempt_s, max(0.0, deadline - time.monotonic()))
+            self._executor.spin_until_future_complete(future, timeout_sec=wait)
+            if future.done():
+                return future.result()
             client.remove_pending_request(future)
-            raise TwinError(f"service {client.srv_name} did not answer within {timeout_s} s")
-        return future.result()
+            if time.monotonic() >= deadline:
+                raise TwinError(f"service {client.srv_name} did not answer within {timeout_s} s")
 
     def _trigger(self, client: Any, timeout_s: float) -> dict[str, Any]:
         response = self._call(client, Trigger.Request(), timeout_s)

@@ -106,3 +106,21 @@ def test_installed_aes_changes_at_runtime_and_bad_values_are_refused(params, gra
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and result.reason
     assert node.installed == 1.5
+
+
+def test_diagnostics_flag_torque_and_power_limits(params, graph) -> None:
+    node, tail_pub, got, executor, integ = graph
+    level, _, values = node.diagnostic_report()
+    assert level == 0                                           # OK before anything happened
+    feed(integ, tail_pub, 200, 5.0)
+    assert spin_until(executor, lambda: len(got["power"]) == 200)
+    level, message, values = node.diagnostic_report()
+    assert level == 0 and values["peak_power"] < params.motor.power_allowable
+    # The same motion with a 40x stiffer AES: the motor torque and power go over their limits.
+    from rclpy.parameter import Parameter as P
+    assert node.set_parameters([P("aes_stiffness", value=40.0)])[0].successful
+    feed(TailIntegrator(params, params.pes_stiffness), tail_pub, 200, 6.0)
+    assert spin_until(executor, lambda: len(got["power"]) == 400)
+    level, message, values = node.diagnostic_report()
+    assert level == 2 and "P_allow" in message, (level, message)
+    assert values["peak_torque"] > params.motor.torque_max

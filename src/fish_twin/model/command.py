@@ -93,15 +93,19 @@ class DriveTrack:
     """The drive between the two newest commands of a stream.
 
     ``push`` validates a command against the stream (stamps strictly increasing, gaps at most
-    ``max_gap_s``, |ω| and |φ̇D| within ``max_rate``) and raises :class:`CommandRejected`
-    without changing anything if it is refused. A gap larger than ``max_gap_s`` restarts the
-    track (:attr:`restarted` becomes True): the caller decides what a restart means (hold).
+    ``max_gap_s``, |ω| and |φ̇D| within ``max_rate``, angles within ``max_angle``) and raises
+    :class:`CommandRejected` without changing anything if it is refused. A gap larger than
+    ``max_gap_s`` restarts the track (:attr:`restarted` becomes True: the caller decides what a
+    restart means, e.g. hold); a jump larger than ``max_jump_s`` is refused as a bad stamp.
     """
 
-    def __init__(self, params: FishParams, *, max_gap_s: float = 0.5, max_rate: float = 1000.0) -> None:
+    def __init__(self, params: FishParams, *, max_gap_s: float = 0.5, max_rate: float = 1000.0,
+                 max_jump_s: float = 3600.0, max_angle: float = 1e6) -> None:
         self.params = params
         self.max_gap_s = max_gap_s
         self.max_rate = max_rate
+        self.max_jump_s = max_jump_s
+        self.max_angle = max_angle
         self._knots: list[_Knot] = []
         self._raw: list[tuple[float, float]] = []      # (stamp, angle) history for rate estimates
         self.restarted = False
@@ -139,6 +143,8 @@ class DriveTrack:
                                   f"±{math.asin(self.params.transmission.eccentric_ratio):.4g} rad")
         if rate is not None and abs(rate) > self.max_rate:
             raise CommandRejected("out_of_range", f"rate {rate:.4g} rad/s beyond ±{self.max_rate:g}")
+        if abs(angle) > self.max_angle:
+            raise CommandRejected("out_of_range", f"angle {angle:.4g} rad beyond ±{self.max_angle:g}")
         self.restarted = False
         if not self._knots and self._raw and cmd.stamp_s <= self._raw[-1][0]:
             raise CommandRejected("stamp_not_increasing",
@@ -149,6 +155,8 @@ class DriveTrack:
             if dt <= 0.0:
                 raise CommandRejected("stamp_not_increasing",
                                       f"stamp {cmd.stamp_s:.9f} s is not after the last {last.stamp_s:.9f} s")
+            if dt > self.max_jump_s:
+                raise CommandRejected("stamp_jump", f"stamp jumps {dt:.4g} s ahead (more than {self.max_jump_s:g} s)")
             if dt > self.max_gap_s or mode != last.mode:
                 self.reset()
                 self.restarted = True

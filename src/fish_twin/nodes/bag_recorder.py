@@ -82,7 +82,16 @@ class BagRecorder(TwinNode):
         twin_file = Path(self.p("twin_params_file"))
         if twin_file.is_file():
             custom["fish_twin.twin_params"] = twin_file.read_text(encoding="utf-8")
-        self.writer = BagWriter(Path(out), storage=self.p("storage"), flush_period_s=self.p("flush_period_s"),
+        path = Path(out)
+        if path.exists():
+            # A respawned recorder never touches the bag it was writing (recover that one with
+            # `fish-twin bag recover`): it continues in DIR.1, DIR.2, ...
+            n = 1
+            while path.with_name(f"{path.name}.{n}").exists():
+                n += 1
+            path = path.with_name(f"{path.name}.{n}")
+            self.get_logger().warning(f"{out} exists: recording into {path}")
+        self.writer = BagWriter(path, storage=self.p("storage"), flush_period_s=self.p("flush_period_s"),
                                 split_duration_s=self.p("split_duration_s"),
                                 split_size_bytes=int(self.p("split_size_mb") * 1e6), custom_data=custom)
         self.bad_types: dict[str, str] = {}

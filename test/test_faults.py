@@ -1,0 +1,79 @@
+"""Faults under ``run_twin.py --respawn``: kill -9 of any node is detected, the node restarts and
+the graph publishes again; the recording survives (the killed bag recovers, the respawned
+recorder continues in a new bag). The recovery times are printed (a figure, not a pass mark:
+timing belongs to benchmarks); the test requires recovery within 10 s."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import statistics
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+
+from fish_twin.bag.recover import recover_bag
+from fish_twin.client import TwinClient, TwinError
+from fish_twin.graph_process import alive, running_graph
+from fish_twin.nodes.common import reliable_qos
+
+from .ros_helpers import private_domain
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
+    domain, bag = private_domain(), tmp_path / "bag"
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    recoveries: list[float] = []
+    with running_graph(domain, "--respawn", "--record", str(bag)) as graph, TwinClient() as twin:
+        arrivals: list[tuple[float, float]] = []      # (arrival, stamp) of motor/state, wall clock
+        twin.node.create_subscription(JointState, "/fish/motor/state", lambda m: arrivals.append(
+            (time.time(), m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)), reliable_qos())
+        twin.wait_until_ready(60)
+        twin.wait_for_stats(count=1, timeout_s=60)
+        victims = ["tail_dynamics", "motor_power", "reel_commander", "tail_dynamics", "tail_dynamics",
+                   "stiffness_tuner", "bag_recorder"]
+        killed_recorder_at = 0.0
+        for name in victims:
+            pid = graph.pids[name][-1]
+            starts = len(graph.pids[name])
+            t_kill = time.time()
+            os.kill(pid, signal.SIGKILL)
+            if name == "bag_recorder":
+                killed_recorder_at = time.monotonic()
+            assert twin.spin_until(lambda n=name, s=starts: len(graph.pids[n]) > s, 10), graph.output()
+            new_pid = graph.pids[name][-1]
+            assert new_pid != pid and not alive(pid)
+            if name in ("tail_dynamics", "motor_power", "reel_commander"):
+                # The chain publishes again: motor/state for a command stamped after the kill.
+                assert twin.spin_until(lambda t=t_kill: bool(arrivals) and arrivals[-1][1] > t + 0.05, 10), name
+                first = next(a for a, stamp in arrivals if stamp > t_kill + 0.05)
+                restart = re.findall(rf"\[run_twin\] started {name} \(pid {new_pid}\)", graph.output())
+                assert restart
+                recoveries.append(first - t_kill)
+            elif name == "stiffness_tuner":
+                # The restarted tuner gets the latched statistics again and answers.
+                def tuned() -> bool:
+                    try:
+                        return twin.tune(timeout_s=5)["aes_stiffness_optimal"] > 0
+                    except TwinError:
+                        return False
+                assert twin.spin_until(tuned, 30)
+        # Give the respawned recorder time to discover the graph and record.
+        twin.spin_until(lambda: time.monotonic() > killed_recorder_at + 8.0, 15)
+        assert graph.stop() == 0
+    print(f"recovery after kill -9 (s): {[round(r, 2) for r in recoveries]}, "
+          f"median {statistics.median(recoveries):.2f}")
+    assert max(recoveries) < 10.0, recoveries
+    # The killed recording recovers; the respawned recorder's bag is complete.
+    summary = recover_bag(bag)
+    assert summary["messages"] > 1000
+    assert "exists: recording into" in graph.output()
+    with AnyReader([bag.with_name(bag.name + ".1")]) as reader:
+        assert sum(c.msgcount for c in reader.connections if c.topic == "/fish/reel/command") > 1000

@@ -52,3 +52,11 @@ def spin_until(executor: SingleThreadedExecutor, predicate: Callable[[], Any], t
             return True
         executor.spin_once(timeout_sec=0.02)
     return bool(predicate())
+
+
+def pace(due: float) -> None:
+    """Wait until ``time.monotonic()`` reaches ``due`` by sleeping (a busy wait would take a core
+    from the graph under test on a 2-core machine)."""
+    delay = due - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)

@@ -20,7 +20,7 @@ from fish_twin.model.motor_from_tail import MotorFromTail
 from fish_twin.model.params import FishParams
 from fish_twin.nodes.common import reliable_qos
 
-from .ros_helpers import private_domain, ros_context, spin_until
+from .ros_helpers import pace, private_domain, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(180)
 F_HZ = 6.0
@@ -39,8 +39,7 @@ def drive(pubs: dict, seconds: float, start_ns: int, fish: FishParams, integ: Ta
     t0 = time.monotonic()
     n = int(seconds * 1000)
     for k in range(n):
-        while time.monotonic() < t0 + k * 1e-3:
-            pass
+        pace(t0 + k * 1e-3)
         stamp = start_ns + k * 1_000_000
         t = (stamp - origin_ns) * 1e-9
         phi = (OMEGA * t) % (2 * math.pi)

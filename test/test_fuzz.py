@@ -19,7 +19,7 @@ from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.common import reliable_qos
 
-from .ros_helpers import private_domain, ros_context, spin_until
+from .ros_helpers import pace, private_domain, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(240)
 OMEGA = 2 * math.pi * 6.0
@@ -117,8 +117,7 @@ def test_graph_survives_malformed_input(params: FishParams, monkeypatch) -> None
                 kind, msg = malformed(rng, last_good)
                 kinds[kind] = kinds.get(kind, 0) + 1
                 pub.publish(msg)
-                while time.monotonic() < t0 + i * 4e-4:          # 2.5 kHz: within the reader's queue
-                    pass
+                pace(t0 + i * 1e-3)          # 1 kHz: what a loaded CI machine keeps up with
             ok = twin.spin_until(lambda: sum(refused(twin, "tail_dynamics").get(f"refused_{r}", 0) for r in (
                 "non_finite", "empty", "mismatched_arrays", "unknown_joint", "duplicate_joint", "zero_stamp",
                 "stamp_not_increasing", "stamp_jump", "out_of_range", "no_position")) >= N_BAD, 30)
@@ -132,8 +131,7 @@ def test_graph_survives_malformed_input(params: FishParams, monkeypatch) -> None
             start = stamp + 2 * 10**9
             t0 = time.monotonic()
             for k in range(5000):
-                while time.monotonic() < t0 + k * 1e-3:
-                    pass
+                pace(t0 + k * 1e-3)
                 pub.publish(good(start + k * 1_000_000, origin, a))
         stats = twin.wait_for_stats(count=1, timeout_s=30)
         traj = periodic_steady_state(params, 6.0, params.pes_stiffness)

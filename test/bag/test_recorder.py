@@ -28,7 +28,7 @@ from fish_twin.client import TwinClient
 from fish_twin.graph_process import running_graph
 from fish_twin.nodes.common import reliable_qos
 
-from ..ros_helpers import private_domain, ros_context, spin_until
+from ..ros_helpers import pace, private_domain, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -57,8 +57,7 @@ def publish(seconds: float, domain: int, kill_after_s: float | None = None,
         assert spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 30)
         t0 = time.monotonic()
         for k in range(int(seconds * 1000)):
-            while time.monotonic() < t0 + k * 1e-3:
-                pass
+            pace(t0 + k * 1e-3)
             stamp = 1_700_000_000 * 10**9 + k * 1_000_000
             js = JointState(name=["motor"], position=[k * 1e-3], velocity=[float(k)])
             js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 10**9)

@@ -9,7 +9,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo test lint typecheck bench bench-model bench-graph bench-bags clean
+.PHONY: install demo test lint typecheck bench bench-model bench-graph bench-bags bench-faults clean
 
 install: $(STAMP)
 
@@ -42,7 +42,7 @@ lint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-graph bench-bags
+bench: bench-model bench-graph bench-bags bench-faults
 
 bench-model: install
 	@mkdir -p bench/results
@@ -55,6 +55,10 @@ bench-graph: install
 bench-bags: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_bags.py --json bench/results/bags.json
+
+bench-faults: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_faults.py --json bench/results/faults.json
 
 clean:
 	rm -rf $(VENV) out bench/results .pytest_cache .mypy_cache .ruff_cache

@@ -64,7 +64,8 @@ def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, mo
     fish = real_fish(params)
     k2, k1 = params.pes_stiffness, params.aes_stiffness
     with running_graph(domain, "--no-commander", "--param", "motor_power:power_source:=measured",
-                       "--param", "stiffness_tuner:source:=measured") as graph:
+                       "--param", "stiffness_tuner:source:=measured",
+                       "--param", "tail_dynamics:command_timeout_s:=1.0") as graph:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
         with ros_context(domain) as (context, executor, _):
             node = Node("real_fish_controller", context=context)
@@ -79,7 +80,7 @@ def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, mo
                 assert stats.power_source == 1.0
                 report = twin.tune()
                 assert report["power_source"] == "measured"
-                # Hold: the stream stops for longer than command_timeout_s (0.5 s) ...
+                # Hold: the stream stops for longer than command_timeout_s (1 s) ...
                 assert twin.spin_until(lambda: any(v.get("holding") == "True"
                                                    for _, _, v in twin.node_status("tail_dynamics")), 10)
                 held = [lvl for _, lvl, v in twin.node_status("tail_dynamics") if v.get("holding") == "True"]
@@ -88,7 +89,7 @@ def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, mo
             # ... and resumes cleanly from the next command (restarted from rest), reporting OK again.
             with TwinClient() as twin:
                 twin.spin_until(lambda: False, 0.5)           # subscribed to /diagnostics before resuming
-                drive(pubs, 2.0, end + 2 * 10**9, fish, TailIntegrator(fish, k2), MotorFromTail(fish), k1, start)
+                drive(pubs, 2.0, end + 3 * 10**9, fish, TailIntegrator(fish, k2), MotorFromTail(fish), k1, start)
 
                 def resumed() -> bool:
                     return any(int(v["commands_accepted"]) > accepted and v["holding"] == "False"

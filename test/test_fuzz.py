@@ -82,7 +82,10 @@ def test_graph_survives_malformed_input(params: FishParams, monkeypatch) -> None
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     a = params.transmission.eccentric_ratio
     rng = random.Random(20261213)
-    with running_graph(domain, "--no-commander") as graph, TwinClient() as twin:
+    # A long command timeout: a stall of this process must not put the dynamics in hold (after
+    # which any next command, even a bad stamp, would legitimately restart the stream).
+    with running_graph(domain, "--no-commander", "--param", "tail_dynamics:command_timeout_s:=30.0") as graph, \
+            TwinClient() as twin:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
         pids = [p[-1] for p in graph.pids.values()]
         # Service calls before any data: clear failures.

@@ -136,10 +136,11 @@ def test_live_bag_analysis_reproduces_the_tuner(tmp_path: Path, monkeypatch, cap
         twin.wait_until_ready(60)
         twin.wait_for_stats(count=3, timeout_s=60)
         live = twin.tune()["aes_stiffness_optimal"]
+        twin.wait_for_stats(count=3, timeout_s=60)     # the recorder, started with the graph, records on
         code = graph.stop()
     assert code == 0, graph.output()
     capsys.readouterr()
-    assert cli_main(["analyze", str(bag)]) == 0
+    assert cli_main(["analyze", str(bag), "--skip-s", "0.5"]) == 0
     summary = yaml.safe_load(capsys.readouterr().out)
     assert summary["aes_stiffness_optimal"] == pytest.approx(live, rel=0.01)
     assert math.isfinite(summary["thrust_mean"]) and summary["thrust_mean"] < 0

@@ -296,12 +296,18 @@ class TwinNode(Node):
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Standard main(): init, build the node, print a ready line, spin single-threaded, shut down."""
+    """Standard main(): init, build the node, print a ready line, spin single-threaded, shut down.
+
+    Exit code 0 after Ctrl-C/SIGTERM even if rclpy raises while tearing down (a race between
+    the signal and a callback in flight); 1 only for an error while running; 2 if the node
+    cannot start.
+    """
     rclpy.init(args=list(args) if args is not None else None)
     # SIGTERM ends the spin like Ctrl-C so the node shuts down cleanly (bags close, etc.).
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     node = None
     executor = SingleThreadedExecutor()
+    code = 0
     try:
         try:
             node = factory()
@@ -313,13 +319,20 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as exc:
+        if rclpy.ok():
+            print(f"[fish_twin] stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+            code = 1
     finally:
+        steps: list[Callable[[], Any]] = []
         if node is not None:
-            shutdown = getattr(node, "on_shutdown", None)
-            if shutdown is not None:
-                shutdown()
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    return 0
+            steps += [getattr(node, "on_shutdown", lambda: None), lambda: executor.remove_node(node),
+                      node.destroy_node]
+        steps += [executor.shutdown, rclpy.try_shutdown]
+        for step in steps:
+            try:
+                step()
+            except Exception as exc:
+                print(f"[fish_twin] while shutting down: {type(exc).__name__}: {exc}", file=sys.stderr,
+                      flush=True)
+    return code

@@ -56,7 +56,9 @@ class TwinClient:
         self.namespace = namespace.rstrip("/")
         self._context = Context()
         rclpy.init(context=self._context)
-        self.node = Node(node_name, context=self._context)
+        # No /rosout and no parameter services: nothing of this client's own to publish, and a
+        # reliable writer whose readers were killed can make its destruction wait.
+        self.node = Node(node_name, context=self._context, enable_rosout=False, start_parameter_services=False)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self.stats: list[PowerStats] = []

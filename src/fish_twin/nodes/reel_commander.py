@@ -53,6 +53,8 @@ class ReelCommander(TwinNode):
                            if self._sim else None)
         self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self._omega = 2.0 * math.pi * self.p("frequency_hz")
+        self._period_ns = 1e9 / self.p("rate_hz")       # cached: used at every tick
+        self._burst = self.p("burst")
         self._phase0 = self.p("start_phase")
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
         self._sim_ns = 0
@@ -88,7 +90,7 @@ class ReelCommander(TwinNode):
         while not self._stop.is_set() and self.context.ok():
             with self._lock:
                 catch_up()
-                due = self._tick_index + self.p("burst") - 1
+                due = self._tick_index + self._burst - 1
                 wait = (self._tick_ns(due, self._grid_origin_ns or 0) - self._now_ns()) * 1e-9
             if wait > 0:
                 self._stop.wait(wait)
@@ -124,7 +126,10 @@ class ReelCommander(TwinNode):
             self._phase0 = self.motor_angle(t) % (2.0 * math.pi)
             self._t_ref_ns = t
             self._omega = 2.0 * math.pi * self.p("frequency_hz")
+        if "burst" in names:
+            self._burst = self.p("burst")
         if names & {"rate_hz", "real_time_factor"}:
+            self._period_ns = 1e9 / self.p("rate_hz")
             self._grid_origin_ns = None                       # wall: a new grid from now
             self._sim_origin_ns, self._tick_index = self._sim_ns, 0   # sim: continue from here
             self._make_timer()
@@ -142,7 +147,7 @@ class ReelCommander(TwinNode):
             self._clock_pub.publish(clock)
 
     def _tick_ns(self, k: int, origin: int) -> int:
-        return origin + round(k * 1e9 / self.p("rate_hz"))
+        return origin + round(k * self._period_ns)
 
     def _catch_up(self) -> None:
         """Wall mode: publish every tick of the nominal grid t_k = t_0 + k/rate that is due.
@@ -152,9 +157,9 @@ class ReelCommander(TwinNode):
         """
         now = self._now_ns()
         if self._grid_origin_ns is None or now - self._tick_ns(self._tick_index, self._grid_origin_ns) > \
-                _MAX_CATCH_UP * 1e9 / self.p("rate_hz"):
+                _MAX_CATCH_UP * self._period_ns:
             self._grid_origin_ns, self._tick_index = now, 0
-        burst = self.p("burst")
+        burst = self._burst
         # Due ticks go out when a whole burst is due (burst = 1: every tick as soon as it is due).
         while self._tick_ns(self._tick_index + burst - 1, self._grid_origin_ns) <= now:
             for _ in range(burst):

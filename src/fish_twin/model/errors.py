@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["FishTwinError", "ParameterError", "SteadyStateError"]
+__all__ = ["CalibrationError", "FishTwinError", "ParameterError", "SteadyStateError", "TargetError"]
 
 
 class FishTwinError(Exception):
@@ -15,3 +15,11 @@ class ParameterError(FishTwinError, ValueError):
 
 class SteadyStateError(FishTwinError, RuntimeError):
     """The periodic steady state could not be found to the requested tolerance."""
+
+
+class TargetError(FishTwinError, ValueError):
+    """A calibration targets file is malformed: unknown metric, missing condition, bad value."""
+
+
+class CalibrationError(FishTwinError, ValueError):
+    """A calibration request is invalid: unknown free parameter, inverted or bad bounds."""

@@ -218,7 +218,8 @@ def _shoot(tc: TailConstants, k2: np.ndarray, omega: np.ndarray, steps: int, sta
 
 def periodic_steady_state(params: FishParams, frequency_hz: Any, pes_stiffness: Any, *,
                           steps_per_cycle: int | None = None, tolerance: float = STEADY_TOLERANCE,
-                          max_iterations: int = 30) -> Trajectory:
+                          max_iterations: int = 30,
+                          initial_state: tuple[Any, Any] | None = None) -> Trajectory:
     """The periodic steady state for each (f, κ2) condition, one whole cycle from φm = 0.
 
     Parameters
@@ -228,6 +229,8 @@ def periodic_steady_state(params: FishParams, frequency_hz: Any, pes_stiffness: 
     pes_stiffness : κ2 [N m], scalar or (B,), broadcast against ``frequency_hz``
     steps_per_cycle : RK4 steps per cycle N (even); default :func:`default_steps_per_cycle`
     tolerance : Newton stops below this half-period residual [rad]
+    initial_state : a guess (q2(0) [rad], q̇2(0) [rad/s]) per condition, e.g. the steady state of
+        nearby parameters; it replaces the coarse-grid start
 
     Raises
     ------
@@ -246,7 +249,10 @@ def periodic_steady_state(params: FishParams, frequency_hz: Any, pes_stiffness: 
 
     q0, v0 = np.zeros_like(f), np.zeros_like(f)
     iterations = 0
-    if steps >= 4 * _COARSE_MIN_STEPS:
+    if initial_state is not None:
+        q0 = np.broadcast_to(np.asarray(initial_state[0], dtype=float), f.shape).copy()
+        v0 = np.broadcast_to(np.asarray(initial_state[1], dtype=float), f.shape).copy()
+    elif steps >= 4 * _COARSE_MIN_STEPS:
         # A cheap start: shoot on a 4× coarser grid (still stable, ω_n h ≤ 1), then refine.
         coarse = (steps // 8) * 2
         _, coarse_stages = _stage_drives(params, omega, coarse)

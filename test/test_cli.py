@@ -94,3 +94,43 @@ def test_bad_parameter_file_exit_2_without_traceback(capsys, tmp_path: Path) -> 
     assert "fin_link.mass = -1.0: must be > 0" in err and "Traceback" not in err
     code, _, err = run(capsys, "tune", "--frequency", "6", "--params", str(tmp_path / "none.yaml"))
     assert code == 2 and "cannot read" in err
+
+
+TARGETS = CONFIG / "targets" / "paper_targets.yaml"
+
+
+def test_compare_prints_the_table_and_the_cost(capsys) -> None:
+    assert main(["compare", "--targets", str(TARGETS), "--hydrodynamics", "morison_reactive",
+                 "--params", str(CONFIG / "fish_reactive.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "thrust_4_131" in out and "rel. error" in out
+    cost = float(out.split("cost ½Σr² = ")[1].split()[0])
+    assert cost == pytest.approx(1.115, abs=0.002)
+
+
+@pytest.mark.parametrize(("item", "message"), [
+    ("{id: a, metric: mean_power, f: 4, kappa2: 1.31, value: 3.2}", "unknown metric 'mean_power'"),
+    ("{id: a, metric: mean_P, kappa2: 1.31, value: 3.2}", "needs the condition(s) f"),
+    ("{id: a, metric: mean_P, f: 4, kappa2: 1.31, value: high}", "must be a finite number"),
+])
+def test_bad_targets_file_exits_2(capsys, tmp_path: Path, item: str, message: str) -> None:
+    bad = tmp_path / "targets.yaml"
+    bad.write_text(f"items:\n- {item}\n", encoding="utf-8")
+    for argv in (["compare", "--targets", str(bad)],
+                 ["calibrate", "--targets", str(bad), "--free", "fin_link.mass=0.01:0.1",
+                  "--out", str(tmp_path / "o.yaml")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+    assert not (tmp_path / "o.yaml").exists()
+
+
+@pytest.mark.parametrize(("free", "message"), [
+    ("fin_link.wingspan=0.01:0.1", "unknown parameter"),
+    ("fin_link.mass=0.1:0.01", "inverted or empty bounds"),
+])
+def test_bad_free_parameters_exit_2(capsys, tmp_path: Path, free: str, message: str) -> None:
+    code = main(["calibrate", "--targets", str(TARGETS), "--free", free, "--out", str(tmp_path / "o.yaml")])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o.yaml").exists()

@@ -1,7 +1,8 @@
 """``fish-twin``: offline design work with the same physics the nodes run.
 
 Commands: ``simulate`` (metrics of one condition, optional plot), ``tune`` (optimal AES),
-``map`` (f × PES thickness maps, CSV + PNG), ``max-frequency`` (M20). Every command takes
+``map`` (f × PES thickness maps, CSV + PNG), ``max-frequency`` (M20), ``analyze`` and ``bag``
+(recorded bags), ``compare`` and ``calibrate`` (against published targets and bags). Every command takes
 ``--params FILE`` and the model options; thicknesses in mm or stiffnesses in N m.
 Exit codes: 0 success, 2 bad input (arguments, parameter file, no steady state).
 """
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from fish_twin.cli_calibrate import add_calibration_commands
 from fish_twin.model.analysis import (
     Objective,
     StiffnessMap,
@@ -379,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--f-high", type=positive_float, default=20.0, metavar="HZ")
     _add_model_options(p)
     p.set_defaults(handler=cmd_max_frequency)
+
+    add_calibration_commands(sub, _add_model_options, _params)
     return parser
 
 

@@ -66,9 +66,11 @@ def test_kappa1_min_is_euler_buckling(params: FishParams) -> None:
 CONDITIONS = [(2.0, 0.164), (4.0, 2.57), (6.0, 10.51), (7.5, 1.31)]
 
 
-@pytest.fixture(scope="module")
-def splits(params: FishParams) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    traj = periodic_steady_state(params, [c[0] for c in CONDITIONS], [c[1] for c in CONDITIONS])
+@pytest.fixture(scope="module", params=["morison", "morison_reactive"])
+def splits(request, params: FishParams, reactive_params: FishParams) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """A, B and P_m(κ1 = 0) per condition, for each hydrodynamics option (MODEL.md §9)."""
+    fish = params if request.param == "morison" else reactive_params
+    traj = periodic_steady_state(fish, [c[0] for c in CONDITIONS], [c[1] for c in CONDITIONS])
     a, b = traj.power_split()
     return [(a[i], b[i], traj.motor_power(0.0)[i]) for i in range(len(CONDITIONS))]
 

@@ -86,3 +86,23 @@ def test_lighthill_force_is_axial_and_leaves_the_fin_motion(reactive_params: Fis
     push = 0.5 * fin.trailing_edge_added_mass * v_lat**2
     th2 = drive.q1 + 0.3
     assert float(la.force_x - lb.force_x) == pytest.approx(-push * np.cos(th2), rel=1e-12)
+
+
+@pytest.mark.parametrize(("f", "k2"), [(4.0, 1.31), (6.0, 10.51), (2.0, 0.164)])
+def test_mean_reactive_thrust_is_half_m_te_mean_v_lat_squared_cos_theta2(reactive_params: FishParams,
+                                                                         f: float, k2: float) -> None:
+    """§9: T = ½ m_TE v_lat² along −e2; over the steady cycle its x-mean is −½ m_TE ⟨v_lat² cos θ2⟩."""
+    from fish_twin.model.steady_state import periodic_steady_state
+
+    no_te = reactive_params.replace(**{"reactive.trailing_edge_added_mass": 0.0})
+    with_te = periodic_steady_state(reactive_params, f, k2).loads
+    without = periodic_steady_state(no_te, f, k2).loads
+    np.testing.assert_allclose(with_te.theta2, without.theta2, atol=1e-12)  # the motion is unchanged
+    th1, th2 = np.asarray(with_te.theta1), np.asarray(with_te.theta2)
+    chord = reactive_params.spine.aes_length
+    v_lat = chord * np.asarray(with_te.theta1_rate) * np.cos(th2 - th1) \
+        + reactive_params.reactive.fin_length * np.asarray(with_te.theta2_rate)
+    expected = 0.5 * reactive_params.reactive.trailing_edge_added_mass * np.mean(v_lat**2 * np.cos(th2))
+    reactive_thrust = float(np.mean(with_te.force_x) - np.mean(without.force_x))
+    assert reactive_thrust < 0.0                     # forward
+    assert -reactive_thrust == pytest.approx(expected, rel=1e-9)

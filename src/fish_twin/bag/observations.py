@@ -1,0 +1,107 @@
+"""Calibration data from a bag: each signal's harmonics over the motor angle (model/observations).
+
+Reads ``<ns>/tail/joint_states`` (θ1, θs), ``<ns>/motor/state`` (φm, ω, T_m → P_m = T_m ω) and,
+where present, ``<ns>/tail/wrench`` (force x = thrust), on their common stamps, after the first
+``skip_s`` seconds (the start-up transient). The condition (f, κ1, κ2) comes from ω and the
+recorded ``motor/power_stats`` (or the bag's metadata, or the caller). A bag whose frequency or
+installed stiffness changes is refused: a calibration observation is one steady condition.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+from rosbags.highlevel import AnyReader
+
+from fish_twin.bag.analyze import JOINT_STATE, _series, bag_paths, custom_data
+from fish_twin.bag.errors import BagError
+from fish_twin.model.observations import SIGNALS, HarmonicObservation, harmonic_fit
+from fish_twin.model.params import params_from_mapping
+from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats
+
+__all__ = ["bag_observation"]
+
+_STEADY_FREQUENCY = 1e-3
+
+
+def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
+                    aes_stiffness: float | None = None, pes_stiffness: float | None = None) -> HarmonicObservation:
+    """The harmonic observation of the bag at ``path``; raises :class:`BagError` saying why not."""
+    if harmonics < 1:
+        raise BagError(f"harmonics must be >= 1, got {harmonics}")
+    paths = bag_paths(path)
+    custom = custom_data(paths)
+    try:
+        reader = AnyReader(paths)
+        reader.open()
+    except Exception as exc:
+        raise BagError(f"{path}: cannot read the bag ({exc})") from None
+    try:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        tails = [t for t in topics if t.endswith("/tail/joint_states")]
+        if not tails:
+            raise BagError(f"{path}: missing topic */tail/joint_states")
+        ns = tails[0][: -len("/tail/joint_states")]
+        for topic in (f"{ns}/tail/joint_states", f"{ns}/motor/state"):
+            if topics.get(topic) != JOINT_STATE:
+                raise BagError(f"{path}: {topic} missing or not {JOINT_STATE}")
+        t_ns, tail = _series(reader, f"{ns}/tail/joint_states", 2)
+        m_ns, motor = _series(reader, f"{ns}/motor/state", 1)
+        thrust: dict[int, float] = {}
+        if f"{ns}/tail/wrench" in topics:
+            conns = [c for c in reader.connections if c.topic == f"{ns}/tail/wrench"]
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                thrust[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg.wrench.force.x
+        stats: list[PowerStats] = []
+        if f"{ns}/motor/power_stats" in topics:
+            conns = [c for c in reader.connections if c.topic == f"{ns}/motor/power_stats"]
+            for conn, _, raw in reader.messages(connections=conns):
+                data = list(reader.deserialize(raw, conn.msgtype).data)
+                if len(data) == len(POWER_STATS_FIELDS):
+                    stats.append(PowerStats.from_list(data))
+    finally:
+        reader.close()
+
+    common, it, im = np.intersect1d(t_ns, m_ns, return_indices=True)
+    t = (common - common[0]) * 1e-9 if common.size else np.zeros(0)
+    keep = t >= skip_s
+    if np.count_nonzero(keep) < 4 * harmonics + 2:
+        raise BagError(f"{path}: only {np.count_nonzero(keep)} samples after the first {skip_s:g} s")
+    phase, omega, torque = motor[im, 0][keep], motor[im, 1][keep], motor[im, 2][keep]
+    f = float(np.mean(omega)) / (2.0 * math.pi)
+    if not f > 0 or float(np.std(omega)) > _STEADY_FREQUENCY * float(np.mean(omega)):
+        raise BagError(f"{path}: the motor speed is not steady after {skip_s:g} s "
+                       f"(mean {np.mean(omega):.4g}, std {np.std(omega):.3g} rad/s): use a bag at one frequency")
+    k1 = aes_stiffness
+    if k1 is None:
+        installed = {round(s.aes_stiffness, 12) for s in stats}
+        if len(installed) > 1:
+            raise BagError(f"{path}: the installed AES stiffness changes during the bag ({sorted(installed)})")
+        if installed:
+            k1 = stats[-1].aes_stiffness
+        elif "fish_twin.aes_stiffness" in custom:
+            k1 = float(custom["fish_twin.aes_stiffness"])
+        else:
+            raise BagError(f"{path}: installed AES stiffness unknown (no motor/power_stats, no metadata)")
+    k2 = pes_stiffness
+    if k2 is None:
+        if stats:
+            k2 = stats[-1].pes_stiffness
+        elif "fish_twin.fish_params" in custom:
+            k2 = params_from_mapping(yaml.safe_load(custom["fish_twin.fish_params"])).pes_stiffness
+        else:
+            raise BagError(f"{path}: PES stiffness unknown (no motor/power_stats, no metadata)")
+    values = {"theta1": tail[it, 0][keep], "theta_s": tail[it, 1][keep], "power": torque * omega}
+    if thrust:
+        fx = np.array([thrust.get(int(s), math.nan) for s in common[keep]])
+        if np.all(np.isfinite(fx)):
+            values["thrust"] = fx
+    coefficients = {name: harmonic_fit(phase, values[name], harmonics) for name in SIGNALS if name in values}
+    rms = {name: float(np.sqrt(np.mean(values[name] ** 2))) for name in coefficients}
+    return HarmonicObservation(frequency_hz=f, aes_stiffness=float(k1), pes_stiffness=float(k2),
+                               harmonics=harmonics, coefficients=coefficients, rms=rms,
+                               samples=int(np.count_nonzero(keep)), source=Path(path).name)

@@ -1,0 +1,203 @@
+"""``fish-twin calibrate`` and ``fish-twin compare``: the model against published or recorded data.
+
+``compare --targets FILE`` prints target | model | rel. error per item and the cost.
+``calibrate`` fits ``--free`` parameters (``section.key=LO:HI[:log]``, or a ``--free-file``) to
+``--targets`` and/or ``--bag`` recordings, prints target | before | after | rel. error, the cost,
+each parameter's value ± 1σ and whether it is identifiable, and writes a complete parameter
+file with provenance to ``--out`` (never over an existing file without ``--force``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from fish_twin.model.calibration import CalibrationData, CalibrationResult, calibrate, parse_free
+from fish_twin.model.errors import FishTwinError
+from fish_twin.model.observations import HarmonicObservation
+from fish_twin.model.params import params_to_mapping
+from fish_twin.model.targets import Evaluation, evaluate, load_targets
+
+__all__ = ["add_calibration_commands"]
+
+
+class CalibrateCliError(FishTwinError):
+    """A calibrate/compare request that cannot be carried out (exit code 2)."""
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}" if math.isfinite(x) else "nan"
+
+
+def _target_table(before: Evaluation, after: Evaluation | None = None) -> str:
+    head = ["id", "metric", "condition", "target", "before" if after else "model", *(["after"] if after else []),
+            "rel. error", "weight", "residual"]
+    rows = []
+    final = after or before
+    for b, a in zip(before.rows(), final.rows(), strict=True):
+        rows.append([b["id"], b["metric"], b["condition"], _fmt(b["target"]), _fmt(b["model"]),
+                     *([_fmt(a["model"])] if after else []), f"{a['rel_error']:+.1%}", f"{a['weight']:g}",
+                     f"{a['residual']:+.3f}"])
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    line = "  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True))
+    out = [line, "-" * len(line)]
+    out += ["  ".join(c.ljust(w) if i < 3 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+            for r in rows]
+    return "\n".join(out)
+
+
+def _observation_table(observations: tuple[HarmonicObservation, ...], before: np.ndarray, after: np.ndarray) -> str:
+    out = [f"{'bag':<24} {'signal':<8} {'f [Hz]':>7} {'rms rel. error before':>22} {'after':>10}"]
+    start = 0
+    for obs in observations:
+        n = 2 * obs.harmonics + 1
+        for name in obs.coefficients:
+            rb = float(np.sqrt(np.mean(before[start:start + n] ** 2)))
+            ra = float(np.sqrt(np.mean(after[start:start + n] ** 2)))
+            out.append(f"{obs.source:<24} {name:<8} {obs.frequency_hz:>7.3f} {rb:>22.3e} {ra:>10.3e}")
+            start += n
+    return "\n".join(out)
+
+
+def _parameter_table(result: CalibrationResult) -> str:
+    out = [f"{'parameter':<36} {'start':>11} {'fitted':>11} {'± 1σ':>10} {'rel. σ':>8}  identifiable"]
+    for p in result.parameters:
+        verdict = "yes" if p.identifiable else "NO: " + "; ".join(p.reasons)
+        out.append(f"{p.name:<36} {p.start:>11.5g} {p.value:>11.5g} {p.sigma:>10.3g} "
+                   f"{p.relative_sigma:>8.1%}  {verdict}")
+    return "\n".join(out)
+
+
+def _free_specs(args: argparse.Namespace) -> list[str]:
+    specs = list(args.free or [])
+    if args.free_file is not None:
+        try:
+            data = yaml.safe_load(args.free_file.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise CalibrateCliError(f"{args.free_file}: cannot read ({exc.strerror or exc})") from None
+        except yaml.YAMLError as exc:
+            raise CalibrateCliError(f"{args.free_file}: not valid YAML: {exc}") from None
+        if not isinstance(data, dict) or not isinstance(data.get("free"), list) \
+                or not all(isinstance(s, str) for s in data["free"]):
+            raise CalibrateCliError(f"{args.free_file}: expected 'free:' with a list of section.key=LO:HI[:log]")
+        specs.extend(data["free"])
+    return specs
+
+
+def _observations(args: argparse.Namespace) -> tuple[HarmonicObservation, ...]:
+    if not args.bag:
+        return ()
+    from fish_twin.bag.observations import bag_observation
+    return tuple(bag_observation(b, skip_s=args.skip_s, harmonics=args.harmonics) for b in args.bag)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    params = args.load_params(args)
+    ev = evaluate(params, load_targets(args.targets))
+    print(f"parameters: {params.source} (hydrodynamics {params.model.hydrodynamics.value}); "
+          f"targets: {args.targets}")
+    print(_target_table(ev))
+    print(f"cost ½Σr² = {ev.cost:.6g} over {len(ev.targets.items)} targets")
+    return 0
+
+
+def _provenance(args: argparse.Namespace, result: CalibrationResult) -> dict[str, str]:
+    not_ident = [f"{p.name} ({'; '.join(p.reasons)})" for p in result.parameters if not p.identifiable]
+    prov = {
+        "source": "fish-twin calibrate",
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "start_parameters": result.start_params.source,
+        "hydrodynamics": result.params.model.hydrodynamics.value,
+        "targets": str(args.targets) if args.targets else "none",
+        "bags": ", ".join(str(b) for b in args.bag) if args.bag else "none",
+        "cost_start": f"{result.cost_start:.6g}",
+        "cost": f"{result.cost:.6g}",
+        "free": ", ".join(p.spec() for p in result.free),
+        "identified": ", ".join(p.name for p in result.parameters),
+        "not_identifiable": ", ".join(not_ident) or "none",
+        "starts": str(len(result.starts)),
+    }
+    return prov
+
+
+def _write_params(path: Path, result: CalibrationResult, provenance: dict[str, str]) -> None:
+    data = params_to_mapping(result.params)
+    data["provenance"] = provenance
+    header = ("# fish_twin physical parameters, SI units (m, kg, kg m^2, Pa, N m, W).\n"
+              f"# Written by fish-twin calibrate on {provenance['date']}: cost {provenance['cost_start']} -> "
+              f"{provenance['cost']}.\n# Fitted: {provenance['identified']}.\n"
+              f"# Not identifiable: {provenance['not_identifiable']}.\n")
+    path.write_text(header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    if args.targets is None and not args.bag:
+        raise CalibrateCliError("nothing to calibrate against: give --targets FILE and/or --bag DIR")
+    if args.out.exists() and not args.force:
+        raise CalibrateCliError(f"{args.out} already exists (use --force to overwrite)")
+    params = args.load_params(args)
+    free = parse_free(_free_specs(args), params)
+    data = CalibrationData(targets=load_targets(args.targets) if args.targets else None,
+                           observations=_observations(args))
+    jobs = args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1)
+    result = calibrate(params, free, data, starts=args.starts, seed=args.seed, jobs=jobs,
+                       max_nfev=args.max_evaluations,
+                       progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    print(f"start: {params.source} (hydrodynamics {params.model.hydrodynamics.value})")
+    if result.evaluation_start is not None:
+        print(_target_table(result.evaluation_start, result.evaluation))
+    if data.observations:
+        n_t = len(data.targets.items) if data.targets else 0
+        print(_observation_table(data.observations, result.residual_start[n_t:], result.residual[n_t:]))
+    print(f"cost ½Σr²: {result.cost_start:.6g} -> {result.cost:.6g}  ({result.evaluations} model evaluations, "
+          f"{result.wall_s:.1f} s, {len(result.starts)} start(s))")
+    for run in result.starts:
+        print(f"  start {run['start'] + 1}: cost {run['cost']:.6g} ({run['evaluations']} evaluations; {run['status']})")
+    print(_parameter_table(result))
+    _write_params(args.out, result, _provenance(args, result))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def add_calibration_commands(sub: Any, add_model_options: Any, load_params: Any) -> None:
+    """Register ``calibrate`` and ``compare`` on the ``fish-twin`` subparsers.
+
+    ``load_params(args)`` loads ``--params`` with the model options applied (as every command does).
+    """
+    p = sub.add_parser("compare", help="the model against a targets file (no fitting)",
+                       description="Prints target | model | rel. error for every item of a targets file "
+                                   "(format of reference/paper_targets.yaml) and the cost ½Σ(w ln ratio)².")
+    p.add_argument("--targets", type=Path, required=True, metavar="FILE")
+    add_model_options(p)
+    p.set_defaults(handler=cmd_compare, load_params=load_params)
+
+    p = sub.add_parser("calibrate", help="fit parameters to a targets file and/or bags",
+                       description="Bounded weighted least squares of the free parameters against targets "
+                                   "and/or bags; prints before/after tables, uncertainties and identifiability, "
+                                   "and writes a complete parameter file with provenance.")
+    p.add_argument("--targets", type=Path, metavar="FILE", help="targets file (paper_targets.yaml format)")
+    p.add_argument("--bag", type=Path, action="append", metavar="DIR",
+                   help="a bag at one steady frequency (repeatable): tail angles, motor power, thrust")
+    p.add_argument("--skip-s", type=float, default=2.0, metavar="S", help="bag start-up transient to skip")
+    p.add_argument("--harmonics", type=int, default=8, help="harmonics of the motor angle fitted per bag signal")
+    p.add_argument("--free", action="append", metavar="SPEC",
+                   help="free parameter section.key=LO:HI[:log] (repeatable)")
+    p.add_argument("--free-file", type=Path, metavar="FILE",
+                   help="YAML with 'free:' a list of specs, e.g. config/calibrate_morison.yaml")
+    p.add_argument("--starts", type=int, default=1, help="starts: the current values, then a spread (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the spread of starts")
+    p.add_argument("--jobs", type=int, default=None, help="processes for the Jacobian (default min(2, CPUs))")
+    p.add_argument("--max-evaluations", type=int, default=200, help="function evaluations per start")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="parameter file to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    add_model_options(p)
+    p.set_defaults(handler=cmd_calibrate, load_params=load_params)
+

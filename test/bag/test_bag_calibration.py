@@ -1,0 +1,79 @@
+"""Calibration from bags written by ``fish-twin simulate --bag`` with known parameters."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fish_twin.bag.errors import BagError
+from fish_twin.bag.observations import bag_observation
+from fish_twin.cli import main
+from fish_twin.model.calibration import CalibrationData, calibrate, parse_free
+from fish_twin.model.observations import observation_residuals
+from fish_twin.model.params import FishParams, load_params
+
+TRUE = {"fin_link.normal_drag_area": 3.8535e-3, "fin_link.added_mass_coefficient": 3.8891,
+        "fin_link.com_distance": 0.044594, "transmission.reel_ratio": 1.02119}
+FREE = ["fin_link.normal_drag_area=1e-4:0.02:log", "fin_link.added_mass_coefficient=0.5:20:log",
+        "fin_link.com_distance=0.01:0.1:log", "transmission.reel_ratio=0.5:3:log"]
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory, params: FishParams) -> list[Path]:
+    root = tmp_path_factory.mktemp("calib_bags")
+    out = []
+    for f in (4.0, 6.0):
+        path = root / f"fish_{f:g}hz"
+        assert main(["simulate", "--frequency", str(f), "--bag", str(path), "--duration", "6",
+                     "--aes-thickness-mm", "0.4", "--pes-thickness-mm", "0.5"]) == 0
+        out.append(path)
+    return out
+
+
+def test_bag_harmonics_match_the_steady_state_of_the_true_fish(bags: list[Path], params: FishParams) -> None:
+    obs = tuple(bag_observation(b) for b in bags)
+    assert [round(o.frequency_hz, 9) for o in obs] == [4.0, 6.0]
+    assert set(obs[0].coefficients) == {"theta1", "theta_s", "power", "thrust"}
+    residual, _ = observation_residuals(params, obs)
+    assert abs(residual).max() < 1e-4   # relative to each signal's RMS: the live integrator vs the steady state
+
+
+def test_calibration_from_bags_recovers_the_parameters(bags: list[Path], params: FishParams) -> None:
+    start = params.replace(**{k: v * 1.25 for k, v in TRUE.items()})
+    obs = tuple(bag_observation(b) for b in bags)
+    result = calibrate(start, parse_free(FREE, start), CalibrationData(observations=obs))
+    assert result.cost_start > 1.0
+    for p in result.parameters:
+        assert p.value == pytest.approx(TRUE[p.name], rel=0.02), p.name
+        assert p.identifiable
+
+
+def test_calibrate_cli_writes_a_loadable_file_with_provenance_and_never_overwrites(
+        bags: list[Path], tmp_path: Path, params: FishParams, capsys) -> None:
+    start = tmp_path / "start.yaml"
+    start.write_text(Path(params.source).read_text(encoding="utf-8").replace(
+        "normal_drag_area: 3.8535e-3", "normal_drag_area: 5.0e-3"), encoding="utf-8")
+    assert load_params(start).fin_link.normal_drag_area == 5.0e-3
+    out = tmp_path / "fitted.yaml"
+    argv = ["calibrate", "--params", str(start), "--bag", str(bags[0]), "--bag", str(bags[1]),
+            "--free", "fin_link.normal_drag_area=1e-4:0.02:log", "--jobs", "1", "--out", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "cost ½Σr²" in text and "fin_link.normal_drag_area" in text and "yes" in text
+    fitted = load_params(out)
+    assert fitted.fin_link.normal_drag_area == pytest.approx(3.8535e-3, rel=0.02)
+    assert fitted.provenance["source"] == "fish-twin calibrate"
+    assert str(bags[0]) in fitted.provenance["bags"]
+    assert float(fitted.provenance["cost"]) < float(fitted.provenance["cost_start"])
+    before = out.read_bytes()
+    assert main(argv) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert out.read_bytes() == before
+
+
+def test_unusable_bags_are_refused_with_the_reason(tmp_path: Path, bags: list[Path]) -> None:
+    with pytest.raises(BagError, match="samples after"):
+        bag_observation(bags[0], skip_s=100.0)
+    with pytest.raises(BagError, match="does not exist"):
+        bag_observation(tmp_path / "nothing")

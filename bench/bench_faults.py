@@ -23,6 +23,7 @@ from bench_common import cpu_seconds, save_report
 from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient
+from fish_twin.discovery import use_fast_discovery
 from fish_twin.graph_process import running_graph
 from fish_twin.nodes.common import reliable_qos
 
@@ -39,6 +40,7 @@ def domain_env() -> int:
     domain = random.randint(10, 101)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_fast_discovery(os.environ)
     return domain
 
 

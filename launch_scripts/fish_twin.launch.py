@@ -10,12 +10,15 @@ Each node is started through its console script (``pip install -e .`` puts them 
 
 from __future__ import annotations
 
+import os
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
+from fish_twin.discovery import use_fast_discovery
 from fish_twin.graph import NODES, config_dir
 
 
@@ -47,4 +50,9 @@ def generate_launch_description() -> LaunchDescription:
             parameters=[LaunchConfiguration("params_file"), overrides],
             condition=condition,
         ))
-    return LaunchDescription([*args, *nodes])
+    # The same fast-discovery profile as run_twin.py, unless you set your own (fish_twin.discovery).
+    env: dict[str, str] = dict(os.environ)
+    use_fast_discovery(env)
+    profile = [SetEnvironmentVariable(name, env[name]) for name in ("FASTDDS_DEFAULT_PROFILES_FILE",)
+               if name in env and name not in os.environ]
+    return LaunchDescription([*args, *profile, *nodes])

@@ -13,6 +13,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from fish_twin.discovery import use_fast_discovery
+
 
 def private_domain() -> int:
     """A domain id for one test graph (the launcher's default range is 10..101 too; tests
@@ -24,9 +26,11 @@ def private_domain() -> int:
 def ros_context(domain: int | None = None) -> Iterator[tuple[Context, SingleThreadedExecutor, int]]:
     """An rclpy context in its own domain with localhost-only discovery; always shut down."""
     domain = private_domain() if domain is None else domain
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                            "FASTDDS_DEFAULT_PROFILES_FILE")}
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_fast_discovery(os.environ)
     context = Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)

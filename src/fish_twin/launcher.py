@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from fish_twin.discovery import use_fast_discovery
 from fish_twin.graph import NODES, NodeEntry, config_dir
 
 __all__ = ["Launcher", "main"]
@@ -130,6 +131,7 @@ def ros_env(domain_id: int | None, isolate: bool) -> dict[str, str]:
     """The children's environment: private domain + localhost-only discovery unless opted out."""
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
+    use_fast_discovery(env)
     if isolate:
         env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(10, 101))
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -9,7 +9,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo test lint typecheck bench bench-model bench-graph bench-bags bench-faults clean
+.PHONY: install demo test lint typecheck bench bench-model bench-graph bench-bags bench-faults bench-calibrate clean
 
 install: $(STAMP)
 
@@ -42,7 +42,7 @@ lint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-graph bench-bags bench-faults
+bench: bench-model bench-graph bench-bags bench-faults bench-calibrate
 
 bench-model: install
 	@mkdir -p bench/results
@@ -59,6 +59,10 @@ bench-bags: install
 bench-faults: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_faults.py --json bench/results/faults.json
+
+bench-calibrate: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_calibrate.py --json bench/results/calibrate.json
 
 clean:
 	rm -rf $(VENV) out bench/results .pytest_cache .mypy_cache .ruff_cache

@@ -6,11 +6,11 @@ free:
   - transmission.reel_ratio=0.5:40:log               # g = R_D/r_w [-]
   - aes_link.added_mass_coefficient=1:300:log        # c_m,1 [-]
   - aes_link.normal_drag_area=1e-7:1e-3:log          # c_d,1 S_y,1 [m^2]
-  - fin_link.mass=1e-3:0.2:log                       # m2 [kg]
+  - fin_link.mass=3e-3:0.1:log                       # m2 [kg] (PES + rigid fin: a few grams at least)
   - fin_link.added_mass_coefficient=0.1:200:log      # c_m,2 [-]
   - fin_link.com_distance=0.005:0.12:log             # l_c2 [m]
   - fin_link.inertia=1e-8:1e-3:log                   # I2 [kg m^2]
   - fin_link.normal_drag_area=1e-5:0.05:log          # c_d,2 S_y,2 [m^2]
   - fin_link.tangential_drag_area=1e-8:1e-3:log      # c_f,2 S_x,2 [m^2]
   - reactive.trailing_edge_added_mass=1e-3:5:log     # m_TE [kg/m]
-  - reactive.fin_length=0.03:0.3:log                 # l2f [m]
+  - reactive.fin_length=0.06:0.15:log                # l2f [m] (hinge to trailing edge: the fish's size)

@@ -22,6 +22,18 @@ def reactive_params() -> FishParams:
     return load_params(CONFIG / "fish_reactive.yaml")
 
 
+@pytest.fixture(scope="session")
+def md8_params() -> FishParams:
+    """MODEL.md §8's values (the printed model's published start), kept in config/start/."""
+    return load_params(CONFIG / "start" / "fish_model_md8.yaml")
+
+
+@pytest.fixture(scope="session")
+def md9_params() -> FishParams:
+    """MODEL.md §9's values for hydrodynamics: morison_reactive, kept in config/start/."""
+    return load_params(CONFIG / "start" / "fish_model_md9.yaml")
+
+
 def drag_free(p: FishParams) -> FishParams:
     """The same fish with every drag and reactive force off."""
     return p.replace(**{

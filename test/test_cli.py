@@ -101,7 +101,7 @@ TARGETS = CONFIG / "targets" / "paper_targets.yaml"
 
 def test_compare_prints_the_table_and_the_cost(capsys) -> None:
     assert main(["compare", "--targets", str(TARGETS), "--hydrodynamics", "morison_reactive",
-                 "--params", str(CONFIG / "fish_reactive.yaml")]) == 0
+                 "--params", str(CONFIG / "start" / "fish_model_md9.yaml")]) == 0
     out = capsys.readouterr().out
     assert "thrust_4_131" in out and "rel. error" in out
     cost = float(out.split("cost ½Σr² = ")[1].split()[0])

@@ -94,8 +94,9 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         assert len(pids) == 4
         code = graph.stop()
     assert code == 0, graph.output()
+    errors = [line for line in graph.output().splitlines() if "[fish_twin]" in line and "ready" not in line]
     assert "exit codes {'reel_commander': 0, 'tail_dynamics': 0, 'motor_power': 0, 'stiffness_tuner': 0}" \
-        in graph.output()
+        in graph.output(), errors
     assert not [pid for pid in pids if alive(pid)]
     assert os.environ["ROS_DOMAIN_ID"] == str(domain)
 

@@ -11,19 +11,29 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import math
 import os
+import re
 import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-from fish_twin.model.calibration import CalibrationData, CalibrationResult, calibrate, parse_free
+from fish_twin.model.calibration import (
+    DEFAULT_MAX_STEPS,
+    DEFAULT_TOLERANCE,
+    CalibrationData,
+    CalibrationResult,
+    calibrate,
+    parse_free,
+)
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.observations import HarmonicObservation
-from fish_twin.model.params import params_to_mapping
+from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
 from fish_twin.model.targets import Evaluation, evaluate, load_targets
 
 __all__ = ["add_calibration_commands"]
@@ -37,7 +47,8 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}" if math.isfinite(x) else "nan"
 
 
-def _target_table(before: Evaluation, after: Evaluation | None = None) -> str:
+def _target_table(before: Evaluation, after: Evaluation | None = None, markdown: bool = False) -> str:
+    """target | before | after | rel. error per item (``after``'s error; the model's alone without it)."""
     head = ["id", "metric", "condition", "target", "before" if after else "model", *(["after"] if after else []),
             "rel. error", "weight", "residual"]
     rows = []
@@ -46,6 +57,9 @@ def _target_table(before: Evaluation, after: Evaluation | None = None) -> str:
         rows.append([b["id"], b["metric"], b["condition"], _fmt(b["target"]), _fmt(b["model"]),
                      *([_fmt(a["model"])] if after else []), f"{a['rel_error']:+.1%}", f"{a['weight']:g}",
                      f"{a['residual']:+.3f}"])
+    if markdown:
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                          *("| " + " | ".join(r) + " |" for r in rows)])
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     line = "  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True))
     out = [line, "-" * len(line)]
@@ -71,8 +85,8 @@ def _parameter_table(result: CalibrationResult) -> str:
     out = [f"{'parameter':<36} {'start':>11} {'fitted':>11} {'± 1σ':>10} {'rel. σ':>8}  identifiable"]
     for p in result.parameters:
         verdict = "yes" if p.identifiable else "NO: " + "; ".join(p.reasons)
-        out.append(f"{p.name:<36} {p.start:>11.5g} {p.value:>11.5g} {p.sigma:>10.3g} "
-                   f"{p.relative_sigma:>8.1%}  {verdict}")
+        rel = f"{p.relative_sigma:.1%}" if p.relative_sigma < 10 else f"{p.relative_sigma:.2g}×"
+        out.append(f"{p.name:<36} {p.start:>11.5g} {p.value:>11.5g} {p.sigma:>10.3g} {rel:>8}  {verdict}")
     return "\n".join(out)
 
 
@@ -104,7 +118,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     ev = evaluate(params, load_targets(args.targets))
     print(f"parameters: {params.source} (hydrodynamics {params.model.hydrodynamics.value}); "
           f"targets: {args.targets}")
-    print(_target_table(ev))
+    if args.against is not None:
+        other = args.load_params(argparse.Namespace(**{**vars(args), "params": args.against}))
+        ev_other = evaluate(other, ev.targets)
+        print(f"before: {other.source} (cost {ev_other.cost:.6g}); after: {params.source}")
+        print(_target_table(ev_other, ev, markdown=args.markdown))
+    else:
+        print(_target_table(ev, markdown=args.markdown))
     print(f"cost ½Σr² = {ev.cost:.6g} over {len(ev.targets.items)} targets")
     return 0
 
@@ -121,21 +141,73 @@ def _provenance(args: argparse.Namespace, result: CalibrationResult) -> dict[str
         "cost_start": f"{result.cost_start:.6g}",
         "cost": f"{result.cost:.6g}",
         "free": ", ".join(p.spec() for p in result.free),
-        "identified": ", ".join(p.name for p in result.parameters),
+        "fitted": ", ".join(p.name for p in result.parameters),
         "not_identifiable": ", ".join(not_ident) or "none",
         "starts": str(len(result.starts)),
     }
     return prov
 
 
-def _write_params(path: Path, result: CalibrationResult, provenance: dict[str, str]) -> None:
-    data = params_to_mapping(result.params)
-    data["provenance"] = provenance
-    header = ("# fish_twin physical parameters, SI units (m, kg, kg m^2, Pa, N m, W).\n"
-              f"# Written by fish-twin calibrate on {provenance['date']}: cost {provenance['cost_start']} -> "
-              f"{provenance['cost']}.\n# Fitted: {provenance['identified']}.\n"
-              f"# Not identifiable: {provenance['not_identifiable']}.\n")
-    path.write_text(header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
+def _rewrite_start_file(text: str, values: dict[str, float], provenance: dict[str, str]) -> str:
+    """The start file's text with fitted values replaced in place (comments kept), new provenance."""
+    out: list[str] = []
+    section = ""
+    skipping = False
+    lines = text.splitlines()
+    while lines and (lines[0].startswith("#") or not lines[0].strip()):
+        lines.pop(0)                    # the start file's own header describes the start
+    for line in lines:
+        top = re.match(r"^([A-Za-z_][A-Za-z0-9_]*):", line)
+        if top:
+            section = top.group(1)
+            skipping = section == "provenance"
+            if skipping:
+                out.append("provenance:")
+                out.extend(f"  {k}: {json.dumps(v, ensure_ascii=False)}" for k, v in provenance.items())
+                out.append("")
+                continue
+        elif skipping and (line.startswith((" ", "\t")) or not line.strip()):
+            continue
+        else:
+            skipping = False
+        if top and "#" in line and any(n.startswith(section + ".") for n in values):
+            line = re.sub(r"\s*\([^)]*\)", "", line)      # its derived figures no longer hold
+        m = re.match(r"^(\s+)([A-Za-z_][A-Za-z0-9_]*):(\s*)([^#]*?)(\s*)(#.*)?$", line)
+        name = f"{section}.{m.group(2)}" if m else ""
+        if m and name in values:
+            unit = m.group(6)[1:].split("(")[0].strip() if m.group(6) else ""
+            comment = f"  # {unit + ' ' if unit else ''}calibrated (start {m.group(4)})"
+            line = f"{m.group(1)}{m.group(2)}: {values[name]!r}{comment}"
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def _write_params(path: Path, start_file: Path, result: CalibrationResult, provenance: dict[str, str]) -> None:
+    """Write the calibrated parameters: the start file edited in place when that reproduces them
+    exactly, else a plain dump; either way the written file is loaded back and checked."""
+    values = {p.name: p.value for p in result.parameters}
+    header = "".join(f"# {line}\n" for line in [
+        "fish_twin physical parameters, SI units throughout (m, kg, kg m^2, Pa, N m, W).",
+        *textwrap.wrap(f"Calibrated by fish-twin calibrate on {provenance['date']} from "
+                       f"{provenance['start_parameters']} against targets {provenance['targets']} and bags "
+                       f"{provenance['bags']}: cost {provenance['cost_start']} -> {provenance['cost']}.", 100),
+        *textwrap.wrap(f"Fitted: {provenance['fitted']}.", 100),
+        *textwrap.wrap(f"Not identifiable: {provenance['not_identifiable']}.", 100),
+        "Everything else is the start file's. Provenance below; every key is required."])
+    text = None
+    try:
+        text = header + _rewrite_start_file(start_file.read_text(encoding="utf-8"), values, provenance)
+        if params_to_mapping(params_from_mapping(yaml.safe_load(text))) != \
+                {**params_to_mapping(result.params), "provenance": provenance}:
+            text = None
+    except (OSError, yaml.YAMLError, FishTwinError):
+        text = None
+    if text is None:
+        data = params_to_mapping(result.params)
+        data["provenance"] = provenance
+        text = header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+    path.write_text(text, encoding="utf-8")
+    load_params(path)
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
@@ -149,7 +221,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                            observations=_observations(args))
     jobs = args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1)
     result = calibrate(params, free, data, starts=args.starts, seed=args.seed, jobs=jobs,
-                       max_nfev=args.max_evaluations,
+                       max_nfev=args.max_evaluations, tolerance=args.tolerance,
                        progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(f"start: {params.source} (hydrodynamics {params.model.hydrodynamics.value})")
     if result.evaluation_start is not None:
@@ -162,7 +234,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     for run in result.starts:
         print(f"  start {run['start'] + 1}: cost {run['cost']:.6g} ({run['evaluations']} evaluations; {run['status']})")
     print(_parameter_table(result))
-    _write_params(args.out, result, _provenance(args, result))
+    _write_params(args.out, Path(params.source), result, _provenance(args, result))
     print(f"wrote {args.out}")
     return 0
 
@@ -176,6 +248,9 @@ def add_calibration_commands(sub: Any, add_model_options: Any, load_params: Any)
                        description="Prints target | model | rel. error for every item of a targets file "
                                    "(format of reference/paper_targets.yaml) and the cost ½Σ(w ln ratio)².")
     p.add_argument("--targets", type=Path, required=True, metavar="FILE")
+    p.add_argument("--against", type=Path, metavar="FILE",
+                   help="also show this parameter file's values as 'before' (e.g. the calibration's start)")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     add_model_options(p)
     p.set_defaults(handler=cmd_compare, load_params=load_params)
 
@@ -195,7 +270,11 @@ def add_calibration_commands(sub: Any, add_model_options: Any, load_params: Any)
     p.add_argument("--starts", type=int, default=1, help="starts: the current values, then a spread (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the spread of starts")
     p.add_argument("--jobs", type=int, default=None, help="processes for the Jacobian (default min(2, CPUs))")
-    p.add_argument("--max-evaluations", type=int, default=200, help="function evaluations per start")
+    p.add_argument("--max-evaluations", type=int, default=DEFAULT_MAX_STEPS,
+                   help=f"optimiser steps per start (each also costs a Jacobian; default {DEFAULT_MAX_STEPS})")
+    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+                   help="least_squares ftol = xtol = gtol: stop when a step changes the cost by less than "
+                        f"this fraction (default {DEFAULT_TOLERANCE:g})")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="parameter file to write")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     add_model_options(p)

@@ -5,16 +5,22 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.observations import bag_observation
 from fish_twin.cli import main
 from fish_twin.model.calibration import CalibrationData, calibrate, parse_free
 from fish_twin.model.observations import observation_residuals
-from fish_twin.model.params import FishParams, load_params
+from fish_twin.model.params import FishParams, load_params, params_to_mapping
 
-TRUE = {"fin_link.normal_drag_area": 3.8535e-3, "fin_link.added_mass_coefficient": 3.8891,
-        "fin_link.com_distance": 0.044594, "transmission.reel_ratio": 1.02119}
+
+def value(params: FishParams, name: str) -> float:
+    section, key = name.split(".")
+    return float(params_to_mapping(params)[section][key])
+
+NAMES = ("fin_link.normal_drag_area", "fin_link.added_mass_coefficient", "fin_link.com_distance",
+         "transmission.reel_ratio")
 FREE = ["fin_link.normal_drag_area=1e-4:0.02:log", "fin_link.added_mass_coefficient=0.5:20:log",
         "fin_link.com_distance=0.01:0.1:log", "transmission.reel_ratio=0.5:3:log"]
 
@@ -40,21 +46,22 @@ def test_bag_harmonics_match_the_steady_state_of_the_true_fish(bags: list[Path],
 
 
 def test_calibration_from_bags_recovers_the_parameters(bags: list[Path], params: FishParams) -> None:
-    start = params.replace(**{k: v * 1.25 for k, v in TRUE.items()})
+    """The bags were written with ``params`` (the true fish); the fit starts 25 % off on every parameter."""
+    start = params.replace(**{name: value(params, name) * 1.25 for name in NAMES})
     obs = tuple(bag_observation(b) for b in bags)
     result = calibrate(start, parse_free(FREE, start), CalibrationData(observations=obs))
     assert result.cost_start > 1.0
     for p in result.parameters:
-        assert p.value == pytest.approx(TRUE[p.name], rel=0.02), p.name
+        assert p.value == pytest.approx(value(params, p.name), rel=0.02), p.name
         assert p.identifiable
 
 
 def test_calibrate_cli_writes_a_loadable_file_with_provenance_and_never_overwrites(
         bags: list[Path], tmp_path: Path, params: FishParams, capsys) -> None:
     start = tmp_path / "start.yaml"
-    start.write_text(Path(params.source).read_text(encoding="utf-8").replace(
-        "normal_drag_area: 3.8535e-3", "normal_drag_area: 5.0e-3"), encoding="utf-8")
-    assert load_params(start).fin_link.normal_drag_area == 5.0e-3
+    data = params_to_mapping(params)
+    data["fin_link"]["normal_drag_area"] *= 1.3
+    start.write_text(yaml.safe_dump(data), encoding="utf-8")
     out = tmp_path / "fitted.yaml"
     argv = ["calibrate", "--params", str(start), "--bag", str(bags[0]), "--bag", str(bags[1]),
             "--free", "fin_link.normal_drag_area=1e-4:0.02:log", "--jobs", "1", "--out", str(out)]
@@ -62,7 +69,7 @@ def test_calibrate_cli_writes_a_loadable_file_with_provenance_and_never_overwrit
     text = capsys.readouterr().out
     assert "cost ½Σr²" in text and "fin_link.normal_drag_area" in text and "yes" in text
     fitted = load_params(out)
-    assert fitted.fin_link.normal_drag_area == pytest.approx(3.8535e-3, rel=0.02)
+    assert fitted.fin_link.normal_drag_area == pytest.approx(params.fin_link.normal_drag_area, rel=0.02)
     assert fitted.provenance["source"] == "fish-twin calibrate"
     assert str(bags[0]) in fitted.provenance["bags"]
     assert float(fitted.provenance["cost"]) < float(fitted.provenance["cost_start"])

@@ -58,7 +58,11 @@ def test_cycle_metrics_consistency(params: FishParams) -> None:
     assert m["aes_energy_max"] == pytest.approx(0.5 * 0.15 * beta_amp**2, rel=1e-4)
     assert m["amp_theta1"] == pytest.approx(beta_amp / 2, rel=1e-4)
     assert m["torque_mean"] * 2 * np.pi * 4.0 == pytest.approx(m["power_mean"], rel=1e-9)
+
+
+def test_printed_model_thrust_of_model_md(md8_params: FishParams) -> None:
     # MODEL.md §9: the printed model's mean thrust at 4 Hz, κ2 = 1.31 is about −0.19 N.
+    m = cycle_metrics(periodic_steady_state(md8_params, 4.0, 1.31), 0.15).row()
     assert m["thrust_mean"] == pytest.approx(-0.19, abs=0.005)
 
 

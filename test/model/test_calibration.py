@@ -37,8 +37,8 @@ FREE = [
 
 
 @pytest.fixture(scope="module")
-def synthetic(params: FishParams):
-    truth = params.replace(**TRUE)
+def synthetic(md8_params: FishParams):
+    truth = md8_params.replace(**TRUE)
     raw = yaml.safe_load(PAPER.read_text(encoding="utf-8"))
     raw["grid"] = GRID
     template = targets_from_mapping(raw, source="paper")

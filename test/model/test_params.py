@@ -21,7 +21,17 @@ from fish_twin.model.params import (
 from ..conftest import CONFIG
 
 
-def test_defaults_are_model_md_section_8(params: FishParams) -> None:
+def test_shipped_default_is_the_calibrated_printed_model(params: FishParams, md8_params: FishParams) -> None:
+    """config/fish.yaml: the printed model calibrated from MODEL.md §8; paper Table 1 values untouched."""
+    assert params.model == md8_params.model
+    for section in ("spine", "motor", "fluid"):
+        assert getattr(params, section) == getattr(md8_params, section)
+    for key in ("reel_inertia", "slide_inertia", "pendulum_inertia"):
+        assert getattr(params.transmission, key) == getattr(md8_params.transmission, key)
+
+
+def test_start_values_are_model_md_section_8(md8_params: FishParams) -> None:
+    params = md8_params
     assert params.model.model_convention is ModelConvention.PAPER
     assert params.model.chord_length is ChordLength.CONSTANT
     assert params.model.hydrodynamics is Hydrodynamics.MORISON

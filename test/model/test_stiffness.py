@@ -52,7 +52,10 @@ def test_kappa1_max_matches_dense_grid(params: FishParams) -> None:
     lever = g * phi_d * g * a * np.cos(phi) / np.cos(phi_d)
     expected = params.motor.torque_max / lever.max()
     assert aes_stiffness_max(params) == pytest.approx(expected, rel=1e-9)
-    assert aes_stiffness_max(params) == pytest.approx(14.88, abs=0.01)
+
+
+def test_kappa1_max_of_model_md_section_8(md8_params: FishParams) -> None:
+    assert aes_stiffness_max(md8_params) == pytest.approx(14.88, abs=0.01)
 
 
 def test_kappa1_min_is_euler_buckling(params: FishParams) -> None:

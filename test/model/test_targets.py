@@ -24,20 +24,32 @@ def paper_raw() -> dict:
     return yaml.safe_load(PAPER.read_text(encoding="utf-8"))
 
 
-def test_paper_targets_cost_matches_model_md_start_values(params: FishParams, reactive_params: FishParams) -> None:
+def test_paper_targets_cost_matches_model_md_start_values(md8_params: FishParams, md9_params: FishParams) -> None:
     """MODEL.md §8 and §9 quote the suggested residual's cost at their values: 2.38 and 1.115."""
     targets = load_targets(PAPER)
     assert len(targets.items) == 25
-    assert evaluate(params, targets).cost == pytest.approx(2.38, abs=0.005)
-    assert evaluate(reactive_params, targets).cost == pytest.approx(1.115, abs=0.002)
+    assert evaluate(md8_params, targets).cost == pytest.approx(2.38, abs=0.005)
+    assert evaluate(md9_params, targets).cost == pytest.approx(1.115, abs=0.002)
 
 
-def test_reactive_thrust_at_4hz_is_the_papers(reactive_params: FishParams, params: FishParams) -> None:
+def test_reactive_thrust_at_4hz_is_the_papers(md8_params: FishParams, md9_params: FishParams) -> None:
     """§9: the printed model gives −0.19 N at 4 Hz, κ2 = 1.31; the reactive option the paper's −0.525 N."""
     targets = load_targets(PAPER)
     i = [t.id for t in targets.items].index("thrust_4_131")
-    assert evaluate(params, targets).model[i] == pytest.approx(-0.19, abs=0.005)
-    assert evaluate(reactive_params, targets).model[i] == pytest.approx(-0.525, rel=0.01)
+    assert evaluate(md8_params, targets).model[i] == pytest.approx(-0.19, abs=0.005)
+    assert evaluate(md9_params, targets).model[i] == pytest.approx(-0.525, rel=0.01)
+
+
+def test_shipped_calibrations_improve_on_their_starts(params: FishParams, reactive_params: FishParams,
+                                                      md8_params: FishParams, md9_params: FishParams) -> None:
+    """config/fish.yaml and config/fish_reactive.yaml are calibrated: lower cost than MODEL.md's."""
+    targets = load_targets(PAPER)
+    for shipped, start in ((params, md8_params), (reactive_params, md9_params)):
+        assert shipped.model.hydrodynamics == start.model.hydrodynamics
+        assert shipped.provenance["source"] == "fish-twin calibrate"
+        cost = evaluate(shipped, targets).cost
+        assert cost < 0.95 * evaluate(start, targets).cost
+        assert cost == pytest.approx(float(shipped.provenance["cost"]), rel=1e-4)
 
 
 def test_stock_thickness_stiffness_is_resolved(params: FishParams) -> None:

@@ -9,8 +9,12 @@ column warm-started from the base point's steady states, optionally on several p
 
 Uncertainty: cov = s² (JᵀJ)⁺ with s² = 2 cost/(m − n) (the residual scatter; 1 if m ≤ n),
 propagated to each parameter's unit. A parameter is *not identifiable* if it ends at a bound,
-if its relative sensitivity ‖∂r/∂ln x‖ is below 1e-3 of the largest, or if it carries weight in a
-near-null direction of the scaled Jacobian (singular value below 1e-3 of the largest).
+if its relative sensitivity ‖∂r/∂ln x‖ is below 1e-3 of the largest, if it carries weight in a
+near-null direction of the scaled Jacobian (singular value below 1e-3 of the largest), or if
+its 1σ uncertainty exceeds its value (the data do not pin it down).
+
+Parameters for which the model has no steady state (a trial step into an unstable fin) get a
+penalty residual, so the optimiser rejects the step instead of the start failing.
 """
 
 from __future__ import annotations
@@ -32,13 +36,21 @@ from fish_twin.model.observations import HarmonicObservation, observation_residu
 from fish_twin.model.params import FishParams, params_to_mapping
 from fish_twin.model.targets import Evaluation, TargetSet, evaluate
 
-__all__ = ["CalibrationData", "CalibrationResult", "FreeParameter", "calibrate", "parse_free"]
+__all__ = ["DEFAULT_MAX_STEPS", "DEFAULT_TOLERANCE", "CalibrationData", "CalibrationResult", "FreeParameter",
+           "calibrate", "parse_free"]
 
 _AT_BOUND = 1e-3
 _SENSITIVITY = 1e-3
 _NULL_SPACE = 1e-3
 _NULL_WEIGHT = 0.3
 _DIFF_STEP = 1e-6
+_UNCERTAIN = 1.0
+_PENALTY = 10.0
+DEFAULT_TOLERANCE = 1e-5
+"""least_squares ftol = xtol = gtol: stop when a step changes the cost by less than this fraction."""
+DEFAULT_MAX_STEPS = 100
+"""Optimiser steps (function evaluations of ``least_squares``) per start; each also costs a Jacobian."""
+_RESAMPLE = 10
 
 
 @dataclass(frozen=True)
@@ -203,28 +215,48 @@ class _Problem:
 
 
 def _column(problem: _Problem, u: np.ndarray, j: int, r0: np.ndarray, warm: dict[str, Any]) -> np.ndarray:
-    du = _DIFF_STEP if u[j] + _DIFF_STEP <= 1.0 else -_DIFF_STEP
-    v = u.copy()
-    v[j] += du
-    r, _ = problem(v, warm)
-    return np.asarray((r - r0) / du, dtype=float)
+    """∂r/∂u_j by a forward difference (backward at the upper bound or where forward fails)."""
+    first = _DIFF_STEP if u[j] + _DIFF_STEP <= 1.0 else -_DIFF_STEP
+    for du in (first, -first):
+        v = u.copy()
+        v[j] += du
+        try:
+            r, _ = problem(v, warm)
+        except FishTwinError:
+            continue
+        return np.asarray((r - r0) / du, dtype=float)
+    raise CalibrationError(f"no steady state on either side of the current point along {problem.free[j].name}")
 
 
 class _Objective:
     """Caches the last evaluation so ``least_squares``'s fun and jac share it."""
 
-    def __init__(self, problem: _Problem, pool: Executor | None) -> None:
-        self.problem, self.pool = problem, pool
+    def __init__(self, problem: _Problem, pool: Executor | None,
+                 progress: Callable[[str], None] | None = None) -> None:
+        self.problem, self.pool, self.progress = problem, pool, progress
+        self.best = math.inf
         self.u: np.ndarray | None = None
         self.r = np.zeros(0)
         self.warm: dict[str, Any] = {}
         self.evaluations = 0
+        self.failures = 0
 
     def fun(self, u: np.ndarray) -> np.ndarray:
         if self.u is None or not np.array_equal(u, self.u):
-            self.r, self.warm = self.problem(u, self.warm or None)
-            self.u = u.copy()
             self.evaluations += 1
+            try:
+                self.r, self.warm = self.problem(u, self.warm or None)
+            except FishTwinError:
+                if self.u is None:
+                    raise               # the start itself has no steady state
+                self.r = np.full(self.r.size, _PENALTY)
+                self.failures += 1
+            self.u = u.copy()
+            cost = 0.5 * float(self.r @ self.r)
+            if cost < self.best:
+                self.best = cost
+                if self.progress is not None:
+                    self.progress(f"  evaluation {self.evaluations}: cost {cost:.6g}")
         return self.r
 
     def jac(self, u: np.ndarray) -> np.ndarray:
@@ -237,6 +269,18 @@ class _Objective:
             cols = [_column(self.problem, u, j, r0, self.warm) for j in range(n)]
         self.evaluations += n
         return np.stack(cols, axis=1)
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Worker initializer: leave when the calibrating process is gone (killed, Ctrl-C)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _starts(free: Sequence[FreeParameter], u0: np.ndarray, count: int, seed: int) -> list[np.ndarray]:
@@ -270,6 +314,8 @@ def _identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.nda
             reasons.append("at lower bound" if u[i] < 0.5 else "at upper bound")
         if sens[i] < _SENSITIVITY * max(float(sens.max()), 1e-300):
             reasons.append("negligible sensitivity")
+        if sigma[i] > _UNCERTAIN * abs(x[i]):
+            reasons.append(f"1σ = {sigma[i] / abs(x[i]):.2g}× the value")
         for k, s in enumerate(sv):
             if s < _NULL_SPACE * sv[0] and abs(vt[k, i]) > _NULL_WEIGHT:
                 partners = [free[j].name for j in range(n) if j != i and abs(vt[k, j]) > _NULL_WEIGHT]
@@ -281,8 +327,8 @@ def _identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.nda
 
 
 def calibrate(params: FishParams, free: Sequence[FreeParameter], data: CalibrationData, *,
-              starts: int = 1, seed: int = 0, jobs: int = 1, max_nfev: int = 200,
-              tolerance: float = 1e-8, progress: Callable[[str], None] | None = None) -> CalibrationResult:
+              starts: int = 1, seed: int = 0, jobs: int = 1, max_nfev: int = DEFAULT_MAX_STEPS,
+              tolerance: float = DEFAULT_TOLERANCE, progress: Callable[[str], None] | None = None) -> CalibrationResult:
     """Fit ``free`` parameters of ``params`` to ``data``; the best of ``starts`` starts wins.
 
     The first start is the parameters' current values (clipped into the bounds); the others
@@ -295,13 +341,22 @@ def calibrate(params: FishParams, free: Sequence[FreeParameter], data: Calibrati
     cost_start = 0.5 * float(r_start @ r_start)
     pool: Executor | None = None
     if jobs > 1:
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork" if os.name == "posix" else "spawn"))
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork" if os.name == "posix" else "spawn"),
+                                   initializer=_exit_with_parent, initargs=(os.getpid(),))
     runs: list[dict[str, Any]] = []
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     evaluations = 1
     try:
+        rng = np.random.default_rng(seed + 1)
         for k, u_start in enumerate(_starts(free, u0, max(1, starts), seed)):
-            obj = _Objective(problem, pool)
+            obj = _Objective(problem, pool, progress)
+            for _ in range(_RESAMPLE if k else 0):
+                try:                    # a spread start without a steady state: draw another one
+                    obj.fun(u_start)
+                    break
+                except FishTwinError:
+                    u_start = 0.1 + 0.8 * rng.random(len(free))
+                    obj = _Objective(problem, pool, progress)
             try:
                 sol = least_squares(obj.fun, u_start, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
                                     x_scale=1.0, ftol=tolerance, xtol=tolerance, gtol=tolerance,
@@ -311,6 +366,7 @@ def calibrate(params: FishParams, free: Sequence[FreeParameter], data: Calibrati
                 cost, u_fit, status = math.inf, u_start, f"failed: {exc}"
             evaluations += obj.evaluations
             runs.append({"start": k, "cost": cost, "evaluations": obj.evaluations, "status": str(status),
+                         "rejected_without_steady_state": obj.failures,
                          "values": {p.name: float(p.value(ui)) for p, ui in zip(free, u_fit, strict=True)}})
             if progress is not None:
                 progress(f"start {k + 1}/{max(1, starts)}: cost {cost:.6g} after {obj.evaluations} evaluations")

@@ -39,8 +39,18 @@ from fish_twin.model.stiffness import (
     pes_thickness,
 )
 
-__all__ = ["METRICS", "RANGES", "Evaluation", "Target", "TargetSet", "evaluate", "load_targets",
-           "residuals", "targets_from_mapping"]
+__all__ = [
+    "METRICS",
+    "RANGES",
+    "Evaluation",
+    "Target",
+    "TargetSet",
+    "evaluate",
+    "load_targets",
+    "residuals",
+    "target_conditions",
+    "targets_from_mapping",
+]
 
 
 @dataclass(frozen=True)
@@ -337,7 +347,8 @@ def residuals(targets: TargetSet, model: np.ndarray) -> np.ndarray:
     return out
 
 
-def _conditions(params: FishParams, targets: TargetSet, t: Target) -> list[tuple[float, float]]:
+def target_conditions(params: FishParams, targets: TargetSet, t: Target) -> list[tuple[float, float]]:
+    """The (f [Hz], κ2 [N m]) conditions item ``t`` needs: one, a row of the grid, or all of it."""
     if METRICS[t.metric].kind == "static":
         return []
     if t.range is None:
@@ -357,7 +368,7 @@ def evaluate(params: FishParams, targets: TargetSet, *, warm_start: WarmStart | 
     ``warm_start`` (an earlier :attr:`Evaluation.warm_start`, for nearby parameters) starts the
     steady-state shooting from those states instead of a coarse-grid solve.
     """
-    per_item = [_conditions(params, targets, t) for t in targets.items]
+    per_item = [target_conditions(params, targets, t) for t in targets.items]
     steady_conds = sorted({c for t, cs in zip(targets.items, per_item, strict=True)
                            if METRICS[t.metric].kind == "steady" for c in cs})
     rest_conds = sorted({c for t, cs in zip(targets.items, per_item, strict=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
+import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -320,9 +321,17 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:
+        # A signal's shutdown can surface as an rclpy error before the context reads as shut down:
+        # give it a moment before calling the exception a failure.
+        deadline = time.monotonic() + 0.5
+        while rclpy.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
         if rclpy.ok():
             print(f"[fish_twin] stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             code = 1
+        else:
+            print(f"[fish_twin] shutdown race (not an error): {type(exc).__name__}: {exc}", file=sys.stderr,
+                  flush=True)
     finally:
         steps: list[Callable[[], Any]] = []
         if node is not None:

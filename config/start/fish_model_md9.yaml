@@ -1,0 +1,64 @@
+# MODEL.md §9 start values (morison_reactive) — the start of the shipped calibration of config/fish_reactive.yaml.
+# fish_twin physical parameters — SI units throughout (m, kg, kg m^2, Pa, N m, W).
+#
+# Provenance
+# - spine, reel/slide/pendulum inertias, motor limits, density: paper Table 1
+#   (Liao et al., arXiv:2406.03875); MODEL.md §8.
+# - transmission ratios, link masses, added-mass coefficients, centres of mass,
+#   inertias and drag areas: IDENTIFIED by fitting the printed model to the paper's
+#   published results (MODEL.md §8, a partial fit). Replace them with your own
+#   calibration; every key below is required.
+provenance:
+  source: "MODEL.md section 9 start values for hydrodynamics: morison_reactive (identified, a start for calibration)"
+  identified: "transmission ratios, aes_link, fin_link"
+
+model:
+  model_convention: paper        # paper | energy_consistent (MODEL.md §4, M10-M11)
+  chord_length: constant         # constant | arc (M3)
+  hydrodynamics: morison_reactive # morison | morison_reactive (MODEL.md §9)
+
+spine:
+  youngs_modulus: 1.97e+11       # E [Pa], spring steel
+  aes_length: 0.083              # l_T1 [m]
+  aes_width: 0.028               # w_T1 [m]
+  aes_thickness: 0.4e-3          # d_T1 [m], the installed active elastic spine
+  pes_length: 0.020              # l_T2 [m]
+  pes_width: 0.025               # w_T2 [m]
+  pes_thickness: 0.8e-3          # d_T2 [m], the installed passive elastic spine
+  buckling_length_factor: 2.0    # mu [-], Euler buckling length factor (M18)
+  stock_thickness_step: 0.1e-3   # [m], spring-steel stock resolution (M19)
+
+transmission:
+  eccentric_ratio: 0.05          # a = d1/d2 [-] (identified, weakly)
+  reel_ratio: 12.779069          # g = R_D/r_w [-] (identified; beta amplitude g*asin(a) = 0.63922 rad)
+  reel_inertia: 5.49e-6          # J_R [kg m^2]
+  slide_inertia: 2.03e-6         # J_S [kg m^2]
+  pendulum_inertia: 4.61e-5      # J_P [kg m^2]
+
+motor:
+  torque_max: 3.0                # T_m,max [N m] (M17)
+  power_allowable: 147.34        # P_allow [W] (M20)
+
+fluid:
+  density: 1000.0                # rho [kg/m^3]
+
+aes_link:                        # link 1: the AES chord (identified; I1 + M1 lc1^2 = 1.7394e-3 kg m^2)
+  mass: 0.03                     # m1 [kg]
+  added_mass_coefficient: 32.332 # c_m,1 [-]
+  com_distance: 0.0415           # l_c1 [m] from the tail base O
+  inertia: 1.72225e-5            # I1 [kg m^2] about the centre of mass
+  normal_drag_area: 1.0e-5       # c_d,1 S_y,1 [m^2]
+  tangential_drag_area: 0.0      # c_f,1 S_x,1 [m^2]
+
+fin_link:                        # link 2: PES + rigid caudal fin (identified)
+  mass: 5.5469e-3                # m2 [kg]
+  added_mass_coefficient: 37.191 # c_m,2 [-]
+  com_distance: 0.028190         # l_c2 [m] from the hinge O2
+  inertia: 1.0707e-4              # I2 [kg m^2]
+  normal_drag_area: 1.25655e-3   # c_d,2 S_y,2 [m^2]
+  tangential_drag_area: 1.0e-6   # c_f,2 S_x,2 [m^2]
+
+reactive:                        # MODEL.md §9
+  gauss_points: 4                # n, Gauss-Legendre strip points on the fin
+  fin_length: 0.12               # l2f [m], hinge to trailing edge
+  trailing_edge_added_mass: 0.21328  # m_TE [kg/m]

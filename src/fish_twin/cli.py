@@ -204,6 +204,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if args.out is not None and args.out.exists():
         raise CliError(f"{args.out} already exists (nothing is overwritten)")
     params = load_params(args.params) if args.params is not None else None
+    if args.hydrodynamics is not None:
+        params = (params or _bag_params(args.bag)).replace(**{"model.hydrodynamics": args.hydrodynamics})
     analysis = analyze_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s)
     rows = analysis.windows
     print(f"{'start [s]':>10} {'f [Hz]':>8} {'mean P [W]':>11} {'var P [W²]':>11} {'κ1 inst':>9} {'κ1*':>9}",
@@ -217,6 +219,17 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         summary["out"] = str(args.out)
     _emit(summary)
     return 0
+
+
+def _bag_params(bag: Path) -> FishParams:
+    """The parameter set stored in a bag's metadata (else config/fish.yaml)."""
+    from fish_twin.bag.analyze import bag_paths, custom_data
+    from fish_twin.model.params import params_from_mapping
+
+    custom = custom_data(bag_paths(bag))
+    if "fish_twin.fish_params" in custom:
+        return params_from_mapping(yaml.safe_load(custom["fish_twin.fish_params"]), source=f"{bag} metadata")
+    return load_params()
 
 
 def cmd_bag_recover(args: argparse.Namespace) -> int:
@@ -339,6 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ignore windows starting in the first S seconds (start-up transient)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default: the one stored in the bag, else config/fish.yaml)")
+    p.add_argument("--hydrodynamics", choices=[h.value for h in Hydrodynamics],
+                   help="fin hydrodynamics for the model's bounds (MODEL.md §9); default from the parameters")
     p.set_defaults(handler=cmd_analyze)
 
     p = sub.add_parser("bag", help="bag tools: recover", description="Bag tools.")

@@ -77,3 +77,15 @@ def test_max_safe_frequency(params: FishParams) -> None:
         peak = cycle_peak(periodic_steady_state(params, f, k2).motor_power(k1))
         assert peak == pytest.approx(limit, rel=1e-5)
     assert result.peak_power_saved > 0.0
+
+
+def test_printed_model_numbers_are_unchanged(md8_params: FishParams) -> None:
+    """`morison` stays what it was: MODEL.md §8 at 6 Hz, 0.8 mm PES, as first published by this twin
+    (κ1* 3.2736 N m, rigid variance 454.26 W², 391.01 W² with the 0.4 mm AES, mean P_m 14.291 W)."""
+    k2 = float(pes_stiffness(md8_params, 0.8e-3))
+    result = tune(md8_params, 6.0, k2)
+    assert result.aes_stiffness_optimal == pytest.approx(3.2736, abs=5e-5)
+    assert result.variance_rigid == pytest.approx(454.26, abs=5e-3)
+    assert result.power_mean == pytest.approx(14.291, abs=5e-4)
+    traj = periodic_steady_state(md8_params, 6.0, k2)
+    assert float(traj.motor_power(md8_params.aes_stiffness).var()) == pytest.approx(391.01, abs=5e-3)

@@ -38,9 +38,13 @@ def commands(params: FishParams, mode: str, seconds: float, jitter: float = 0.2)
         t += 1e-3 * (1 + jitter * (rng.random() - 0.5))
 
 
-@pytest.mark.parametrize(("mode", "tol"), [("motor", 1e-4), ("motor_no_speed", 1e-3), ("reel", 1e-4),
-                                            ("reel_no_rate", 2e-3)])
-def test_live_path_matches_steady_state(params: FishParams, mode: str, tol: float) -> None:
+@pytest.mark.parametrize(("mode", "tol", "hydro"), [
+    ("motor", 1e-4, "morison"), ("motor_no_speed", 1e-3, "morison"), ("reel", 1e-4, "morison"),
+    ("reel_no_rate", 2e-3, "morison"), ("motor", 1e-4, "morison_reactive")])
+def test_live_path_matches_steady_state(params: FishParams, reactive_params: FishParams, mode: str, tol: float,
+                                        hydro: str) -> None:
+    if hydro == "morison_reactive":
+        params = reactive_params
     k2, k1 = params.pes_stiffness, params.aes_stiffness
     integ = TailIntegrator(params, k2)
     window = PowerWindow(6, aes_stiffness=k1, pes_stiffness=k2)

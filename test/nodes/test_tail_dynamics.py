@@ -15,6 +15,7 @@ from fish_twin.model.live import TailIntegrator
 from fish_twin.nodes.common import StampOrigin, s_to_stamp
 from fish_twin.nodes.tail_dynamics import TailDynamics
 
+from ..conftest import CONFIG
 from ..ros_helpers import ros_context, spin_until
 
 OMEGA = 2 * math.pi * 6.0
@@ -30,9 +31,10 @@ def command(t: float, phase: float | None = None, speed: float | None = OMEGA) -
 
 
 @pytest.fixture
-def graph():
+def graph(request):
+    overrides = getattr(request, "param", [])
     with ros_context() as (context, executor, _):
-        node = TailDynamics(context=context)
+        node = TailDynamics(context=context, parameter_overrides=overrides)
         peer = Node("probe", context=context)
         received: list[JointState] = []
         pub = peer.create_publisher(JointState, "reel/command", 1000)
@@ -44,8 +46,16 @@ def graph():
         yield node, pub, received, executor
 
 
-def test_publishes_the_model_integration(params, graph) -> None:
-    _, pub, received, executor = graph
+REACTIVE = [Parameter("params_file", value=str(CONFIG / "fish_reactive.yaml"))]
+
+
+@pytest.mark.parametrize("graph", [[], REACTIVE], ids=["morison", "morison_reactive"], indirect=True)
+def test_publishes_the_model_integration(params, reactive_params, graph) -> None:
+    """The node is a thin adapter: with either hydrodynamics file it publishes the model's numbers."""
+    node, pub, received, executor = graph
+    if node.get_parameter("params_file").value:
+        params = reactive_params
+        assert node.fish.model.hydrodynamics.value == "morison_reactive"
     stamps = [1.0 + k * 1e-3 for k in range(300)]
     for t in stamps:
         pub.publish(command(t))

@@ -97,3 +97,18 @@ def test_bad_free_parameters_are_refused(params: FishParams, spec: str, message:
     with pytest.raises(CalibrationError) as err:
         parse_free([spec], params)
     assert message in str(err.value)
+
+
+def test_starts_are_the_current_values_then_a_spread(params: FishParams) -> None:
+    from fish_twin.model.calibration import _starts
+
+    free = parse_free(FREE, params)
+    u0 = np.array([p.coordinate(v) for p, v in zip(free, [1.02, 3.9, 0.045, 3.9e-3, 3.5e-7, 1e-6], strict=True)])
+    starts = _starts(free, u0, 5, seed=3)
+    assert len(starts) == 5 and np.array_equal(starts[0], u0)
+    spread = np.array(starts[1:])
+    assert spread.min() >= 0.1 and spread.max() <= 0.9
+    # Latin hypercube: each parameter's four spread starts fall in four different quarters.
+    for j in range(len(free)):
+        assert sorted(((spread[:, j] - 0.1) / 0.2).astype(int)) == [0, 1, 2, 3]
+    assert np.array_equal(np.array(_starts(free, u0, 5, seed=3)), np.array(starts))

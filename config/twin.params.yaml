@@ -8,8 +8,9 @@
     clock_mode: wall           # wall | sim
     real_time_factor: 1.0      # sim seconds per wall second (clock_mode: sim)
     joints: both               # both | motor | reel
-    burst: 1                   # commands published per wake-up (stamps stay on the rate_hz grid):
-                               # 5 cuts the graph's CPU ~40 % for ~4 ms more latency (make bench-graph)
+    burst: 3                   # commands published per wake-up (stamps stay on the rate_hz grid):
+                               # 3 keeps the 1 kHz graph under one core with p99 < 5 ms (95 %, 4.6 ms
+                               # in make bench-graph); 1 gives the lowest latency (p99 2.4 ms, 128 %)
     start_phase: 0.0           # rad
 
 /**/tail_dynamics:

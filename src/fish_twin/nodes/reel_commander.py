@@ -31,7 +31,7 @@ SPECS = (
               "use_sim_time wakes for each; commands carry their own stamps)", "Hz", 1.0, 1000.0),
     ParamSpec("joints", "both", "joints sent: both, motor only, or reel only (like a reel encoder)",
               choices=("both", "motor", "reel")),
-    ParamSpec("burst", 1, "wall mode: commands published together per wake-up (their stamps stay on the "
+    ParamSpec("burst", 3, "wall mode: commands published together per wake-up (their stamps stay on the "
               "rate_hz grid); >1 trades latency for CPU in every subscriber", "commands", 1, 100),
     ParamSpec("start_phase", 0.0, "motor angle at the first command", "rad", 0.0, 2.0 * math.pi,
               read_only=True),

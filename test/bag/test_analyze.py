@@ -9,8 +9,9 @@ import pytest
 import yaml
 
 from fish_twin.cli import main
-from fish_twin.model.analysis import tune
+from fish_twin.model.analysis import cycle_metrics, tune
 from fish_twin.model.params import FishParams
+from fish_twin.model.steady_state import periodic_steady_state
 
 
 @pytest.fixture(scope="module")
@@ -33,6 +34,9 @@ def test_simulated_bag_analysis_matches_offline_tune(params: FishParams, sim_bag
     assert summary["stock_thickness_mm"] == pytest.approx(offline.stock_thickness * 1e3)
     assert summary["aes_stiffness_source"] == "motor/power_stats"
     assert summary["windows"] >= 5
+    # Thrust averaged over the analysed whole cycles (the start-up transient left out) is the model's.
+    steady = cycle_metrics(periodic_steady_state(params, 6.0, params.pes_stiffness), params.aes_stiffness)
+    assert summary["thrust_mean"] == pytest.approx(float(steady.thrust_mean[0]), rel=0.02)
     for name in ("summary.yaml", "windows.csv", "power.png", "variance.png", "angles.png"):
         assert (out / name).stat().st_size > 0
 

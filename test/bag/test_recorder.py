@@ -3,7 +3,6 @@ bounded loss after SIGKILL with recovery, and a live-graph bag that reproduces t
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -26,6 +25,9 @@ from fish_twin.bag.recover import recover_bag
 from fish_twin.cli import main as cli_main
 from fish_twin.client import TwinClient
 from fish_twin.graph_process import running_graph
+from fish_twin.model.analysis import cycle_metrics
+from fish_twin.model.params import load_params
+from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.nodes.common import reliable_qos
 
 from ..ros_helpers import pace, private_domain, ros_context, spin_until
@@ -143,4 +145,9 @@ def test_live_bag_analysis_reproduces_the_tuner(tmp_path: Path, monkeypatch, cap
     assert cli_main(["analyze", str(bag), "--skip-s", "0.5"]) == 0
     summary = yaml.safe_load(capsys.readouterr().out)
     assert summary["aes_stiffness_optimal"] == pytest.approx(live, rel=0.01)
-    assert math.isfinite(summary["thrust_mean"]) and summary["thrust_mean"] < 0
+    # Mean thrust over the analysed whole cycles: the model's steady value, up to what is left of
+    # the start-up transient in the first windows.
+    params = load_params()
+    steady = cycle_metrics(periodic_steady_state(params, 6.0, params.pes_stiffness), params.aes_stiffness)
+    print("thrust over the windows", summary["thrust_mean"], "steady", float(steady.thrust_mean[0]))
+    assert summary["thrust_mean"] == pytest.approx(float(steady.thrust_mean[0]), rel=0.3)

@@ -183,8 +183,15 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
     wrench_topic = f"{ns}/tail/wrench"
     if wrench_topic in topics:
         conns = [c for c in reader.connections if c.topic == wrench_topic]
-        fx = [reader.deserialize(raw, c.msgtype).wrench.force.x for c, _, raw in reader.messages(connections=conns)]
-        thrust = float(np.mean(fx)) if fx else math.nan
+        # The mean over the analysed windows' whole cycles (the start-up transient excluded), as the model's.
+        fx, fx_t = [], []
+        for c, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, c.msgtype)
+            fx.append(msg.wrench.force.x)
+            fx_t.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec - common[0]) * 1e-9)
+        t_fx, f_x = np.asarray(fx_t), np.asarray(fx)
+        inside = (t_fx >= windows[0].window_start_s) & (t_fx < last.window_start_s + last.window_duration_s)
+        thrust = float(np.mean(f_x[inside])) if np.any(inside) else math.nan
     theta2 = 2.0 * theta1 + theta_s
     summary: dict[str, Any] = {
         "bag": str(path), "namespace": ns or "/", "samples": int(common.size), "windows": len(windows),

@@ -26,7 +26,7 @@ from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWi
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
 
-__all__ = ["BagAnalysis", "analyze_bag", "bag_paths", "custom_data"]
+__all__ = ["BagAnalysis", "analyze_bag", "bag_paths", "custom_data", "open_reader", "power_stats"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 
@@ -78,15 +78,32 @@ def _series(reader: AnyReader, topic: str, fields: int) -> tuple[np.ndarray, np.
     return np.asarray(stamps, dtype=np.int64), np.asarray(rows, dtype=float)
 
 
-def analyze_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: float | None = None,
-                skip_s: float = 1.0) -> BagAnalysis:
-    """Analyse the bag at ``path``; raises :class:`BagError` with a clear reason."""
+def open_reader(path: Path) -> tuple[AnyReader, list[Path]]:
+    """An opened reader over the bag (or split parts) at ``path``, and the parts' paths."""
     paths = bag_paths(path)
     try:
         reader = AnyReader(paths)
         reader.open()
     except Exception as exc:
         raise BagError(f"{path}: cannot read the bag ({exc})") from None
+    return reader, paths
+
+
+def power_stats(reader: AnyReader, topic: str) -> list[PowerStats]:
+    """Every well-formed ``motor/power_stats`` window recorded on ``topic``, in order."""
+    out = []
+    conns = [c for c in reader.connections if c.topic == topic]
+    for conn, _, raw in reader.messages(connections=conns):
+        data = list(reader.deserialize(raw, conn.msgtype).data)
+        if len(data) == len(POWER_STATS_FIELDS):
+            out.append(PowerStats.from_list(data))
+    return out
+
+
+def analyze_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: float | None = None,
+                skip_s: float = 1.0) -> BagAnalysis:
+    """Analyse the bag at ``path``; raises :class:`BagError` with a clear reason."""
+    reader, paths = open_reader(path)
     try:
         return _analyze(reader, path, custom_data(paths), params, aes_stiffness, skip_s)
     finally:
@@ -123,13 +140,7 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
     t = (common - common[0]) * 1e-9
 
     stats_topic = f"{ns}/motor/power_stats"
-    recorded = []
-    if stats_topic in topics:
-        conns = [c for c in reader.connections if c.topic == stats_topic]
-        for conn, _, raw in reader.messages(connections=conns):
-            data = list(reader.deserialize(raw, conn.msgtype).data)
-            if len(data) == len(POWER_STATS_FIELDS):
-                recorded.append(PowerStats.from_list(data))
+    recorded = power_stats(reader, stats_topic) if stats_topic in topics else []
     kappa = np.full(t.shape, np.nan)
     source = "given"
     if aes_stiffness is not None:

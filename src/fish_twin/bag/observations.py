@@ -14,13 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from rosbags.highlevel import AnyReader
 
-from fish_twin.bag.analyze import JOINT_STATE, _series, bag_paths, custom_data
+from fish_twin.bag.analyze import JOINT_STATE, _series, custom_data, open_reader, power_stats
 from fish_twin.bag.errors import BagError
 from fish_twin.model.observations import SIGNALS, HarmonicObservation, harmonic_fit
 from fish_twin.model.params import params_from_mapping
-from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats
 
 __all__ = ["bag_observation"]
 
@@ -32,13 +30,8 @@ def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
     """The harmonic observation of the bag at ``path``; raises :class:`BagError` saying why not."""
     if harmonics < 1:
         raise BagError(f"harmonics must be >= 1, got {harmonics}")
-    paths = bag_paths(path)
+    reader, paths = open_reader(path)
     custom = custom_data(paths)
-    try:
-        reader = AnyReader(paths)
-        reader.open()
-    except Exception as exc:
-        raise BagError(f"{path}: cannot read the bag ({exc})") from None
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
         tails = [t for t in topics if t.endswith("/tail/joint_states")]
@@ -56,13 +49,7 @@ def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
             for conn, _, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 thrust[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg.wrench.force.x
-        stats: list[PowerStats] = []
-        if f"{ns}/motor/power_stats" in topics:
-            conns = [c for c in reader.connections if c.topic == f"{ns}/motor/power_stats"]
-            for conn, _, raw in reader.messages(connections=conns):
-                data = list(reader.deserialize(raw, conn.msgtype).data)
-                if len(data) == len(POWER_STATS_FIELDS):
-                    stats.append(PowerStats.from_list(data))
+        stats = power_stats(reader, f"{ns}/motor/power_stats") if f"{ns}/motor/power_stats" in topics else []
     finally:
         reader.close()
 

@@ -17,13 +17,10 @@ import numpy as np
 
 from fish_twin.model.kinematics import ReelMotion, drive_from_reel, reel_from_motor_angle
 from fish_twin.model.params import FishParams
-from fish_twin.model.steady_state import _as_batch, _integrate
+from fish_twin.model.steady_state import _STEP_FIN_PERIODS, _as_batch, _integrate
 from fish_twin.model.tail import FinDrive, TailConstants, fin_drive
 
 __all__ = ["FromRest", "from_rest_batch", "from_rest_step"]
-
-_STEP_FIN_PERIODS = 0.25
-"""Largest step as ω_n h, ω_n = sqrt(κ2/(I2 + M2 l_c2²)) (the fin's natural frequency)."""
 
 _STEPS_PER_CYCLE = 128
 """Fewest steps per motor cycle at the highest frequency of the batch."""

@@ -194,7 +194,12 @@ def _simulate_bag(args: argparse.Namespace, params: FishParams, k1: float, k2: f
     _emit({**_options(params), "bag": str(result.path), "messages": result.messages, "commands": result.commands,
            "windows": result.windows, "seconds_simulated": result.seconds_simulated,
            "seconds_wall": result.seconds_wall, "real_time_factor": result.seconds_simulated / result.seconds_wall,
-           "aes_stiffness": k1, "pes_stiffness": k2, "frequency_hz": args.frequency})
+           "aes_stiffness": k1, "pes_stiffness": k2, "frequency_hz": args.frequency,
+           "interrupted": result.interrupted})
+    if result.interrupted:
+        print(f"interrupted: {args.bag} closed intact with the first {result.seconds_simulated:g} s "
+              f"({result.messages} messages)", file=sys.stderr)
+        return 130
     return 0
 
 

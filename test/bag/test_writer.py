@@ -3,13 +3,17 @@ crash recovery with bounded loss, and safe paths."""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
@@ -97,3 +101,36 @@ def test_recover_after_kill_loses_at_most_one_flush_period(tmp_path: Path) -> No
     assert stamps == sorted(stamps) and len(stamps) == summary["messages"]
     with pytest.raises(BagError, match="already exists"):
         recover_bag(bag)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_interrupted_simulate_bag_is_closed_intact(tmp_path: Path, sig: str) -> None:
+    """Ctrl-C (or SIGTERM) in the middle of `fish-twin simulate --bag` closes the bag with every
+    message written so far: readable by both readers, counts as reported, exit code 130."""
+    bag = tmp_path / "sim"
+    proc = subprocess.Popen([sys.executable, "-m", "fish_twin.cli", "simulate", "--frequency", "6",
+                             "--duration", "120", "--bag", str(bag)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    mcap = bag / "sim.mcap"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if mcap.exists() and mcap.stat().st_size > 2**21:     # two chunks on disk: mid-run
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, getattr(signal, sig))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "closed intact" in err
+    report = yaml.safe_load(out)
+    assert report["interrupted"] is True and 0 < report["commands"] < 120_000
+    with AnyReader([bag]) as reader:
+        counts: dict[str, int] = {}
+        for conn, _, raw in reader.messages():
+            reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    assert sum(counts.values()) == report["messages"]
+    assert counts["/fish/reel/command"] == report["commands"]
+    with open(mcap, "rb") as stream:
+        decoded = sum(1 for _ in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert decoded == report["messages"]

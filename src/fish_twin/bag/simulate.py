@@ -4,6 +4,7 @@ The same topics, types and stamps as the graph would publish for a commander at 
 commands on an exact grid, the tail integrated message by message (:class:`TailIntegrator`, as
 tail_dynamics does), the motor from the tail state (:class:`MotorFromTail`, as motor_power
 does), statistics per window of whole cycles (:class:`PowerWindow`). Log time = stamp.
+Ctrl-C/SIGTERM stops after the current command and the bag is closed intact.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +24,8 @@ from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.live import TailIntegrator
 from fish_twin.model.motor_from_tail import MotorFromTail
 from fish_twin.model.params import FishParams, params_to_mapping
-from fish_twin.model.power_window import PowerWindow
+from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
+from fish_twin.stop_signals import deferred_stop
 
 __all__ = ["SimulatedBag", "write_simulated_bag"]
 
@@ -35,25 +38,64 @@ class SimulatedBag:
     windows: int
     seconds_simulated: float
     seconds_wall: float
+    interrupted: bool = False
+
+
+class _Serializer:
+    """CDR for the twin's message types, built with the rosbags typestore (no rclpy needed)."""
+
+    def __init__(self) -> None:
+        ts = typestore()
+        self.ts = ts
+        self.joint_state, self.header, self.time = (ts.types[n] for n in (
+            "sensor_msgs/msg/JointState", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
+        self.wrench_stamped, self.wrench, self.vector = (ts.types[n] for n in (
+            "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/Wrench", "geometry_msgs/msg/Vector3"))
+        self.f64, self.f64_array, self.layout, self.dim = (ts.types[n] for n in (
+            "std_msgs/msg/Float64", "std_msgs/msg/Float64MultiArray", "std_msgs/msg/MultiArrayLayout",
+            "std_msgs/msg/MultiArrayDimension"))
+        self.empty = np.zeros(0)
+
+    def _cdr(self, msg: Any) -> bytes:
+        return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
+
+    def stamp(self, stamp_ns: int) -> Any:
+        return self.time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+
+    def joints(self, stamp: Any, names: list[str], position: list[float], velocity: list[float],
+               effort: list[float] | None = None) -> bytes:
+        return self._cdr(self.joint_state(
+            header=self.header(stamp=stamp, frame_id=""), name=names, position=np.array(position),
+            velocity=np.array(velocity), effort=self.empty if effort is None else np.array(effort)))
+
+    def wrench_msg(self, stamp: Any, fx: float, fy: float, mz: float) -> bytes:
+        return self._cdr(self.wrench_stamped(
+            header=self.header(stamp=stamp, frame_id="tail_base"),
+            wrench=self.wrench(force=self.vector(x=fx, y=fy, z=0.0), torque=self.vector(x=0.0, y=0.0, z=mz))))
+
+    def scalar(self, value: float) -> bytes:
+        return self._cdr(self.f64(data=value))
+
+    def stats(self, values: list[float]) -> bytes:
+        label = ",".join(POWER_STATS_FIELDS)
+        return self._cdr(self.f64_array(
+            layout=self.layout(dim=[self.dim(label=label, size=len(values), stride=len(values))], data_offset=0),
+            data=np.array(values)))
 
 
 def write_simulated_bag(params: FishParams, path: Path, *, frequency_hz: float, duration_s: float,
                         aes_stiffness: float, pes_stiffness: float, rate_hz: float = 1000.0,
                         window_cycles: int = 6, namespace: str = "/fish", storage: str = "mcap",
                         start_time_s: float | None = None) -> SimulatedBag:
-    """Write ``duration_s`` of the twin at ``frequency_hz`` into a new bag at ``path``."""
+    """Write ``duration_s`` of the twin at ``frequency_hz`` (Hz) into a new bag at ``path``.
+
+    κ1 = ``aes_stiffness`` and κ2 = ``pes_stiffness`` in N·m/rad. A stop signal ends the run
+    after the current command; the bag is closed with what was written (``interrupted``).
+    """
     import yaml
 
     t_wall = time.perf_counter()
-    ts = typestore()
-    joint_state, header_t, time_t = (ts.types[n] for n in (
-        "sensor_msgs/msg/JointState", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
-    wrench_t, wrench_inner, vec = (ts.types[n] for n in (
-        "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/Wrench", "geometry_msgs/msg/Vector3"))
-    f64, f64_array, layout_t, dim_t = (ts.types[n] for n in (
-        "std_msgs/msg/Float64", "std_msgs/msg/Float64MultiArray", "std_msgs/msg/MultiArrayLayout",
-        "std_msgs/msg/MultiArrayDimension"))
-    ser = ts.serialize_cdr
+    cdr = _Serializer()
     ns = namespace.rstrip("/")
     topics = {rel: f"{ns}/{rel}" for rel in TWIN_TOPICS}
     writer = BagWriter(path, storage=storage, flush_period_s=1e9, custom_data={
@@ -70,47 +112,48 @@ def write_simulated_bag(params: FishParams, path: Path, *, frequency_hz: float, 
     motor = MotorFromTail(params)
     window = PowerWindow(window_cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness)
     a_ecc = params.transmission.eccentric_ratio
-    empty = np.zeros(0)
-    windows = 0
-    from fish_twin.model.power_window import POWER_STATS_FIELDS
+    done = windows = 0
 
-    label = ",".join(POWER_STATS_FIELDS)
-    for k in range(1, n + 1):
+    def step(k: int) -> PowerStats | None:
+        """Command k of the grid and what the graph publishes for it."""
         stamp_ns = t0_ns + round(k * 1e9 / rate_hz)
         t = (stamp_ns - t0_ns) * 1e-9
         phi = (omega * t) % (2.0 * math.pi)
         reel = reel_from_motor(phi, omega, a_ecc)
-        stamp = time_t(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
-        header = header_t(stamp=stamp, frame_id="")
-        writer.write(topics["reel/command"], stamp_ns, ser(joint_state(
-            header=header, name=["motor", "reel"], position=np.array([phi, float(reel.angle)]),
-            velocity=np.array([omega, float(reel.rate)]), effort=empty), joint_state.__msgtype__))
+        stamp = cdr.stamp(stamp_ns)
+        writer.write(topics["reel/command"], stamp_ns, cdr.joints(
+            stamp, ["motor", "reel"], [phi, float(reel.angle)], [omega, float(reel.rate)]))
         sample = integ.push(Command(t, motor_angle=phi, motor_speed=omega))
         if sample is None:
-            continue
+            return None
         ld = sample.loads
-        writer.write(topics["tail/joint_states"], stamp_ns, ser(joint_state(
-            header=header, name=["aes", "pes"], position=np.array([float(ld.theta1), float(ld.theta_s)]),
-            velocity=np.array([float(ld.theta1_rate), float(ld.theta_s_rate)]),
-            effort=np.array([float(ld.joint_torque), pes_stiffness * float(ld.theta_s)])), joint_state.__msgtype__))
-        writer.write(topics["tail/wrench"], stamp_ns, ser(wrench_t(
-            header=header_t(stamp=stamp, frame_id="tail_base"),
-            wrench=wrench_inner(force=vec(x=float(ld.force_x), y=float(ld.force_y), z=0.0),
-                                torque=vec(x=0.0, y=0.0, z=float(ld.moment_z)))), wrench_t.__msgtype__))
+        writer.write(topics["tail/joint_states"], stamp_ns, cdr.joints(
+            stamp, ["aes", "pes"], [float(ld.theta1), float(ld.theta_s)],
+            [float(ld.theta1_rate), float(ld.theta_s_rate)],
+            [float(ld.joint_torque), pes_stiffness * float(ld.theta_s)]))
+        writer.write(topics["tail/wrench"], stamp_ns, cdr.wrench_msg(
+            stamp, float(ld.force_x), float(ld.force_y), float(ld.moment_z)))
         m = motor.sample(t, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), aes_stiffness)
-        writer.write(topics["motor/state"], stamp_ns, ser(joint_state(
-            header=header, name=["motor"], position=np.array([m.phase]), velocity=np.array([m.omega]),
-            effort=np.array([m.torque])), joint_state.__msgtype__))
-        writer.write(topics["motor/power"], stamp_ns, ser(f64(data=m.power), f64.__msgtype__))
-        writer.write(topics["aes/energy"], stamp_ns, ser(f64(data=m.energy), f64.__msgtype__))
+        writer.write(topics["motor/state"], stamp_ns, cdr.joints(stamp, ["motor"], [m.phase], [m.omega], [m.torque]))
+        writer.write(topics["motor/power"], stamp_ns, cdr.scalar(m.power))
+        writer.write(topics["aes/energy"], stamp_ns, cdr.scalar(m.energy))
         stats = window.add(t, m.phase, m.a, m.b, m.power, m.omega)
         if stats is not None:
             values = stats.to_list()
             values[POWER_STATS_FIELDS.index("window_start_s")] += t0_ns * 1e-9
-            writer.write(topics["motor/power_stats"], stamp_ns, ser(f64_array(
-                layout=layout_t(dim=[dim_t(label=label, size=len(values), stride=len(values))], data_offset=0),
-                data=np.array(values)), f64_array.__msgtype__))
-            windows += 1
-    writer.close()
-    return SimulatedBag(path=Path(path), messages=writer.written, commands=n, windows=windows,
-                        seconds_simulated=n / rate_hz, seconds_wall=time.perf_counter() - t_wall)
+            writer.write(topics["motor/power_stats"], stamp_ns, cdr.stats(values))
+        return stats
+
+    with deferred_stop() as stop:
+        try:
+            for k in range(1, n + 1):
+                if stop.requested:
+                    break
+                if step(k) is not None:
+                    windows += 1
+                done = k
+        finally:
+            writer.close()
+    return SimulatedBag(path=Path(path), messages=writer.written, commands=done, windows=windows,
+                        seconds_simulated=done / rate_hz, seconds_wall=time.perf_counter() - t_wall,
+                        interrupted=stop.requested)

@@ -8,7 +8,6 @@ description); a set that fails validation is refused with a reason, logged, coun
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 from collections import Counter
@@ -31,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from fish_twin.model.params import FishParams, load_params
+from fish_twin.stop_signals import record_stop_signals
 
 __all__ = [
     "ERROR",
@@ -98,6 +98,8 @@ def guarded(node: Node, callback: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return callback(*args)
         except Exception as exc:
+            if not node.context.ok():
+                return None    # the node is stopping: rclpy calls fail, nothing to report
             diagnostics = getattr(node, "diagnostics", None)
             if diagnostics is not None:
                 diagnostics.refuse("internal_error", f"{type(exc).__name__}: {exc}")
@@ -299,13 +301,15 @@ class TwinNode(Node):
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Standard main(): init, build the node, print a ready line, spin single-threaded, shut down.
 
-    Exit code 0 after Ctrl-C/SIGTERM even if rclpy raises while tearing down (a race between
-    the signal and a callback in flight); 1 only for an error while running; 2 if the node
-    cannot start.
+    Ctrl-C/SIGINT and SIGTERM end the spin between callbacks, never inside one: the handlers
+    installed here before ``rclpy.init`` only record the signal, and rclpy's own handler (SIGINT
+    and SIGTERM) shuts the context down and wakes the executor. Then ``on_shutdown`` runs (bags
+    close, …). Exit code 0 after a stop signal, even if
+    rclpy raises while the context is going down; 1 only for an error while running; 2 if the
+    node cannot start.
     """
+    stop = record_stop_signals()
     rclpy.init(args=list(args) if args is not None else None)
-    # SIGTERM ends the spin like Ctrl-C so the node shuts down cleanly (bags close, etc.).
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     node = None
     executor = SingleThreadedExecutor()
     code = 0
@@ -313,25 +317,25 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         try:
             node = factory()
         except Exception as exc:
+            if stop.requested or not rclpy.ok():
+                return 0
             print(f"[fish_twin] cannot start: {exc}", file=sys.stderr, flush=True)
             return 2
         executor.add_node(node)
         print(f"[fish_twin] ready: {node.get_fully_qualified_name()}", flush=True)
-        executor.spin()
+        if not stop.requested:
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:
-        # A signal's shutdown can surface as an rclpy error before the context reads as shut down:
-        # give it a moment before calling the exception a failure.
+        # The context is shut down from rclpy's signal thread, so a callback in flight can see an
+        # rclpy error just before the signal is recorded: give it a moment before calling it a failure.
         deadline = time.monotonic() + 0.5
-        while rclpy.ok() and time.monotonic() < deadline:
+        while not stop.requested and rclpy.ok() and time.monotonic() < deadline:
             time.sleep(0.01)
-        if rclpy.ok():
+        if not stop.requested and rclpy.ok():
             print(f"[fish_twin] stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             code = 1
-        else:
-            print(f"[fish_twin] shutdown race (not an error): {type(exc).__name__}: {exc}", file=sys.stderr,
-                  flush=True)
     finally:
         steps: list[Callable[[], Any]] = []
         if node is not None:

@@ -304,9 +304,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     Ctrl-C/SIGINT and SIGTERM end the spin between callbacks, never inside one: the handlers
     installed here before ``rclpy.init`` only record the signal, and rclpy's own handler (SIGINT
     and SIGTERM) shuts the context down and wakes the executor. Then ``on_shutdown`` runs (bags
-    close, …). Exit code 0 after a stop signal, even if
-    rclpy raises while the context is going down; 1 only for an error while running; 2 if the
-    node cannot start.
+    close, …). Exit code 0 after a stop signal, even if rclpy raises while the context is going
+    down; 1 only for an error while running; 2 if the node cannot start.
     """
     stop = record_stop_signals()
     rclpy.init(args=list(args) if args is not None else None)

@@ -27,6 +27,7 @@ from typing import Any
 from bench_common import cpu_seconds, save_report
 
 from fish_twin.client import TwinClient
+from fish_twin.discovery import use_fast_discovery
 from fish_twin.graph_process import running_graph
 
 
@@ -119,6 +120,7 @@ def bare_subscriber_floor(seconds: float = 8.0) -> float:
     code_sub = ("import rclpy;from rclpy.node import Node;from sensor_msgs.msg import JointState\n"
                 "rclpy.init();n=Node('s');n.create_subscription(JointState,'x',lambda m:None,100);rclpy.spin(n)")
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    use_fast_discovery(env)         # the same transport as the graph's nodes
     procs = [subprocess.Popen([sys.executable, "-c", c], env=env, stderr=subprocess.DEVNULL) for c in (code_pub,
                                                                                                        code_sub)]
     try:

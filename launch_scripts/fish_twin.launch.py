@@ -53,6 +53,7 @@ def generate_launch_description() -> LaunchDescription:
     # The same fast-discovery profile as run_twin.py, unless you set your own (fish_twin.discovery).
     env: dict[str, str] = dict(os.environ)
     use_fast_discovery(env)
-    profile = [SetEnvironmentVariable(name, env[name]) for name in ("FASTDDS_DEFAULT_PROFILES_FILE",)
-               if name in env and name not in os.environ]
+    profile = [SetEnvironmentVariable(name, env[name])
+               for name in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+               if name in env and env[name] != os.environ.get(name)]
     return LaunchDescription([*args, *profile, *nodes])

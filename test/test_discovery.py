@@ -1,34 +1,121 @@
-"""The launcher's environment: private domain, localhost discovery, the fast-discovery profile."""
+"""The launcher's environment: private domain, localhost-only discovery, the fast-discovery
+profiles — and that "localhost only" holds for a running node (every UDP socket on 127.0.0.1)."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
-from fish_twin.discovery import DISCOVERY_PROFILE, use_fast_discovery
+import pytest
+
+from fish_twin.discovery import DISCOVERY_PROFILE, LOCALHOST_PROFILE, describe_discovery, use_fast_discovery
 from fish_twin.launcher import ros_env
 
+NS = {"d": "http://www.eprosima.com"}
 
-def test_profile_is_a_fast_dds_participant_profile() -> None:
-    ns = {"d": "http://www.eprosima.com"}
-    root = ET.parse(DISCOVERY_PROFILE).getroot()
-    participant = root.find("d:profiles/d:participant", ns)
+
+@pytest.mark.parametrize("profile", [DISCOVERY_PROFILE, LOCALHOST_PROFILE])
+def test_profiles_announce_fast(profile: Path) -> None:
+    root = ET.parse(profile).getroot()
+    participant = root.find("d:profiles/d:participant", NS)
     assert participant is not None and participant.get("is_default_profile") == "true"
-    lease = participant.find("d:rtps/d:builtin/d:discovery_config/d:leaseAnnouncement/d:nanosec", ns)
+    lease = participant.find("d:rtps/d:builtin/d:discovery_config/d:leaseAnnouncement/d:nanosec", NS)
     assert lease is not None and 0 < int(lease.text or "0") < 1_000_000_000
 
 
-def test_children_get_isolation_and_the_profile(monkeypatch) -> None:
+def test_localhost_profile_keeps_udp_on_loopback() -> None:
+    root = ET.parse(LOCALHOST_PROFILE).getroot()
+    rtps = root.find("d:profiles/d:participant/d:rtps", NS)
+    assert rtps is not None and rtps.findtext("d:useBuiltinTransports", namespaces=NS) == "false"
+    transports = {t.findtext("d:type", namespaces=NS): t
+                  for t in root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", NS)}
+    assert set(transports) == {"SHM", "UDPv4"}
+    udp = transports["UDPv4"]
+    assert [a.text for a in udp.findall("d:interfaceWhiteList/d:address", NS)] == ["127.0.0.1"]
+    addresses = [a.text for a in rtps.iter("{http://www.eprosima.com}address")]
+    assert addresses and set(addresses) == {"127.0.0.1"}
+    assert rtps.find("d:builtin/d:metatrafficMulticastLocatorList", NS) is None
+
+
+def test_children_get_isolation_and_the_localhost_profile(monkeypatch) -> None:
     monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
     env = ros_env(42, isolate=True)
-    assert env["ROS_DOMAIN_ID"] == "42" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["ROS_DOMAIN_ID"] == "42"
+    # The profile confines discovery to 127.0.0.1; rmw must not replace its transports.
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert describe_discovery(env).startswith("localhost only")
+
+
+def test_without_isolation_only_the_announcements_change(monkeypatch) -> None:
+    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    env = ros_env(None, isolate=False)
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(DISCOVERY_PROFILE)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
 def test_a_users_own_profile_is_kept() -> None:
-    env = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_dds.xml"}
+    env = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_dds.xml", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     use_fast_discovery(env)
-    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in env
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in env and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     env = {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_dds.xml"}
     use_fast_discovery(env)
     assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == "/etc/my_dds.xml"
+
+
+def _udp_sockets(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of every UDP socket the process holds, from /proc."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    out = []
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        with open(table) as fh:
+            for line in fh.readlines()[1:]:
+                cols = line.split()
+                if cols[9] in inodes:
+                    hex_ip, hex_port = cols[1].split(":")
+                    if table.endswith("6"):
+                        ip = "ipv6:" + hex_ip
+                    else:
+                        ip = ".".join(str(int(hex_ip[i:i + 2], 16)) for i in (6, 4, 2, 0))
+                    out.append((ip, int(hex_port, 16)))
+    return out
+
+
+@pytest.mark.timeout(60)
+def test_an_isolated_node_listens_only_on_loopback(monkeypatch) -> None:
+    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
+    env = ros_env(None, isolate=True)
+    proc = subprocess.Popen([sys.executable, "-m", "fish_twin.nodes.stiffness_tuner"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        deadline = time.monotonic() + 30
+        for line in proc.stdout:
+            if "ready:" in line or time.monotonic() > deadline:
+                break
+        sockets = _udp_sockets(proc.pid)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    assert sockets, "the node holds no UDP socket"
+    assert {ip for ip, _ in sockets} == {"127.0.0.1"}, sockets     # rmw's own LOCALHOST binds 0.0.0.0

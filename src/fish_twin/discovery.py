@@ -1,9 +1,19 @@
 """Fast DDS discovery settings shared by the launcher, :class:`TwinClient` and the tests.
 
-Fast DDS reads ``FASTDDS_DEFAULT_PROFILES_FILE`` when a participant is created. Our profile
-(``fastdds_discovery.xml``) announces a new participant every 20 ms at start and every 0.2 s
-after (defaults: 5 × 100 ms, then 3 s), so a restarted node is matched in < 0.5 s instead of up
-to ~3 s. A profile the user has set (either variable name) is never replaced.
+Fast DDS reads ``FASTDDS_DEFAULT_PROFILES_FILE`` when a participant is created. Both of our
+profiles announce a new participant every 20 ms at start and every 0.2 s after (defaults:
+5 × 100 ms, then 3 s), so a restarted node is matched in < 0.5 s instead of up to ~3 s.
+
+Localhost-only discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, the launcher's default)
+is provided by ``fastdds_localhost.xml`` instead of rmw_fastrtps, because for LOCALHOST
+rmw_fastrtps replaces a profile's transports by its own (shared memory with default settings
++ UDP bound to 0.0.0.0). Our profile keeps shared memory for data, restricts UDP to 127.0.0.1
+(no multicast, initial peers on localhost) and shortens the shared-memory health check of a
+dead process's port from 1 s to 0.1 s: after a kill -9 under ``--respawn`` the graph publishes
+again after a median 0.7 s instead of 2.0 s. The range is then set to ``SYSTEM_DEFAULT`` so
+that rmw leaves the profile in place; processes with rmw's own LOCALHOST setting still talk to
+ours. A profile the user has set (either variable name) is never replaced; then LOCALHOST
+stays rmw's.
 """
 
 from __future__ import annotations
@@ -11,13 +21,33 @@ from __future__ import annotations
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["DISCOVERY_PROFILE", "use_fast_discovery"]
+__all__ = ["DISCOVERY_PROFILE", "LOCALHOST_PROFILE", "describe_discovery", "use_fast_discovery"]
 
 DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
+LOCALHOST_PROFILE = Path(__file__).with_name("fastdds_localhost.xml")
 _VARIABLES = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
+_RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
 
 def use_fast_discovery(env: MutableMapping[str, str]) -> None:
-    """Point ``env`` at the fast-discovery profile unless a profile file is already set."""
-    if not any(env.get(name) for name in _VARIABLES) and DISCOVERY_PROFILE.is_file():
+    """Point ``env`` at our profile unless a profile file is already set.
+
+    With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` the localhost profile is chosen and the range
+    becomes ``SYSTEM_DEFAULT`` (the profile, not rmw, keeps everything on 127.0.0.1).
+    """
+    if any(env.get(name) for name in _VARIABLES):
+        return
+    if env.get(_RANGE) == "LOCALHOST":
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE)
+        env[_RANGE] = "SYSTEM_DEFAULT"
+    else:
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(DISCOVERY_PROFILE)
+
+
+def describe_discovery(env: MutableMapping[str, str]) -> str:
+    """One line for logs: which discovery range is in force and who enforces it."""
+    profile = next((env[name] for name in _VARIABLES if env.get(name)), None)
+    if profile == str(LOCALHOST_PROFILE):
+        return "localhost only (fish_twin profile: shared memory + UDP on 127.0.0.1, no multicast)"
+    range_ = env.get(_RANGE) or "(default)"
+    return f"{range_}" + (f" (profile {profile})" if profile else "")

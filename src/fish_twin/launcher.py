@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from fish_twin.discovery import use_fast_discovery
+from fish_twin.discovery import describe_discovery, use_fast_discovery
 from fish_twin.graph import NODES, NodeEntry, config_dir
 
 __all__ = ["Launcher", "main"]
@@ -131,12 +131,12 @@ def ros_env(domain_id: int | None, isolate: bool) -> dict[str, str]:
     """The children's environment: private domain + localhost-only discovery unless opted out."""
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
-    use_fast_discovery(env)
     if isolate:
         env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(10, 101))
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     elif domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
+    use_fast_discovery(env)     # LOCALHOST becomes the localhost profile (fish_twin.discovery)
     return env
 
 
@@ -211,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: launcher.request_stop())
     launcher._say(f"[run_twin] ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '(unset)')} "
-                  f"discovery={env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '(default)')} namespace={args.namespace}")
+                  f"discovery={describe_discovery(env)} namespace={args.namespace}")
     code = 0
     try:
         launcher.start_all()

@@ -24,6 +24,7 @@ from std_msgs.msg import Float64
 from fish_twin.bag.recover import recover_bag
 from fish_twin.cli import main as cli_main
 from fish_twin.client import TwinClient
+from fish_twin.discovery import use_fast_discovery
 from fish_twin.graph_process import running_graph
 from fish_twin.model.analysis import cycle_metrics
 from fish_twin.model.params import load_params
@@ -38,6 +39,7 @@ pytestmark = pytest.mark.timeout(180)
 def start_recorder(bag: Path, domain: int) -> subprocess.Popen[str]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
+    use_fast_discovery(env)
     return subprocess.Popen([sys.executable, "-m", "fish_twin.nodes.bag_recorder", "--ros-args", "-r",
                              "__ns:=/fish", "-p", f"output_dir:={bag}"], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)

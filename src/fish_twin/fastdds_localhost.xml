@@ -7,6 +7,9 @@
      - healthy_check_timeout_ms 100 (default 1000): the wait before a shared-memory port left by
        a dead process is treated as dead. Measured in bench_faults (kill -9 of tail_dynamics under
        respawn): median recovery 2.0 s with the default, 0.7 s with 100 ms.
+     - Writers' heartbeat_period 100 ms (default 3 s): a reader that joins a running reliable stream
+       waits for the writer's heartbeat before its first sample is delivered; with the default the
+       first kill after start-up took 2.0-3.7 s to recover (a probe, 4 runs), with 100 ms 0.65-0.88 s.
      - Announcements as in fastdds_discovery.xml: 20 every 20 ms at start, then every 0.2 s. -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
@@ -47,5 +50,10 @@
         </builtin>
       </rtps>
     </participant>
+    <data_writer profile_name="fish_twin_writer" is_default_profile="true">
+      <times>
+        <heartbeat_period><sec>0</sec><nanosec>100000000</nanosec></heartbeat_period>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

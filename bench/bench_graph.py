@@ -5,8 +5,10 @@
    nodes' own counters, printed when they stop after the graph has drained), latency from the
    command stamp to motor/power (measured by motor_power when it publishes, reported per 1 s),
    and CPU per node from /proc over the window. This process subscribes to nothing at 1 kHz.
-2. Sim mode: the highest real-time factor at which every command of a 10 s (wall) run is
-   processed by tail_dynamics and motor_power (checked after the commander stops).
+2. Sim mode: the highest real-time factor the graph sustains without loss over a 10 s (wall)
+   run: no gap in the command stream at tail_dynamics or in the tail states at motor_power from
+   their first message on, and both handled the commander's last command (checked after the
+   commander stops). Commands sent before tail_dynamics' subscription matched are reported.
 3. A bare rclpy subscriber at 1 kHz in the same run: the floor one ROS 2 wake-up per message
    costs on this machine, to read the per-node CPU against.
 
@@ -36,16 +38,19 @@ def status_value(twin: TwinClient, node: str, key: str) -> int:
     return int(entries[-1][2][key]) if entries else 0
 
 
-def final_counts(out: str) -> dict[str, int]:
-    """Counters the nodes print when they stop."""
-    def grab(pattern: str) -> int:
+def final_counts(out: str) -> dict[str, Any]:
+    """Counters (and the last stamp handled, absolute s) the nodes print when they stop."""
+    def grab(pattern: str, cast: Any = int) -> Any:
         m = re.search(pattern, out)
-        return int(m.group(1)) if m else -1
+        return cast(m.group(1)) if m else -1
     return {"sent": grab(r"reel_commander sent (\d+) commands"),
+            "sent_last_s": grab(r"reel_commander sent \d+ commands, last stamp ([\d.]+) s", float),
             "tail": grab(r"tail_dynamics accepted (\d+) commands"),
             "tail_missing": grab(r"tail_dynamics accepted \d+ commands, (\d+) missing"),
+            "tail_last_s": grab(r"tail_dynamics accepted .*, last stamp ([\d.]+) s", float),
             "motor": grab(r"motor_power published (\d+) samples"),
-            "motor_missing": grab(r"motor_power published \d+ samples, (\d+) tail states missing")}
+            "motor_missing": grab(r"motor_power published \d+ samples, (\d+) tail states missing"),
+            "motor_last_s": grab(r"motor_power published .*; last stamp ([\d.]+) s", float)}
 
 
 def stop_and_count(graph: Any, twin: TwinClient, drain_s: float) -> dict[str, int]:
@@ -104,8 +109,13 @@ def sim_run(rtf: float, seconds: float = 10.0) -> dict[str, Any]:
         t0 = time.monotonic()
         twin.spin_until(lambda: time.monotonic() > t0 + seconds, seconds + 10)
         counts = stop_and_count(graph, twin, 3.0)
-    lossless = counts["tail_missing"] == 0 == counts["motor_missing"] and counts["tail"] > 0.99 * counts["sent"]
-    return {"rtf": rtf, **counts, "lossless": lossless,
+    # Sustained without loss: no gap in either stream from its first message on, and both nodes
+    # handled the commander's last command (nothing left behind or dropped at the end). Commands
+    # sent before tail_dynamics' subscription matched (start-up) are reported, not counted as loss.
+    drained = all(abs(counts[k] - counts["sent_last_s"]) < 5e-4 for k in ("tail_last_s", "motor_last_s"))
+    lossless = counts["tail_missing"] == 0 == counts["motor_missing"] and drained and counts["tail"] > 0
+    return {"rtf": rtf, **counts, "lossless": lossless, "drained": drained,
+            "startup_commands": counts["sent"] - counts["tail"] - counts["tail_missing"],
             "sim_seconds": counts["sent"] / 1000.0}
 
 
@@ -159,7 +169,11 @@ def main() -> int:
         r = sim_run(rtf)
         report["sim"].append(r)
         print(f"sim x{rtf:g}: {r['sent']} commands, tail {r['tail']} (missing {r['tail_missing']}), "
-              f"motor {r['motor']} (missing {r['motor_missing']})"
+              f"motor {r['motor']} (missing {r['motor_missing']}), last command handled by both: "
+              f"{'yes' if r['drained'] else 'NO'}"
+              + ("" if r["drained"] else f" (last stamps: commander {r['sent_last_s']}, tail_dynamics "
+                                         f"{r['tail_last_s']}, motor_power {r['motor_last_s']} s)")
+              + f"; {r['startup_commands']} sent before tail_dynamics matched"
               f" -> {'lossless' if r['lossless'] else 'LOSS'}")
     ok = [r["rtf"] for r in report["sim"] if r["lossless"]]
     report["max_lossless_rtf"] = max(ok) if ok else None

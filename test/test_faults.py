@@ -47,7 +47,7 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
             t_kill = time.time()
             os.kill(pid, signal.SIGKILL)
             if name == "bag_recorder":
-                killed_recorder_at = time.monotonic()
+                killed_recorder_at = t_kill
             assert twin.spin_until(lambda n=name, s=starts: len(graph.pids[n]) > s, 10), graph.output()
             new_pid = graph.pids[name][-1]
             assert new_pid != pid and not alive(pid)
@@ -67,8 +67,12 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
                     except TwinError:
                         return False
                 assert twin.spin_until(tuned, 30)
-        # Give the respawned recorder time to discover the graph and record.
-        twin.spin_until(lambda: time.monotonic() > killed_recorder_at + 8.0, 15)
+        # The respawned recorder discovers the graph and records (its diagnostics count per topic).
+        def recorded_commands() -> int:
+            fresh = [v for stamp, _, v in twin.node_status("bag_recorder") if stamp > killed_recorder_at]
+            return int(fresh[-1].get("count /fish/reel/command", 0)) if fresh else 0
+        assert twin.spin_until(lambda: recorded_commands() > 1000, 30), \
+            (recorded_commands(), [line for line in graph.output().splitlines() if "bag_recorder" in line])
         assert graph.stop() == 0
     print(f"recovery after kill -9 (s): {[round(r, 2) for r in recoveries]}, "
           f"median {statistics.median(recoveries):.2f}")

@@ -64,6 +64,7 @@ class ReelCommander(TwinNode):
         self._grid_origin_ns: int | None = None
         self._last_ns: int | None = None
         self.sent = 0
+        self.last_sent_ns = 0
         self._timer = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -101,7 +102,8 @@ class ReelCommander(TwinNode):
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
-        print(f"[fish_twin] reel_commander sent {self.sent} commands", flush=True)
+        last = f"{self.last_sent_ns * 1e-9:.6f} s" if self.sent else "none"
+        print(f"[fish_twin] reel_commander sent {self.sent} commands, last stamp {last}", flush=True)
 
     def destroy_node(self) -> None:
         self.on_shutdown()
@@ -183,6 +185,7 @@ class ReelCommander(TwinNode):
             msg.velocity.append(float(reel.rate))
         self._pub.publish(msg)
         self.sent += 1
+        self.last_sent_ns = t_ns
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         return OK, f"commanding {self.p('frequency_hz'):g} Hz", {

@@ -136,8 +136,10 @@ class TailDynamics(TwinNode):
 
 
     def on_shutdown(self) -> None:
+        last = self.stream.last_stamp
         print(f"[fish_twin] tail_dynamics accepted {self.accepted} commands, {self.stream.missing} missing "
-              "in the stream", flush=True)
+              f"in the stream, last stamp {'none' if last is None else f'{self._origin.absolute(last):.6f} s'}",
+              flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -97,6 +97,11 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
     errors = [line for line in graph.output().splitlines() if "[fish_twin]" in line and "ready" not in line]
     assert "exit codes {'reel_commander': 0, 'tail_dynamics': 0, 'motor_power': 0, 'stiffness_tuner': 0}" \
         in graph.output(), errors
+    # Every node's final counters reach the launcher's output before it reports the stop.
+    out = graph.output()
+    stopped = out.index("[run_twin] stopped;")
+    for final in ("reel_commander sent", "tail_dynamics accepted", "motor_power published"):
+        assert 0 <= out.find(final) < stopped, (final, out[-2000:])
     assert not [pid for pid in pids if alive(pid)]
     assert os.environ["ROS_DOMAIN_ID"] == str(domain)
 

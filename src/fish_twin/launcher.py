@@ -39,6 +39,7 @@ class Child:
     restarts: int = 0
     ready: threading.Event = field(default_factory=threading.Event)
     started_at: float = 0.0
+    pump: threading.Thread | None = None      # forwards the process's output
 
 
 class Launcher:
@@ -71,7 +72,8 @@ class Launcher:
             child.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             bufsize=1, start_new_session=True)
         child.started_at = time.monotonic()
-        threading.Thread(target=self._pump, args=(child, child.process), daemon=True).start()
+        child.pump = threading.Thread(target=self._pump, args=(child, child.process), daemon=True)
+        child.pump.start()
         self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})")
 
     def start_all(self) -> None:
@@ -124,6 +126,11 @@ class Launcher:
                 proc.kill()
                 proc.wait()
                 self._say(f"[run_twin] pid {proc.pid} killed after {GRACE_S} s")
+        # Forward each node's last lines (final counters, "bag closed") before reporting the stop.
+        deadline = time.monotonic() + 1.0
+        for child in self.children:
+            if child.pump is not None:
+                child.pump.join(max(0.0, deadline - time.monotonic()))
         return [c.process.returncode if c.process else None for c in self.children]
 
 

@@ -53,7 +53,7 @@ def final_counts(out: str) -> dict[str, Any]:
             "motor_last_s": grab(r"motor_power published .*; last stamp ([\d.]+) s", float)}
 
 
-def stop_and_count(graph: Any, twin: TwinClient, drain_s: float) -> dict[str, int]:
+def stop_and_count(graph: Any, twin: TwinClient, drain_s: float) -> dict[str, Any]:
     """Stop the commander, let the graph drain, stop the graph; the nodes' final counters."""
     try:
         os.kill(graph.pids["reel_commander"][-1], 2)

@@ -11,11 +11,10 @@ rmw_fastrtps replaces a profile's transports by its own (shared memory with defa
 (no multicast, initial peers on localhost), shortens the shared-memory health check of a dead
 process's port from 1 s to 0.1 s and the writers' heartbeat period from 3 s to 0.1 s (a reader
 joining a running reliable stream waits for a heartbeat): after a kill -9 under ``--respawn``
-the graph publishes again after a median 1.0 s, at most 2.0 s in 10 kills (before: median
-2.0 s, the first kill 3.5–4.5 s). The range is then set to ``SYSTEM_DEFAULT`` so
-that rmw leaves the profile in place; processes with rmw's own LOCALHOST setting still talk to
-ours. A profile the user has set (either variable name) is never replaced; then LOCALHOST
-stays rmw's.
+the graph publishes again about twice as fast (figures: README, ``make bench-faults``). The
+range is then set to ``SYSTEM_DEFAULT`` so that rmw leaves the profile in place; processes with
+rmw's own LOCALHOST setting still talk to ours. A profile the user has set (either variable
+name) is never replaced; then LOCALHOST stays rmw's.
 """
 
 from __future__ import annotations

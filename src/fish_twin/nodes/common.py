@@ -129,6 +129,10 @@ class StampOrigin:
         """Back to seconds since the clock's epoch (for reports)."""
         return t + (self.origin_ns or 0) * 1e-9
 
+    def text(self, t: float | None) -> str:
+        """``t`` (relative s, or None) as absolute seconds for a log line."""
+        return "none" if t is None else f"{self.absolute(t):.6f} s"
+
 
 def s_to_stamp(t: float, msg_stamp: Any) -> Any:
     """Write seconds ``t`` into a builtin_interfaces/Time (in place) and return it."""

@@ -228,11 +228,8 @@ class MotorPower(TwinNode):
         print(f"[fish_twin] motor_power published {self.samples} samples, {self.stream.missing} tail states "
               f"missing in the stream; latency from command stamp "
               f"p50 {1e3 * self.latency.quantile(0.5):.3f} ms p99 {1e3 * self.latency.quantile(0.99):.3f} ms "
-              f"max {1e3 * self.latency.max_s:.3f} ms; last stamp {self._last_stamp_text()}", flush=True)
-
-    def _last_stamp_text(self) -> str:
-        last = self.stream.last_stamp
-        return "none" if last is None else f"{self._origin.absolute(last):.6f} s"
+              f"max {1e3 * self.latency.max_s:.3f} ms; last stamp {self._origin.text(self.stream.last_stamp)}",
+              flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -136,10 +136,8 @@ class TailDynamics(TwinNode):
 
 
     def on_shutdown(self) -> None:
-        last = self.stream.last_stamp
         print(f"[fish_twin] tail_dynamics accepted {self.accepted} commands, {self.stream.missing} missing "
-              f"in the stream, last stamp {'none' if last is None else f'{self._origin.absolute(last):.6f} s'}",
-              flush=True)
+              f"in the stream, last stamp {self._origin.text(self.stream.last_stamp)}", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

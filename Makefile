@@ -29,7 +29,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: install
-	$(BIN)/python -m fish_twin.demo
+	$(BIN)/python -m fish_twin.runtime.demo
 
 test: install
 	$(BIN)/python -m pytest $(PYTEST_ARGS)

@@ -22,13 +22,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from bench_common import cpu_seconds, save_report
+from bench_common import cpu_seconds, running_graph, save_report
 from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.analyze import analyze_bag
 from fish_twin.bag.simulate import write_simulated_bag
 from fish_twin.bag.writer import BagWriter, typestore
-from fish_twin.graph_process import running_graph
 from fish_twin.model.params import load_params
 
 

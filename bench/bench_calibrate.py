@@ -26,10 +26,10 @@ from typing import Any
 import yaml
 from bench_common import save_report
 
-from fish_twin.model.calibration import CalibrationData, calibrate, parse_free
+from fish_twin.calibration.fit import CalibrationData, calibrate, parse_free
+from fish_twin.calibration.targets import METRICS, evaluate, load_targets, target_conditions
 from fish_twin.model.params import load_params
 from fish_twin.model.steady_state import periodic_steady_state
-from fish_twin.model.targets import METRICS, evaluate, load_targets, target_conditions
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,10 +1,22 @@
-"""Helpers shared by the benchmark scripts: process CPU time and the JSON report."""
+"""Helpers shared by the benchmark scripts: process CPU time, the JSON report, the graph runner.
+
+The graph runner is a test helper (``test/graph_process.py``): the repository root goes on
+``sys.path`` so that the benchmarks use the same one.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import sys
+from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from test.graph_process import alive, running_graph
+
+__all__ = ["alive", "cpu_seconds", "running_graph", "save_report"]
 
 TICKS = os.sysconf("SC_CLK_TCK")
 

@@ -19,13 +19,12 @@ import sys
 import time
 from typing import Any
 
-from bench_common import cpu_seconds, save_report
+from bench_common import cpu_seconds, running_graph, save_report
 from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient
-from fish_twin.discovery import use_fast_discovery
-from fish_twin.graph_process import running_graph
 from fish_twin.nodes.common import reliable_qos
+from fish_twin.runtime.discovery import use_fast_discovery
 
 
 def rss_mib(pid: int) -> float:

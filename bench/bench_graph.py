@@ -26,11 +26,10 @@ import sys
 import time
 from typing import Any
 
-from bench_common import cpu_seconds, save_report
+from bench_common import cpu_seconds, running_graph, save_report
 
 from fish_twin.client import TwinClient
-from fish_twin.discovery import use_fast_discovery
-from fish_twin.graph_process import running_graph
+from fish_twin.runtime.discovery import use_fast_discovery
 
 
 def status_value(twin: TwinClient, node: str, key: str) -> int:

@@ -2,7 +2,7 @@
 
     ros2 launch launch_scripts/fish_twin.launch.py namespace:=/fish frequency_hz:=6.0
 
-The node list comes from :data:`fish_twin.graph.NODES`, the same list the embedded launcher
+The node list comes from :data:`fish_twin.runtime.node_list.NODES`, the same list the embedded launcher
 (``launch_scripts/run_twin.py``) uses, and the parameter files are the same
 (``config/twin.params.yaml`` plus ``config/fish.yaml`` through each node's ``params_file``).
 Each node is started through its console script (``pip install -e .`` puts them on PATH).
@@ -18,8 +18,9 @@ from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
-from fish_twin.discovery import use_fast_discovery
-from fish_twin.graph import NODES, config_dir
+from fish_twin.paths import config_file
+from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.node_list import NODES, NodeRole
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -27,8 +28,8 @@ def generate_launch_description() -> LaunchDescription:
     fish_params = LaunchConfiguration("fish_params")
     args = [
         DeclareLaunchArgument("namespace", default_value="/fish"),
-        DeclareLaunchArgument("params_file", default_value=str(config_dir() / "twin.params.yaml")),
-        DeclareLaunchArgument("fish_params", default_value=str(config_dir() / "fish.yaml")),
+        DeclareLaunchArgument("params_file", default_value=str(config_file("twin.params.yaml"))),
+        DeclareLaunchArgument("fish_params", default_value=str(config_file("fish.yaml"))),
         DeclareLaunchArgument("frequency_hz", default_value="6.0"),
         DeclareLaunchArgument("no_commander", default_value="false",
                               description="true: follow an external reel/command publisher"),
@@ -40,9 +41,9 @@ def generate_launch_description() -> LaunchDescription:
         if entry.name == "reel_commander":
             overrides["frequency_hz"] = LaunchConfiguration("frequency_hz")
         condition = None
-        if entry.role == "commander":
+        if entry.role is NodeRole.COMMANDER:
             condition = UnlessCondition(LaunchConfiguration("no_commander"))
-        elif entry.role == "recorder":
+        elif entry.role is NodeRole.RECORDER:
             overrides["output_dir"] = LaunchConfiguration("record")
             condition = IfCondition(PythonExpression(["'", LaunchConfiguration("record"), "' != ''"]))
         nodes.append(Node(
@@ -50,7 +51,7 @@ def generate_launch_description() -> LaunchDescription:
             parameters=[LaunchConfiguration("params_file"), overrides],
             condition=condition,
         ))
-    # The same fast-discovery profile as run_twin.py, unless you set your own (fish_twin.discovery).
+    # The same fast-discovery profile as run_twin.py, unless you set your own (fish_twin.runtime.discovery).
     env: dict[str, str] = dict(os.environ)
     use_fast_discovery(env)
     profile = [SetEnvironmentVariable(name, env[name])

@@ -3,12 +3,12 @@
 
     python launch_scripts/run_twin.py --duration 10 --frequency 6
 
-See ``--help`` and README.md. The logic lives in :mod:`fish_twin.launcher`.
+See ``--help`` and README.md. The logic lives in :mod:`fish_twin.runtime.launcher`.
 """
 
 import sys
 
-from fish_twin.launcher import main
+from fish_twin.runtime.launcher import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -13,7 +13,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from fish_twin.discovery import use_fast_discovery
+from fish_twin.runtime.discovery import use_fast_discovery
 
 
 def private_domain() -> int:

@@ -11,15 +11,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient
-from fish_twin.graph_process import running_graph
+from fish_twin.live.command import Command
+from fish_twin.live.motor_from_tail import MotorFromTail
+from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.analysis import tune
-from fish_twin.model.command import Command
 from fish_twin.model.kinematics import reel_from_motor
-from fish_twin.model.live import TailIntegrator
-from fish_twin.model.motor_from_tail import MotorFromTail
 from fish_twin.model.params import FishParams
 from fish_twin.nodes.common import reliable_qos
 
+from .graph_process import running_graph
 from .ros_helpers import pace, private_domain, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(180)

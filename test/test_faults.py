@@ -19,9 +19,9 @@ from sensor_msgs.msg import JointState
 
 from fish_twin.bag.recover import recover_bag
 from fish_twin.client import TwinClient, TwinError
-from fish_twin.graph_process import alive, running_graph
 from fish_twin.nodes.common import reliable_qos
 
+from .graph_process import alive, running_graph
 from .ros_helpers import private_domain
 
 pytestmark = pytest.mark.timeout(240)

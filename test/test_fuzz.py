@@ -13,12 +13,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient, TwinError
-from fish_twin.graph_process import alive, running_graph
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.common import reliable_qos
 
+from .graph_process import alive, running_graph
 from .ros_helpers import pace, private_domain, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(240)

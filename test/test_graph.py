@@ -10,13 +10,13 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient
-from fish_twin.graph_process import alive, running_graph
 from fish_twin.model.analysis import tune
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.common import reliable_qos
 
+from .graph_process import alive, running_graph
 from .ros_helpers import private_domain
 
 pytestmark = pytest.mark.timeout(180)

@@ -28,9 +28,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from fish_twin.discovery import use_fast_discovery
-from fish_twin.model.power_window import PowerStats
+from fish_twin.live.power_window import PowerStats
 from fish_twin.nodes.common import latched_qos
+from fish_twin.runtime.discovery import use_fast_discovery
 
 __all__ = ["TwinClient", "TwinError"]
 
@@ -56,7 +56,7 @@ class TwinClient:
 
     def __init__(self, namespace: str = "/fish", node_name: str = "twin_client") -> None:
         self.namespace = namespace.rstrip("/")
-        use_fast_discovery(os.environ)      # before the participant exists (see fish_twin.discovery)
+        use_fast_discovery(os.environ)      # before the participant exists (see fish_twin.runtime.discovery)
         self._context = Context()
         rclpy.init(context=self._context)
         # No /rosout and no parameter services: nothing of this client's own to publish, and a

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fish_twin.cli import main
+from fish_twin.cli.main import main
 from fish_twin.model.analysis import cycle_metrics, tune
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state

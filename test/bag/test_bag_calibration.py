@@ -9,9 +9,9 @@ import yaml
 
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.observations import bag_observation
-from fish_twin.cli import main
-from fish_twin.model.calibration import CalibrationData, calibrate, parse_free
-from fish_twin.model.observations import observation_residuals
+from fish_twin.calibration.fit import CalibrationData, calibrate, parse_free
+from fish_twin.calibration.observations import observation_residuals
+from fish_twin.cli.main import main
 from fish_twin.model.params import FishParams, load_params, params_to_mapping
 
 

@@ -22,15 +22,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from fish_twin.bag.recover import recover_bag
-from fish_twin.cli import main as cli_main
+from fish_twin.cli.main import main as cli_main
 from fish_twin.client import TwinClient
-from fish_twin.discovery import use_fast_discovery
-from fish_twin.graph_process import running_graph
 from fish_twin.model.analysis import cycle_metrics
 from fish_twin.model.params import load_params
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.nodes.common import reliable_qos
+from fish_twin.runtime.discovery import use_fast_discovery
 
+from ..graph_process import running_graph
 from ..ros_helpers import pace, private_domain, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(180)

@@ -109,7 +109,7 @@ def test_interrupted_simulate_bag_is_closed_intact(tmp_path: Path, sig: str) -> 
     """Ctrl-C (or SIGTERM) in the middle of `fish-twin simulate --bag` closes the bag with every
     message written so far: readable by both readers, counts as reported, exit code 130."""
     bag = tmp_path / "sim"
-    proc = subprocess.Popen([sys.executable, "-m", "fish_twin.cli", "simulate", "--frequency", "6",
+    proc = subprocess.Popen([sys.executable, "-m", "fish_twin.cli.main", "simulate", "--frequency", "6",
                              "--duration", "120", "--bag", str(bag)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     mcap = bag / "sim.mcap"

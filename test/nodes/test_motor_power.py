@@ -12,9 +12,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fish_twin.model.command import Command
-from fish_twin.model.live import TailIntegrator
-from fish_twin.model.power_window import PowerStats, PowerWindow
+from fish_twin.live.command import Command
+from fish_twin.live.power_window import PowerStats, PowerWindow
+from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.transmission import aes_energy, motor_power, motor_torque, power_split
 from fish_twin.nodes.common import StampOrigin, latched_qos, s_to_stamp
 from fish_twin.nodes.motor_power import MotorPower

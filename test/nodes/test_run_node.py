@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from fish_twin.discovery import use_fast_discovery
+from fish_twin.runtime.discovery import use_fast_discovery
 
 from ..ros_helpers import private_domain
 

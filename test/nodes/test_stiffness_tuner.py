@@ -10,8 +10,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from fish_twin.live.power_window import PowerStats
 from fish_twin.model.analysis import tune
-from fish_twin.model.power_window import PowerStats
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.common import latched_qos

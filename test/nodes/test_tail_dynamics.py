@@ -10,8 +10,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from fish_twin.model.command import Command
-from fish_twin.model.live import TailIntegrator
+from fish_twin.live.command import Command
+from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.nodes.common import StampOrigin, s_to_stamp
 from fish_twin.nodes.tail_dynamics import TailDynamics
 

@@ -20,9 +20,9 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.errors import BagError
+from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.analysis import critical_force, tune_from_quadratic
 from fish_twin.model.params import FishParams, load_params, params_from_mapping
-from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
 
@@ -233,7 +233,7 @@ def write_outputs(analysis: BagAnalysis, out: Path, params: FishParams | None = 
         w.writerow([*POWER_STATS_FIELDS, "kappa1_star"])
         for s in analysis.windows:
             w.writerow([f"{x:.10g}" for x in s.to_list()] + [f"{-s.ab_cov / s.b_var:.10g}"])
-    from fish_twin.plots import plot_bag
+    from fish_twin.cli.plots import plot_bag
 
     plot_bag(analysis, out, params)
     return ["summary.yaml", "windows.csv", "power.png", "variance.png", "angles.png"]

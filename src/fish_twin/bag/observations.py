@@ -17,7 +17,7 @@ import yaml
 
 from fish_twin.bag.analyze import JOINT_STATE, _series, custom_data, open_reader, power_stats
 from fish_twin.bag.errors import BagError
-from fish_twin.model.observations import SIGNALS, HarmonicObservation, harmonic_fit
+from fish_twin.calibration.observations import SIGNALS, HarmonicObservation, harmonic_fit
 from fish_twin.model.params import params_from_mapping
 
 __all__ = ["bag_observation"]

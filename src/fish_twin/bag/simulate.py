@@ -19,13 +19,13 @@ import numpy as np
 
 from fish_twin.bag.writer import BagWriter, typestore
 from fish_twin.interfaces import TWIN_TOPICS
-from fish_twin.model.command import Command
+from fish_twin.live.command import Command
+from fish_twin.live.motor_from_tail import MotorFromTail
+from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
+from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
-from fish_twin.model.live import TailIntegrator
-from fish_twin.model.motor_from_tail import MotorFromTail
 from fish_twin.model.params import FishParams, params_to_mapping
-from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
-from fish_twin.stop_signals import deferred_stop
+from fish_twin.runtime.stop_signals import deferred_stop
 
 __all__ = ["SimulatedBag", "write_simulated_bag"]
 

@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 import yaml
 
 from fish_twin.model.errors import ParameterError
+from fish_twin.paths import config_file
 
 __all__ = [
     "ChordLength",
@@ -304,13 +305,11 @@ def params_to_mapping(params: FishParams) -> dict[str, Any]:
 
 
 def default_params_path() -> Path:
-    """``config/fish.yaml`` of the source tree, or the copy installed with the package."""
-    here = Path(__file__).resolve()
-    for candidate in (here.parents[3] / "config" / "fish.yaml",
-                      here.parents[1] / "config" / "fish.yaml"):
-        if candidate.is_file():
-            return candidate
-    raise ParameterError("config/fish.yaml not found: pass a parameter file explicitly")
+    """``config/fish.yaml`` of the repository."""
+    candidate = config_file("fish.yaml")
+    if candidate.is_file():
+        return candidate
+    raise ParameterError(f"{candidate} not found: pass a parameter file explicitly")
 
 
 def load_params(path: str | Path | None = None) -> FishParams:

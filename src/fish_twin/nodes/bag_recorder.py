@@ -24,10 +24,10 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from std_msgs.msg import Float64MultiArray
 
 from fish_twin.bag.writer import BagWriter
-from fish_twin.graph import config_dir
 from fish_twin.interfaces import RECORDED_ABSOLUTE, TWIN_TOPICS
 from fish_twin.model.params import FishParams, default_params_path
 from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, create_draining_subscription, guarded, run_node
+from fish_twin.paths import config_file
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -45,7 +45,7 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("flush_period_s", 1.0, "data time between flushes to disk (bounds the loss on a crash)", "s",
                   0.05, 60.0, read_only=True),
         ParamSpec("discovery_period_s", 1.0, "how often the graph is searched for topics", "s", 0.1, 60.0),
-        ParamSpec("twin_params_file", str(config_dir() / "twin.params.yaml"), "node parameter file stored in the "
+        ParamSpec("twin_params_file", str(config_file("twin.params.yaml")), "node parameter file stored in the "
                   "bag's metadata", read_only=True),
     )
 

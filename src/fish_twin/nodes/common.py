@@ -30,7 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from fish_twin.model.params import FishParams, load_params
-from fish_twin.stop_signals import record_stop_signals
+from fish_twin.runtime.stop_signals import record_stop_signals
 
 __all__ = [
     "ERROR",

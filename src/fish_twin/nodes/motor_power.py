@@ -4,7 +4,7 @@ From each ``tail/joint_states`` message (θ1, θ̇1, τJ1; the drive follows fro
 it publishes ``motor/state`` (JointState ``motor``: φm, ω, T_m), ``motor/power``
 (Float64, P_m [W]), ``aes/energy`` (Float64, E_aes [J]) and, per window of ``window_cycles``
 whole motor cycles, ``motor/power_stats`` (Float64MultiArray, transient-local) laid out as
-:data:`fish_twin.model.power_window.POWER_STATS_FIELDS`.
+:data:`fish_twin.live.power_window.POWER_STATS_FIELDS`.
 
 The installed AES is set by ``aes_stiffness`` [N m] or ``aes_thickness_mm``; the last one set
 wins. A change drops the open statistics window (its P_m would mix two stiffnesses).
@@ -21,14 +21,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from fish_twin.model.command import CommandRejected
-from fish_twin.model.latency import LatencyHistogram
-from fish_twin.model.measured import MeasuredPower
-from fish_twin.model.motor_from_tail import MAX_GAP_S, MotorFromTail
+from fish_twin.live.command import CommandRejected
+from fish_twin.live.measured import MeasuredPower
+from fish_twin.live.motor_from_tail import MAX_GAP_S, MotorFromTail
+from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.params import FishParams, ModelConvention
-from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
-from fish_twin.model.stream import StreamMonitor
 from fish_twin.nodes.common import (
     ERROR,
     OK,
@@ -42,6 +40,8 @@ from fish_twin.nodes.common import (
     run_node,
 )
 from fish_twin.nodes.messages import joint_map
+from fish_twin.nodes.telemetry.latency import LatencyHistogram
+from fish_twin.nodes.telemetry.stream import StreamMonitor
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:

@@ -25,10 +25,10 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from fish_twin.live.power_window import PowerStats
 from fish_twin.model.analysis import Objective, TuneResult, critical_force, tune, tune_from_quadratic
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import FishParams, ModelConvention
-from fish_twin.model.power_window import PowerStats
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
 from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, guarded, latched_qos, run_node

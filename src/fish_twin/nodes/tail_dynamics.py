@@ -16,10 +16,9 @@ from typing import Any
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from fish_twin.model.command import CommandRejected
-from fish_twin.model.live import TailIntegrator, TailSample
+from fish_twin.live.command import CommandRejected
+from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
-from fish_twin.model.stream import StreamMonitor
 from fish_twin.nodes.common import (
     ERROR,
     OK,
@@ -32,6 +31,7 @@ from fish_twin.nodes.common import (
     run_node,
 )
 from fish_twin.nodes.messages import command_from_joint_state
+from fish_twin.nodes.telemetry.stream import StreamMonitor
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:

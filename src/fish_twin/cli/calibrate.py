@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fish_twin.model.calibration import (
+from fish_twin.calibration.fit import (
     DEFAULT_MAX_STEPS,
     DEFAULT_TOLERANCE,
     CalibrationData,
@@ -31,10 +31,10 @@ from fish_twin.model.calibration import (
     calibrate,
     parse_free,
 )
+from fish_twin.calibration.observations import HarmonicObservation
+from fish_twin.calibration.targets import Evaluation, evaluate, load_targets
 from fish_twin.model.errors import FishTwinError
-from fish_twin.model.observations import HarmonicObservation
 from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
-from fish_twin.model.targets import Evaluation, evaluate, load_targets
 
 __all__ = ["add_calibration_commands"]
 

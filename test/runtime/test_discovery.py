@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from fish_twin.discovery import DISCOVERY_PROFILE, LOCALHOST_PROFILE, describe_discovery, use_fast_discovery
-from fish_twin.launcher import ros_env
+from fish_twin.runtime.discovery import DISCOVERY_PROFILE, LOCALHOST_PROFILE, describe_discovery, use_fast_discovery
+from fish_twin.runtime.launcher import ros_env
 
 NS = {"d": "http://www.eprosima.com"}
 

@@ -13,7 +13,7 @@ import bisect
 import math
 from collections import deque
 
-from fish_twin.model.power_window import PowerStats, PowerWindow
+from fish_twin.live.power_window import PowerStats, PowerWindow
 
 __all__ = ["MeasuredPower"]
 

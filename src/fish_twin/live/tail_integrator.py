@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fish_twin.model.command import Command, DriveTrack
+from fish_twin.live.command import Command, DriveTrack
 from fish_twin.model.kinematics import Drive
 from fish_twin.model.params import FishParams
 from fish_twin.model.tail import FinDrive, TailConstants, TailLoads, TailState, fin_drive, rk4_step, tail_loads
@@ -64,7 +64,7 @@ class TailIntegrator:
         self.track.reset()
 
     def push(self, cmd: Command) -> TailSample | None:
-        """Advance to ``cmd``'s stamp; raises :class:`~fish_twin.model.command.CommandRejected`
+        """Advance to ``cmd``'s stamp; raises :class:`~fish_twin.live.command.CommandRejected`
         (state untouched) for a command the stream cannot accept. None when the command defines
         no drive yet (a first motor angle without a speed)."""
         fresh = self.track.last_stamp is None

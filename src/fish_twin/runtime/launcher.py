@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from fish_twin.discovery import describe_discovery, use_fast_discovery
-from fish_twin.graph import NODES, NodeEntry, config_dir
+from fish_twin.paths import config_file
+from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
+from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
 
 __all__ = ["Launcher", "main"]
 
@@ -143,7 +144,7 @@ def ros_env(domain_id: int | None, isolate: bool) -> dict[str, str]:
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     elif domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
-    use_fast_discovery(env)     # LOCALHOST becomes the localhost profile (fish_twin.discovery)
+    use_fast_discovery(env)     # LOCALHOST becomes the localhost profile (fish_twin.runtime.discovery)
     return env
 
 
@@ -153,7 +154,7 @@ def node_argv(entry: NodeEntry, *, namespace: str, params_file: Path, fish_param
             "--params-file", str(params_file)]
     if fish_params is not None:
         argv += ["-p", f"params_file:={fish_params}"]
-    if sim and entry.role != "commander":
+    if sim and entry.role is not NodeRole.COMMANDER:
         argv += ["-p", "use_sim_time:=true"]
     for item in overrides:
         node, _, assignment = item.partition(":")
@@ -167,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     ap.add_argument("--namespace", default="/fish", help="namespace of every node (default /fish)")
     ap.add_argument("--frequency", type=float, default=None, metavar="HZ", help="reel_commander frequency_hz")
-    ap.add_argument("--params-file", type=Path, default=config_dir() / "twin.params.yaml",
+    ap.add_argument("--params-file", type=Path, default=config_file("twin.params.yaml"),
                     help="ROS parameter file (default config/twin.params.yaml)")
     ap.add_argument("--fish-params", type=Path, default=None,
                     help="physical parameter file (default config/fish.yaml)")
@@ -208,8 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"run_twin: error: {args.record} already exists (a bag is never overwritten)", file=sys.stderr)
             return 2
         overrides.append(f"bag_recorder:output_dir:={args.record.resolve()}")
-    entries = [e for e in NODES if not (args.no_commander and e.role == "commander")
-               and (e.role != "recorder" or args.record is not None)]
+    entries = [e for e in NODES if not (args.no_commander and e.role is NodeRole.COMMANDER)
+               and (e.role is not NodeRole.RECORDER or args.record is not None)]
     children = [Child(e, node_argv(e, namespace=args.namespace, params_file=args.params_file,
                                    fish_params=args.fish_params, sim=args.sim, overrides=overrides))
                 for e in entries]

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import yaml
 
-from fish_twin.model.calibration import CalibrationData, calibrate, parse_free
+from fish_twin.calibration.fit import CalibrationData, calibrate, parse_free
+from fish_twin.calibration.targets import evaluate, targets_from_mapping
 from fish_twin.model.errors import CalibrationError
 from fish_twin.model.params import FishParams
-from fish_twin.model.targets import evaluate, targets_from_mapping
+from fish_twin.paths import config_file
 
-PAPER = Path(__file__).resolve().parents[2] / "config" / "targets" / "paper_targets.yaml"
+PAPER = config_file("targets/paper_targets.yaml")
 
 # A smaller grid than the paper's keeps the test quick; the metrics are the same.
 GRID = {"frequencies_hz": [2.0, 4.0, 6.0], "pes_thickness_mm": [0.3, 0.5, 0.8]}
@@ -100,7 +99,7 @@ def test_bad_free_parameters_are_refused(params: FishParams, spec: str, message:
 
 
 def test_starts_are_the_current_values_then_a_spread(params: FishParams) -> None:
-    from fish_twin.model.calibration import _starts
+    from fish_twin.calibration.fit import _starts
 
     free = parse_free(FREE, params)
     u0 = np.array([p.coordinate(v) for p, v in zip(free, [1.02, 3.9, 0.045, 3.9e-3, 3.5e-7, 1e-6], strict=True)])

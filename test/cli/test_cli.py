@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fish_twin.cli import main
+from fish_twin.cli.main import main
 from fish_twin.model.analysis import tune
 from fish_twin.model.params import FishParams
 
-from .conftest import CONFIG
+from ..conftest import CONFIG
 
 
 def run(capsys, *argv: str) -> tuple[int, dict | None, str]:

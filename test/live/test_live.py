@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from fish_twin.model.command import Command, CommandRejected, DriveTrack
+from fish_twin.live.command import Command, CommandRejected, DriveTrack
+from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
+from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
-from fish_twin.model.live import TailIntegrator
 from fish_twin.model.params import FishParams
-from fish_twin.model.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.model.transmission import power_split

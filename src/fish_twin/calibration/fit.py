@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
+from fish_twin.calibration.observations import HarmonicObservation, observation_residuals
+from fish_twin.calibration.targets import Evaluation, TargetSet, evaluate
 from fish_twin.model.errors import CalibrationError, FishTwinError
-from fish_twin.model.observations import HarmonicObservation, observation_residuals
 from fish_twin.model.params import FishParams, params_to_mapping
-from fish_twin.model.targets import Evaluation, TargetSet, evaluate
 
 __all__ = ["DEFAULT_MAX_STEPS", "DEFAULT_TOLERANCE", "CalibrationData", "CalibrationResult", "FreeParameter",
            "calibrate", "parse_free"]

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fish_twin.cli_calibrate import add_calibration_commands
+from fish_twin.cli.calibrate import add_calibration_commands
 from fish_twin.model.analysis import (
     Objective,
     StiffnessMap,
@@ -176,7 +176,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         out.update({f"from_rest_{k}": float(v[0]) for k, v in amps.items()})
         out["from_rest_window_s"] = args.from_rest
     if args.plot is not None:
-        from fish_twin.plots import plot_cycle
+        from fish_twin.cli.plots import plot_cycle
         plot_cycle(traj, k1, args.plot, cycles=args.cycles)
         out["plot"] = str(args.plot)
     _emit(out)
@@ -293,7 +293,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     _write_map_csv(result, out / "map.csv")
     files = ["map.csv"]
     if not args.no_plots:
-        from fish_twin.plots import plot_map
+        from fish_twin.cli.plots import plot_map
         for name in StiffnessMap.FIELDS:
             plot_map(result, name, out / f"{name}.png")
             files.append(f"{name}.png")

@@ -22,14 +22,13 @@ from fish_twin.model.analysis import tune
 from fish_twin.model.params import load_params
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
-
-ROOT = Path(__file__).resolve().parents[2]
+from fish_twin.paths import REPO_ROOT
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="fish-twin-demo", description=__doc__)
     ap.add_argument("--frequency", type=float, default=6.0)
-    ap.add_argument("--out", type=Path, default=ROOT / "out" / "demo", help="log directory")
+    ap.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo", help="log directory")
     args = ap.parse_args(argv)
     domain = random.randint(10, 101)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
@@ -47,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     with log_path.open("w") as log:
         launcher = subprocess.Popen(
-            [sys.executable, str(ROOT / "launch_scripts" / "run_twin.py"), "--domain-id", str(domain),
+            [sys.executable, str(REPO_ROOT / "launch_scripts" / "run_twin.py"), "--domain-id", str(domain),
              "--frequency", str(args.frequency), "--record", str(bag),
              "--param", "motor_power:aes_thickness_mm:=0.4", "--param", f"motor_power:pes_stiffness:={k2}",
              "--param", f"tail_dynamics:pes_stiffness:={k2}"],

@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 import yaml
 
+from fish_twin.calibration.targets import evaluate, load_targets, resolve_pes_stiffness, targets_from_mapping
 from fish_twin.model.analysis import from_rest_amplitudes
 from fish_twin.model.errors import TargetError
 from fish_twin.model.from_rest import from_rest_batch
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
-from fish_twin.model.targets import evaluate, load_targets, resolve_pes_stiffness, targets_from_mapping
+from fish_twin.paths import config_file
 
-PAPER = Path(__file__).resolve().parents[2] / "config" / "targets" / "paper_targets.yaml"
+PAPER = config_file("targets/paper_targets.yaml")
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,1 @@
+"""Running the graph: the embedded launcher, the node list, discovery profiles, stop signals, the demo."""

@@ -28,10 +28,10 @@ import numpy as np
 from bench_common import save_report
 from scipy.optimize import minimize_scalar
 
-from fish_twin.model.analysis import critical_force, stiffness_map, tune
+from fish_twin.model.analysis import stiffness_map, tune
 from fish_twin.model.params import load_params
 from fish_twin.model.steady_state import periodic_steady_state, settle_from_rest
-from fish_twin.model.stiffness import aes_stiffness_max, aes_stiffness_min
+from fish_twin.model.stiffness import aes_stiffness_bounds
 
 
 def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
@@ -64,8 +64,7 @@ def main() -> int:
     tracemalloc.stop()
 
     t_closed, closed = timed(lambda: tune(params, f, k2), args.repeats)
-    lower = float(aes_stiffness_min(params, critical_force(traj)[0]))
-    upper = aes_stiffness_max(params)
+    lower, upper = aes_stiffness_bounds(params, f, k2, traj)
     xatol = 1e-6 * closed.aes_stiffness_optimal
 
     def search(simulate: Callable[[], Any]) -> tuple[float, int]:
@@ -92,7 +91,7 @@ def main() -> int:
     for i, j in cells:
         fi, k2j = freqs[i], result.pes_stiffness[j]
         probe = periodic_steady_state(params, fi, k2j)
-        lo = float(aes_stiffness_min(params, critical_force(probe)[0]))
+        lo, _ = aes_stiffness_bounds(params, fi, k2j, probe)
         res = minimize_scalar(
             lambda k1, fi=fi, k2j=k2j: float(settle_from_rest(params, fi, k2j).motor_power(k1).var()),
             bounds=(lo, upper), method="bounded",

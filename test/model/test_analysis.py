@@ -7,11 +7,11 @@ import pytest
 
 from fish_twin.model.analysis import (
     cycle_metrics,
-    cycle_peak,
     max_safe_frequency,
     stiffness_map,
     tune,
 )
+from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import pes_stiffness

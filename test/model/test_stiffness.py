@@ -12,6 +12,7 @@ from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import (
     VarianceQuadratic,
     aes_stiffness,
+    aes_stiffness_bounds,
     aes_stiffness_max,
     aes_stiffness_min,
     aes_thickness,
@@ -67,6 +68,26 @@ def test_kappa1_min_is_euler_buckling(params: FishParams) -> None:
 
 
 CONDITIONS = [(2.0, 0.164), (4.0, 2.57), (6.0, 10.51), (7.5, 1.31)]
+
+
+def test_stiffness_bounds_batched_equal_one_at_a_time(params: FishParams) -> None:
+    # One function for the bounds: a batch of conditions gives each condition's own bounds, the
+    # lower one the Euler-buckling stiffness of that steady cycle's peak fin load (M18).
+    f = np.array([c[0] for c in CONDITIONS])
+    k2 = np.array([c[1] for c in CONDITIONS])
+    lower, upper = aes_stiffness_bounds(params, f, k2)
+    assert upper == aes_stiffness_max(params)
+    for i, (fi, k2i) in enumerate(CONDITIONS):
+        one_lower, one_upper = aes_stiffness_bounds(params, fi, k2i)
+        assert isinstance(one_lower, float)
+        # A batch integrates on the finest grid any of its conditions needs: ~1e-4 apart.
+        assert one_lower == pytest.approx(float(lower[i]), rel=1e-3)
+        traj = periodic_steady_state(params, fi, k2i)
+        force = float(np.max(np.abs(traj.loads.fin_axial_force)))
+        # The peak is refined between samples, so it is at least the largest sample, and close to it.
+        sampled = float(aes_stiffness_min(params, force))
+        assert sampled <= one_lower <= sampled * (1 + 1e-3)
+        assert one_lower < one_upper
 
 
 @pytest.fixture(scope="module", params=["morison", "morison_reactive"])

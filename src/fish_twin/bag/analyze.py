@@ -21,10 +21,9 @@ from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.errors import BagError
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
-from fish_twin.model.analysis import critical_force, tune_from_quadratic
+from fish_twin.model.analysis import tune_from_quadratic
 from fish_twin.model.params import FishParams, load_params, params_from_mapping
-from fish_twin.model.steady_state import periodic_steady_state
-from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
+from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
 
 __all__ = ["BagAnalysis", "analyze_bag", "bag_paths", "custom_data", "open_reader", "power_stats"]
 
@@ -185,8 +184,7 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
     pooled = VarianceQuadratic(*(float(np.sum(dur * np.array([getattr(w, f) for w in windows])) / dur.sum())
                                  for f in ("a_var", "ab_cov", "b_var")))
     f_mean = float(np.sum(dur * np.array([w.frequency_hz for w in windows])) / dur.sum())
-    traj = periodic_steady_state(params, f_mean, k2)
-    lower, upper = float(aes_stiffness_min(params, critical_force(traj)[0])), aes_stiffness_max(params)
+    lower, upper = aes_stiffness_bounds(params, f_mean, k2)
     result = tune_from_quadratic(params, pooled, frequency_hz=f_mean, pes_stiffness=k2, lower=lower, upper=upper,
                                  power_mean=float(np.mean([w.a_mean for w in windows])))
     span = (t >= windows[0].window_start_s) & (t <= last.window_start_s + last.window_duration_s)

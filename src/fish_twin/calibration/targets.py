@@ -26,15 +26,16 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fish_twin.model.analysis import critical_force, cycle_peak, phase_lag
+from fish_twin.model.analysis import phase_lag
+from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.errors import TargetError
 from fish_twin.model.from_rest import from_rest_batch
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import default_steps_per_cycle, periodic_steady_state
 from fish_twin.model.stiffness import (
     VarianceQuadratic,
+    aes_stiffness_bounds,
     aes_stiffness_max,
-    aes_stiffness_min,
     pes_stiffness,
     pes_thickness,
 )
@@ -305,7 +306,7 @@ def _steady_stats(params: FishParams, conditions: Sequence[Condition],
                   "peak_tau": cycle_peak(np.abs(np.asarray(ld.joint_torque))),
                   "thrust": np.mean(ld.force_x, axis=-1),
                   "lag": phase_lag(np.asarray(ld.theta1), np.asarray(ld.theta2), traj.phase),
-                  "k1_min": aes_stiffness_min(params, critical_force(traj)),
+                  "k1_min": aes_stiffness_bounds(params, f[idx], k2[idx], traj)[0],
                   "beta2_max": cycle_peak(np.broadcast_to(beta * beta, a.shape))}
         for name, v in values.items():
             out[name][idx] = np.asarray(v)

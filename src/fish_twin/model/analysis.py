@@ -15,13 +15,15 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
+from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.steady_state import Trajectory, periodic_steady_state, simulate_from_rest
 from fish_twin.model.stiffness import (
     VarianceQuadratic,
+    aes_stiffness_bounds,
     aes_stiffness_max,
-    aes_stiffness_min,
     aes_thickness,
+    critical_force,
     optimal_aes_stiffness,
     peak_to_peak,
     peak_to_peak_optimum,
@@ -36,9 +38,7 @@ __all__ = [
     "StiffnessMap",
     "TuneResult",
     "amplitude",
-    "critical_force",
     "cycle_metrics",
-    "cycle_peak",
     "from_rest_amplitudes",
     "max_safe_frequency",
     "phase_lag",
@@ -53,24 +53,6 @@ class Objective(str, enum.Enum):
 
     VARIANCE = "variance"
     PEAK_TO_PEAK = "peak-to-peak"
-
-
-def cycle_peak(x: np.ndarray) -> np.ndarray:
-    """Maximum over one whole periodic cycle (last axis), refined between samples.
-
-    A parabola through the largest sample and its two (periodic) neighbours puts the peak
-    between samples, so peaks converge as O(h⁴) rather than O(h²) with the step: metrics
-    then agree across grids (maps vs single runs) to ~1e-8 instead of ~1e-4.
-    """
-    y = np.asarray(x, dtype=float)
-    i = np.argmax(y, axis=-1)[..., None]
-    n = y.shape[-1]
-    y0 = np.take_along_axis(y, (i - 1) % n, axis=-1)[..., 0]
-    y1 = np.take_along_axis(y, i, axis=-1)[..., 0]
-    y2 = np.take_along_axis(y, (i + 1) % n, axis=-1)[..., 0]
-    curvature = y0 - 2.0 * y1 + y2
-    safe = np.where(curvature < 0.0, curvature, -1.0)
-    return np.asarray(np.where(curvature < 0.0, y1 - (y0 - y2) ** 2 / (8.0 * safe), y1))
 
 
 def amplitude(x: np.ndarray, periodic: bool = True) -> np.ndarray:
@@ -94,11 +76,6 @@ def phase_lag(lead: np.ndarray, lag: np.ndarray, phase: np.ndarray) -> np.ndarra
     """
     d = np.angle(_fundamental(lead, phase)) - np.angle(_fundamental(lag, phase))
     return np.asarray(np.angle(np.exp(1j * d)))
-
-
-def critical_force(traj: Trajectory) -> np.ndarray:
-    """F_cr = max over the steady cycle of |x-component in frame 1 of F_ad,2| [N] (M18), (B,)."""
-    return cycle_peak(np.abs(traj.loads.fin_axial_force))
 
 
 @dataclass(frozen=True)
@@ -147,6 +124,7 @@ def cycle_metrics(traj: Trajectory, aes_stiffness: Any,
     torque = traj.motor_torque(k1, convention)
     ld = traj.loads
     f_cr = critical_force(traj)
+    lower, upper = aes_stiffness_bounds(traj.params, traj.frequency_hz, traj.pes_stiffness, traj)
     return CycleMetrics(
         frequency_hz=traj.frequency_hz, aes_stiffness=np.array(k1), pes_stiffness=traj.pes_stiffness,
         power_mean=power.mean(-1), power_var=power.var(-1), power_min=-cycle_peak(-power),
@@ -160,8 +138,8 @@ def cycle_metrics(traj: Trajectory, aes_stiffness: Any,
         joint_torque_peak=cycle_peak(np.abs(np.asarray(ld.joint_torque))),
         aes_energy_max=cycle_peak(traj.aes_energy(k1)),
         critical_force=f_cr,
-        aes_stiffness_min=np.asarray(aes_stiffness_min(traj.params, f_cr)),
-        aes_stiffness_max=np.full(traj.frequency_hz.shape, aes_stiffness_max(traj.params)),
+        aes_stiffness_min=np.asarray(lower),
+        aes_stiffness_max=np.full(traj.frequency_hz.shape, upper),
     )
 
 
@@ -258,8 +236,7 @@ def tune(params: FishParams, frequency_hz: float, pes_stiffness: float, *,
     traj = traj or periodic_steady_state(params, frequency_hz, pes_stiffness)
     a, b = traj.power_split(convention)
     quad = VarianceQuadratic.from_samples(a[0], b[0])
-    lower = float(aes_stiffness_min(params, critical_force(traj)[0]))
-    upper = aes_stiffness_max(params)
+    lower, upper = aes_stiffness_bounds(params, frequency_hz, pes_stiffness, traj)
     return tune_from_quadratic(params, quad, frequency_hz=frequency_hz, pes_stiffness=pes_stiffness,
                                lower=lower, upper=upper, power_mean=float(a[0].mean()),
                                convention=convention, objective=objective, samples=(a[0], b[0]))
@@ -321,8 +298,8 @@ def _map_rows(params: FishParams, f: np.ndarray, k2: np.ndarray,
     traj = periodic_steady_state(params, ff.ravel(), kk.ravel())
     a, b = traj.power_split(convention)
     quad = VarianceQuadratic.from_samples(a, b)
-    lower = np.asarray(aes_stiffness_min(params, critical_force(traj)))
-    k_star = np.asarray(optimal_aes_stiffness(quad, lower, aes_stiffness_max(params)))
+    lower, upper = aes_stiffness_bounds(params, ff.ravel(), kk.ravel(), traj)
+    k_star = np.asarray(optimal_aes_stiffness(quad, lower, upper))
     var_star = np.asarray(quad.variance(k_star))
     var_rigid = np.asarray(quad.var_a)
     ld = traj.loads
@@ -366,8 +343,7 @@ def _peak_powers(params: FishParams, f: np.ndarray, k2: float, convention: Model
     traj = periodic_steady_state(params, f, k2)
     a, b = traj.power_split(convention)
     quad = VarianceQuadratic.from_samples(a, b)
-    k_star = np.asarray(optimal_aes_stiffness(quad, aes_stiffness_min(params, critical_force(traj)),
-                                              aes_stiffness_max(params)))
+    k_star = np.asarray(optimal_aes_stiffness(quad, *aes_stiffness_bounds(params, f, k2, traj)))
     return (cycle_peak(a + k_star[:, None] * b), cycle_peak(a), k_star,
             np.mean(traj.loads.force_x, axis=-1))
 

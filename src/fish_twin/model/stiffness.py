@@ -14,16 +14,20 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog, minimize_scalar
 
+from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.kinematics import reel_from_motor_angle
 from fish_twin.model.params import FishParams
+from fish_twin.model.steady_state import Trajectory, periodic_steady_state
 
 __all__ = [
     "StockChoice",
     "VarianceQuadratic",
     "aes_stiffness",
+    "aes_stiffness_bounds",
     "aes_stiffness_max",
     "aes_stiffness_min",
     "aes_thickness",
+    "critical_force",
     "optimal_aes_stiffness",
     "peak_to_peak",
     "peak_to_peak_optimum",
@@ -108,6 +112,39 @@ def aes_stiffness_min(params: FishParams, critical_force: Any) -> Any:
     """
     s = params.spine
     return s.buckling_length_factor**2 * s.aes_length * np.asarray(critical_force) / math.pi**2
+
+
+def critical_force(trajectory: Trajectory) -> np.ndarray:
+    """F_cr = max over the steady cycle of |x-component in frame 1 of F_ad,2| [N] (M18), shape (B,)."""
+    return cycle_peak(np.abs(trajectory.loads.fin_axial_force))
+
+
+def aes_stiffness_bounds(params: FishParams, frequency_hz: Any, pes_stiffness: Any,
+                         trajectory: Trajectory | None = None) -> tuple[Any, float]:
+    """The admissible AES stiffness range (κ1_min, κ1_max) [N m] at (f, κ2) (M17, M18).
+
+    Parameters
+    ----------
+    params : FishParams
+        The fish.
+    frequency_hz : float or array (B,)
+        Tail-beat frequency f [Hz].
+    pes_stiffness : float or array (B,)
+        PES stiffness κ2 [N m], broadcast against ``frequency_hz``.
+    trajectory : Trajectory, optional
+        The periodic steady state at these conditions, if already computed (else it is).
+
+    Returns
+    -------
+    lower : float, or array (B,) for array inputs
+        κ1_min [N m] from Euler buckling under the peak fin load F_cr of the steady cycle (M18).
+    upper : float
+        κ1_max [N m] from the motor's torque limit in statics (M17); independent of (f, κ2).
+    """
+    traj = trajectory if trajectory is not None else periodic_steady_state(params, frequency_hz, pes_stiffness)
+    lower = np.asarray(aes_stiffness_min(params, critical_force(traj)), dtype=float)
+    scalar = np.ndim(frequency_hz) == 0 and np.ndim(pes_stiffness) == 0
+    return (float(lower[0]) if scalar else lower), aes_stiffness_max(params)
 
 
 @dataclass(frozen=True)

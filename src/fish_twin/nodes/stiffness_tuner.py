@@ -26,11 +26,10 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from fish_twin.live.power_window import PowerStats
-from fish_twin.model.analysis import Objective, TuneResult, critical_force, tune, tune_from_quadratic
+from fish_twin.model.analysis import Objective, TuneResult, tune, tune_from_quadratic
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import FishParams, ModelConvention
-from fish_twin.model.steady_state import periodic_steady_state
-from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_max, aes_stiffness_min
+from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
 from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, guarded, latched_qos, run_node
 
 
@@ -65,7 +64,7 @@ class StiffnessTuner(TwinNode):
         super().__init__("stiffness_tuner", specs, **kwargs)
         self.stats: PowerStats | None = None
         self.result: TuneResult | None = None
-        self._bounds_cache: dict[tuple[float, float], float] = {}
+        self._bounds_cache: dict[tuple[float, float], tuple[float, float]] = {}
         self._pub = self.create_publisher(Float64, "tuner/optimal_aes_stiffness", latched_qos())
         self.create_subscription(Float64MultiArray, "motor/power_stats", guarded(self, self.on_stats), latched_qos())
         self.create_service(Trigger, "~/tune", self.on_tune)
@@ -96,11 +95,11 @@ class StiffnessTuner(TwinNode):
             raise FishTwinError("statistics have var B = 0 (motor not turning?)")
         key = (round(s.frequency_hz, 6), round(s.pes_stiffness, 9))
         if key not in self._bounds_cache:
-            traj = periodic_steady_state(self.fish, s.frequency_hz, s.pes_stiffness)
-            self._bounds_cache[key] = float(aes_stiffness_min(self.fish, critical_force(traj)[0]))
+            self._bounds_cache[key] = aes_stiffness_bounds(self.fish, s.frequency_hz, s.pes_stiffness)
+        lower, upper = self._bounds_cache[key]
         quad = VarianceQuadratic(s.a_var, s.ab_cov, s.b_var)
         return tune_from_quadratic(self.fish, quad, frequency_hz=s.frequency_hz, pes_stiffness=s.pes_stiffness,
-                                   lower=self._bounds_cache[key], upper=aes_stiffness_max(self.fish),
+                                   lower=lower, upper=upper,
                                    power_mean=s.a_mean, convention=ModelConvention(self.p("model_convention")))
 
     def _model(self) -> TuneResult:

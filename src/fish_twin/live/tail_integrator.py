@@ -13,12 +13,18 @@ from dataclasses import dataclass
 from fish_twin.live.command import Command, DriveTrack
 from fish_twin.model.kinematics import Drive
 from fish_twin.model.params import FishParams
-from fish_twin.model.tail import FinDrive, TailConstants, TailLoads, TailState, fin_drive, rk4_step, tail_loads
+from fish_twin.model.tail import (
+    FinDrive,
+    TailConstants,
+    TailLoads,
+    TailState,
+    fin_drive,
+    max_fin_step,
+    rk4_step,
+    tail_loads,
+)
 
 __all__ = ["TailIntegrator", "TailSample"]
-
-_FIN_STEP = 0.25
-"""Largest substep as ω_n h (ω_n the fin's natural frequency), as in the batch integrator."""
 
 
 @dataclass(frozen=True)
@@ -48,8 +54,7 @@ class TailIntegrator:
         self.params = params
         self.pes_stiffness = pes_stiffness
         self.tc = TailConstants.from_params(params)
-        natural = math.sqrt(pes_stiffness / self.tc.fin_inertia_o2)
-        self.max_step_s = max_step_s if max_step_s > 0 else _FIN_STEP / natural
+        self.max_step_s = max_step_s if max_step_s > 0 else float(max_fin_step(self.tc, pes_stiffness))
         self.track = DriveTrack(params, max_gap_s=max_gap_s)
         self.state = TailState(0.0, 0.0)
         self.substeps = 0

@@ -17,8 +17,8 @@ import numpy as np
 
 from fish_twin.model.kinematics import ReelMotion, drive_from_reel, reel_from_motor_angle
 from fish_twin.model.params import FishParams
-from fish_twin.model.steady_state import _STEP_FIN_PERIODS, _as_batch, _integrate
-from fish_twin.model.tail import FinDrive, TailConstants, fin_drive
+from fish_twin.model.steady_state import _as_batch, _integrate
+from fish_twin.model.tail import FinDrive, TailConstants, fin_drive, max_fin_step
 
 __all__ = ["FromRest", "from_rest_batch", "from_rest_step"]
 
@@ -43,11 +43,10 @@ class FromRest:
 
 
 def from_rest_step(params: FishParams, frequency_hz: Any, pes_stiffness: Any) -> float:
-    """The common step h [s]: ω_n h ≤ 0.25 for every condition and ≥ 128 steps per motor cycle."""
+    """The common step h [s]: ω_n h ≤ FIN_STEP_LIMIT for every condition and ≥ 128 steps per motor cycle."""
     f, k2 = _as_batch(frequency_hz, pes_stiffness)
     tc = TailConstants.from_params(params)
-    omega_n = float(np.max(np.sqrt(k2 / tc.fin_inertia_o2)))
-    return min(_STEP_FIN_PERIODS / omega_n, 1.0 / (_STEPS_PER_CYCLE * float(np.max(f))))
+    return min(float(np.min(max_fin_step(tc, k2))), 1.0 / (_STEPS_PER_CYCLE * float(np.max(f))))
 
 
 def from_rest_batch(params: FishParams, frequency_hz: Any, pes_stiffness: Any, duration_s: float, *,

@@ -28,6 +28,7 @@ from fish_twin.model.tail import (
     TailLoads,
     TailState,
     fin_drive,
+    max_fin_step,
     rk4_step,
     tail_loads,
 )
@@ -38,9 +39,6 @@ __all__ = ["MIN_STEPS_PER_CYCLE", "Trajectory", "default_steps_per_cycle",
 
 MIN_STEPS_PER_CYCLE = 256
 """Fewest RK4 steps per motor cycle: enough to resolve P_m's harmonics for the statistics."""
-
-_STEP_FIN_PERIODS = 0.25
-"""Largest step as a fraction ω_n h of the fin's natural period, ω_n = sqrt(κ2/(I2 + M2 l_c2²))."""
 
 STEADY_TOLERANCE = 1e-11
 """Shooting stops when |q2(T/2) + q2(0)| and |q̇2(T/2) + q̇2(0)|/ω are below this [rad]."""
@@ -116,11 +114,10 @@ def _as_batch(frequency_hz: Any, pes_stiffness: Any) -> tuple[np.ndarray, np.nda
 
 
 def default_steps_per_cycle(params: FishParams, frequency_hz: Any, pes_stiffness: Any) -> int:
-    """Steps per cycle N (even) that keep ω_n h ≤ 0.25 and N ≥ 256 for every condition."""
+    """Steps per cycle N (even) that keep ω_n h ≤ FIN_STEP_LIMIT and N ≥ 256 for every condition."""
     f, k2 = _as_batch(frequency_hz, pes_stiffness)
     tc = TailConstants.from_params(params)
-    ratio = np.sqrt(k2 / tc.fin_inertia_o2) / (2.0 * math.pi * f)     # ω_n / ω
-    n = int(np.ceil(np.max(2.0 * math.pi * ratio / _STEP_FIN_PERIODS)))
+    n = int(np.ceil(np.max(1.0 / (f * max_fin_step(tc, k2)))))        # T / h_max
     n = max(MIN_STEPS_PER_CYCLE, n)
     return n + (n % 2)
 

@@ -18,7 +18,7 @@ Every function is elementwise over numpy arrays (or floats) of broadcastable sha
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -26,8 +26,19 @@ from fish_twin.model.elementwise import cos, signed_square, sin
 from fish_twin.model.kinematics import ArrayLike, Drive
 from fish_twin.model.params import FishParams, Hydrodynamics
 
-__all__ = ["FinDrive", "TailConstants", "TailLoads", "TailState", "fin_acceleration", "fin_drive",
-           "rk4_step", "tail_loads"]
+__all__ = ["FIN_STEP_LIMIT", "FinDrive", "TailConstants", "TailLoads", "TailState", "fin_acceleration", "fin_drive",
+           "max_fin_step", "rk4_step", "tail_loads"]
+
+FIN_STEP_LIMIT = 0.25
+"""Largest RK4 step h as ω_n h, ω_n = sqrt(κ2/(I2 + M2 l_c2²)) the fin's natural frequency [rad/s].
+
+One rule for every integrator (steady state, from rest, live): RK4 on the free row M7 is then
+accurate to ~1e-6 per fin period and far inside its stability limit (ω_n h ≈ 2.8)."""
+
+
+def max_fin_step(tc: TailConstants, pes_stiffness: Any) -> Any:
+    """The largest step h = FIN_STEP_LIMIT / ω_n [s] for PES stiffness κ2 [N m] (scalar or array)."""
+    return FIN_STEP_LIMIT / np.sqrt(np.asarray(pes_stiffness, dtype=float) / tc.fin_inertia_o2)
 
 
 class TailState(NamedTuple):

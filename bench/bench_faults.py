@@ -23,7 +23,7 @@ from bench_common import cpu_seconds, running_graph, save_report
 from sensor_msgs.msg import JointState
 
 from fish_twin.client import TwinClient
-from fish_twin.nodes.common import reliable_qos
+from fish_twin.nodes.qos import reliable_qos
 from fish_twin.runtime.discovery import use_fast_discovery
 
 

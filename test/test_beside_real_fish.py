@@ -13,11 +13,12 @@ from sensor_msgs.msg import JointState
 from fish_twin.client import TwinClient
 from fish_twin.live.command import Command
 from fish_twin.live.motor_from_tail import MotorFromTail
+from fish_twin.live.power_window import PowerSource
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.analysis import tune
 from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.params import FishParams
-from fish_twin.nodes.common import reliable_qos
+from fish_twin.nodes.qos import reliable_qos
 
 from .graph_process import running_graph
 from .ros_helpers import pace, private_domain, ros_context, spin_until
@@ -77,7 +78,7 @@ def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, mo
             end = drive(pubs, 5.0, start, fish, TailIntegrator(fish, k2), MotorFromTail(fish), k1, start)
             with TwinClient() as twin:
                 stats = twin.wait_for_stats(count=1, timeout_s=20)
-                assert stats.power_source == 1.0
+                assert stats.power_source is PowerSource.MEASURED
                 report = twin.tune()
                 assert report["power_source"] == "measured"
                 # Hold: the stream stops for longer than command_timeout_s (1 s) ...

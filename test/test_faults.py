@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from fish_twin.bag.recover import recover_bag
 from fish_twin.client import TwinClient, TwinError
-from fish_twin.nodes.common import reliable_qos
+from fish_twin.nodes.qos import reliable_qos
 
 from .graph_process import alive, running_graph
 from .ros_helpers import private_domain

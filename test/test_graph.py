@@ -14,7 +14,7 @@ from fish_twin.model.analysis import tune
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
-from fish_twin.nodes.common import reliable_qos
+from fish_twin.nodes.qos import reliable_qos
 
 from .graph_process import alive, running_graph
 from .ros_helpers import private_domain

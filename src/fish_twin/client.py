@@ -28,14 +28,16 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from fish_twin.interfaces import stamp_ns
 from fish_twin.live.power_window import PowerStats
-from fish_twin.nodes.common import latched_qos
+from fish_twin.model.errors import FishTwinError
+from fish_twin.nodes.qos import latched_qos
 from fish_twin.runtime.discovery import use_fast_discovery
 
 __all__ = ["TwinClient", "TwinError"]
 
 
-class TwinError(RuntimeError):
+class TwinError(FishTwinError, RuntimeError):
     """The twin did not answer, or answered with a failure."""
 
 
@@ -69,8 +71,8 @@ class TwinClient:
                                       self._on_stats, latched_qos(depth=1))
         self.diagnostics: dict[str, list[tuple[float, int, dict[str, str]]]] = {}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
-        self._tune = self.node.create_client(Trigger, f"{self.namespace}/stiffness_tuner/tune")
-        self._apply = self.node.create_client(Trigger, f"{self.namespace}/stiffness_tuner/apply")
+        self._tune: Any = self.node.create_client(Trigger, f"{self.namespace}/stiffness_tuner/tune")
+        self._apply: Any = self.node.create_client(Trigger, f"{self.namespace}/stiffness_tuner/apply")
 
     def __enter__(self) -> TwinClient:
         return self
@@ -84,7 +86,7 @@ class TwinClient:
         rclpy.try_shutdown(context=self._context)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header.stamp) * 1e-9
         for status in msg.status:
             entry = (stamp, int.from_bytes(status.level, "little") if isinstance(status.level, bytes)
                      else int(status.level), {kv.key: kv.value for kv in status.values})
@@ -162,7 +164,7 @@ class TwinClient:
 
     def set_parameters(self, node: str, values: dict[str, Any], timeout_s: float = 10.0) -> list[tuple[bool, str]]:
         """Set parameters of ``node`` (relative to the namespace); (successful, reason) per value."""
-        client = self.node.create_client(SetParameters, f"{self.namespace}/{node}/set_parameters")
+        client: Any = self.node.create_client(SetParameters, f"{self.namespace}/{node}/set_parameters")
         try:
             req = SetParameters.Request(parameters=[ParameterMsg(name=k, value=_value(v))
                                                     for k, v in values.items()])
@@ -172,7 +174,7 @@ class TwinClient:
             self.node.destroy_client(client)
 
     def get_parameters(self, node: str, names: list[str], timeout_s: float = 10.0) -> list[Any]:
-        client = self.node.create_client(GetParameters, f"{self.namespace}/{node}/get_parameters")
+        client: Any = self.node.create_client(GetParameters, f"{self.namespace}/{node}/get_parameters")
         try:
             result = self._call(client, GetParameters.Request(names=names), timeout_s)
             out = []

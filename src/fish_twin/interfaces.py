@@ -1,23 +1,122 @@
-"""The twin's topics and their message types (relative names; the namespace is prepended).
+"""The twin's interfaces: one table of topics (name, message type, QoS) and the stamp helpers.
 
-One table for the recorder's default topic list, the bag tools and the documentation.
+Topic names are relative (the node's namespace is prepended) except ``/diagnostics``. The
+nodes create their publishers and subscriptions from this table, the recorder records
+:data:`TWIN_TOPICS` and :data:`RECORDED_ABSOLUTE` by default, ``simulate --bag`` writes the same
+topics, and the bag tools find them by the same names. No ROS import: the nodes turn
+:class:`QosKind` into rclpy profiles (:func:`fish_twin.nodes.common.qos_profile`).
 """
 
 from __future__ import annotations
 
-__all__ = ["RECORDED_ABSOLUTE", "TWIN_TOPICS"]
+import enum
+from dataclasses import dataclass
+from typing import Any, Protocol
 
-TWIN_TOPICS: dict[str, str] = {
-    "reel/command": "sensor_msgs/msg/JointState",
-    "tail/joint_states": "sensor_msgs/msg/JointState",
-    "tail/wrench": "geometry_msgs/msg/WrenchStamped",
-    "motor/state": "sensor_msgs/msg/JointState",
-    "motor/power": "std_msgs/msg/Float64",
-    "aes/energy": "std_msgs/msg/Float64",
-    "motor/power_stats": "std_msgs/msg/Float64MultiArray",
-    "tuner/optimal_aes_stiffness": "std_msgs/msg/Float64",
-}
-"""Relative topic name → ROS 2 type name of every topic the twin publishes."""
+__all__ = [
+    "AES_ENERGY",
+    "DIAGNOSTICS",
+    "MOTOR_POWER",
+    "MOTOR_POWER_MEASURED",
+    "MOTOR_POWER_STATS",
+    "MOTOR_STATE",
+    "MOTOR_STATE_MEASURED",
+    "NS_PER_S",
+    "RECORDED_ABSOLUTE",
+    "REEL_COMMAND",
+    "TAIL_JOINT_STATES",
+    "TAIL_WRENCH",
+    "TUNER_OPTIMUM",
+    "TWIN_TOPICS",
+    "QosKind",
+    "Stamp",
+    "Topic",
+    "set_stamp",
+    "stamp_ns",
+    "topic_by_name",
+]
 
-RECORDED_ABSOLUTE: dict[str, str] = {"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+NS_PER_S = 1_000_000_000
+
+
+class QosKind(str, enum.Enum):
+    """The QoS a topic is offered with."""
+
+    STREAM = "stream"
+    """Reliable, volatile, deep keep-last: a 1 kHz stream survives a reader's stall of seconds."""
+    LATCHED = "latched"
+    """Reliable, transient-local, keep-last 1: a late joiner gets the latest value."""
+    DIAGNOSTICS = "diagnostics"
+    """Reliable, volatile, keep-last 10 (what ``ros2 topic echo /diagnostics`` expects)."""
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the twin: its name (relative unless it starts with ``/``), type and QoS."""
+
+    name: str
+    type_name: str
+    qos: QosKind
+
+    def resolve(self, namespace: str) -> str:
+        """The absolute name in ``namespace`` (``/fish`` → ``/fish/motor/state``)."""
+        return self.name if self.name.startswith("/") else f"{namespace.rstrip('/')}/{self.name}"
+
+
+_JOINT_STATE = "sensor_msgs/msg/JointState"
+_FLOAT64 = "std_msgs/msg/Float64"
+
+REEL_COMMAND = Topic("reel/command", _JOINT_STATE, QosKind.STREAM)
+"""Joints ``motor`` (φm [rad], ω [rad/s]) and/or ``reel`` (φD [rad], φ̇D [rad/s]); stamp = command time."""
+TAIL_JOINT_STATES = Topic("tail/joint_states", _JOINT_STATE, QosKind.STREAM)
+"""Joints ``aes`` (θ1 [rad], θ̇1 [rad/s], τJ1 [N m]) and ``pes`` (θs, θ̇s, κ2 θs)."""
+TAIL_WRENCH = Topic("tail/wrench", "geometry_msgs/msg/WrenchStamped", QosKind.STREAM)
+"""Hydrodynamic force on the tail [N] (force.x = thrust, negative = forward), moment about the base [N m]."""
+MOTOR_STATE = Topic("motor/state", _JOINT_STATE, QosKind.STREAM)
+"""Joint ``motor``: φm [rad], ω [rad/s], T_m [N m]."""
+MOTOR_POWER = Topic("motor/power", _FLOAT64, QosKind.STREAM)
+"""P_m [W]."""
+AES_ENERGY = Topic("aes/energy", _FLOAT64, QosKind.STREAM)
+"""E_aes [J]."""
+MOTOR_POWER_STATS = Topic("motor/power_stats", "std_msgs/msg/Float64MultiArray", QosKind.LATCHED)
+"""Per window of whole cycles, laid out as :data:`fish_twin.live.power_window.POWER_STATS_FIELDS`."""
+TUNER_OPTIMUM = Topic("tuner/optimal_aes_stiffness", _FLOAT64, QosKind.LATCHED)
+"""The last κ1* [N m]."""
+MOTOR_STATE_MEASURED = Topic("motor/state_measured", _JOINT_STATE, QosKind.STREAM)
+"""A real fish's measured motor state (joint ``motor``: velocity [rad/s], effort [N m]); input."""
+MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.STREAM)
+"""A real fish's measured motor power [W], unstamped; input."""
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.DIAGNOSTICS)
+"""Every node's status."""
+
+TWIN_TOPICS: tuple[Topic, ...] = (REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH, MOTOR_STATE, MOTOR_POWER,
+                                  AES_ENERGY, MOTOR_POWER_STATS, TUNER_OPTIMUM)
+"""Every topic the twin publishes (relative names), recorded by default."""
+
+RECORDED_ABSOLUTE: tuple[Topic, ...] = (DIAGNOSTICS,)
 """Absolute topics recorded by default besides the twin's own."""
+
+_ALL = (*TWIN_TOPICS, MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED, DIAGNOSTICS)
+
+
+def topic_by_name(absolute_name: str, namespace: str) -> Topic | None:
+    """The table's topic that ``absolute_name`` is in ``namespace``, or None."""
+    return next((t for t in _ALL if t.resolve(namespace) == absolute_name), None)
+
+
+class Stamp(Protocol):
+    """A builtin_interfaces/Time (rclpy or rosbags): whole seconds and nanoseconds."""
+
+    sec: Any
+    nanosec: Any
+
+
+def stamp_ns(stamp: Stamp) -> int:
+    """A message stamp as integer nanoseconds since its clock's epoch (exact; no float rounding)."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def set_stamp(stamp: Stamp, ns: int) -> Stamp:
+    """Write integer nanoseconds ``ns`` into ``stamp`` (in place) and return it."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), NS_PER_S)
+    return stamp

@@ -27,7 +27,7 @@ from fish_twin.client import TwinClient
 from fish_twin.model.analysis import cycle_metrics
 from fish_twin.model.params import load_params
 from fish_twin.model.steady_state import periodic_steady_state
-from fish_twin.nodes.common import reliable_qos
+from fish_twin.nodes.qos import reliable_qos
 from fish_twin.runtime.discovery import use_fast_discovery
 
 from ..graph_process import running_graph

@@ -16,8 +16,9 @@ from fish_twin.live.command import Command
 from fish_twin.live.power_window import PowerStats, PowerWindow
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.transmission import aes_energy, motor_power, motor_torque, power_split
-from fish_twin.nodes.common import StampOrigin, latched_qos, s_to_stamp
 from fish_twin.nodes.motor_power import MotorPower
+from fish_twin.nodes.qos import latched_qos
+from fish_twin.nodes.stamps import StampOrigin, s_to_stamp
 
 from ..ros_helpers import ros_context, spin_until
 

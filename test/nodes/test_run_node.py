@@ -25,7 +25,7 @@ pytestmark = pytest.mark.timeout(60)
 NODE = textwrap.dedent("""
     import os, signal, sys
     from rclpy.node import Node
-    from fish_twin.nodes.common import run_node
+    from fish_twin.nodes.run import run_node
 
     SIG = getattr(signal, sys.argv[1])
 

@@ -10,12 +10,12 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from fish_twin.live.power_window import PowerStats
+from fish_twin.live.power_window import PowerSource, PowerStats
 from fish_twin.model.analysis import tune
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
-from fish_twin.nodes.common import latched_qos
 from fish_twin.nodes.motor_power import MotorPower, stats_message
+from fish_twin.nodes.qos import latched_qos
 from fish_twin.nodes.stiffness_tuner import StiffnessTuner
 
 from ..ros_helpers import ros_context, spin_until
@@ -51,7 +51,7 @@ def offline_stats(params, f: float, k2: float) -> tuple[PowerStats, float]:
     stats = PowerStats(power_mean=float(a.mean()), power_var=float(q.variance(k1)), power_min=0.0, power_max=1.0,
                        a_mean=float(a.mean()), a_var=float(q.var_a), b_var=float(q.var_b), ab_cov=float(q.cov_ab),
                        aes_stiffness=k1, frequency_hz=f, cycles=6.0, window_start_s=1.0, window_duration_s=6 / f,
-                       pes_stiffness=k2, power_source=0.0)
+                       pes_stiffness=k2, power_source=PowerSource.MODEL)
     return stats, float(q.unconstrained_optimum)
 
 

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 
 from fish_twin.live.command import Command
 from fish_twin.live.tail_integrator import TailIntegrator
-from fish_twin.nodes.common import StampOrigin, s_to_stamp
+from fish_twin.nodes.stamps import StampOrigin, s_to_stamp
 from fish_twin.nodes.tail_dynamics import TailDynamics
 
 from ..conftest import CONFIG

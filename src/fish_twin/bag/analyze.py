@@ -20,12 +20,14 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.errors import BagError
+from fish_twin.interfaces import MOTOR_POWER_STATS, MOTOR_STATE, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
-from fish_twin.model.analysis import tune_from_quadratic
+from fish_twin.model.analysis import TuneResult, tune_from_quadratic
 from fish_twin.model.params import FishParams, load_params, params_from_mapping
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
 
-__all__ = ["BagAnalysis", "analyze_bag", "bag_paths", "custom_data", "open_reader", "power_stats"]
+__all__ = ["BagAnalysis", "analyze_bag", "bag_params", "bag_paths", "custom_data", "namespace", "open_reader",
+           "power_stats"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 
@@ -68,9 +70,8 @@ def _series(reader: AnyReader, topic: str, fields: int) -> tuple[np.ndarray, np.
     conns = [c for c in reader.connections if c.topic == topic]
     stamps, rows = [], []
     for conn, _, raw in reader.messages(connections=conns):
-        msg = reader.deserialize(raw, conn.msgtype)
-        st = msg.header.stamp
-        stamps.append(st.sec * 1_000_000_000 + st.nanosec)
+        msg: Any = reader.deserialize(raw, conn.msgtype)
+        stamps.append(stamp_ns(msg.header.stamp))
         rows.append([*msg.position[:fields], *msg.velocity[:fields], *msg.effort[:fields]])
     if not rows:
         raise BagError(f"{topic} holds no messages")
@@ -93,7 +94,8 @@ def power_stats(reader: AnyReader, topic: str) -> list[PowerStats]:
     out = []
     conns = [c for c in reader.connections if c.topic == topic]
     for conn, _, raw in reader.messages(connections=conns):
-        data = list(reader.deserialize(raw, conn.msgtype).data)
+        msg: Any = reader.deserialize(raw, conn.msgtype)
+        data = list(msg.data)
         if len(data) == len(POWER_STATS_FIELDS):
             out.append(PowerStats.from_list(data))
     return out
@@ -109,118 +111,166 @@ def analyze_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: 
         reader.close()
 
 
-def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: FishParams | None,
-             aes_stiffness: float | None, skip_s: float) -> BagAnalysis:
-    topics = {c.topic: c.msgtype for c in reader.connections}
-    tails = [t for t in topics if t.endswith("/tail/joint_states")]
+@dataclass(frozen=True)
+class _Joined:
+    """Tail and motor states at their common stamps; ``t`` [s] from the first one."""
+
+    stamps_ns: np.ndarray
+    t: np.ndarray
+    theta1: np.ndarray
+    theta_s: np.ndarray
+    rate1: np.ndarray
+    phase: np.ndarray
+    omega: np.ndarray
+    torque: np.ndarray
+
+
+def namespace(topics: dict[str, str], path: Path) -> str:
+    """The twin's namespace in the bag, after checking the two topics analysis needs."""
+    suffix = "/" + TAIL_JOINT_STATES.name
+    tails = [t for t in topics if t.endswith(suffix)]
     if not tails:
-        raise BagError(f"{path}: missing topic */tail/joint_states (topics: {', '.join(sorted(topics)) or 'none'})")
-    ns = tails[0][: -len("/tail/joint_states")]
-    need = {f"{ns}/tail/joint_states": JOINT_STATE, f"{ns}/motor/state": JOINT_STATE}
+        raise BagError(f"{path}: missing topic */{TAIL_JOINT_STATES.name} "
+                       f"(topics: {', '.join(sorted(topics)) or 'none'})")
+    ns = tails[0][: -len(suffix)]
+    need = [TAIL_JOINT_STATES.resolve(ns), MOTOR_STATE.resolve(ns)]
     missing = [t for t in need if t not in topics]
     if missing:
         raise BagError(f"{path}: missing topic(s) {', '.join(missing)}")
-    wrong = [f"{t} is {topics[t]}" for t, kind in need.items() if topics[t] != kind]
+    wrong = [f"{t} is {topics[t]}" for t in need if topics[t] != JOINT_STATE]
     if wrong:
         raise BagError(f"{path}: unexpected type(s): {'; '.join(wrong)} (expected {JOINT_STATE})")
-    if params is None:
-        params = (params_from_mapping(yaml.safe_load(custom["fish_twin.fish_params"]), source=f"{path} metadata")
-                  if "fish_twin.fish_params" in custom else load_params())
+    return ns
 
-    t_ns, tail = _series(reader, f"{ns}/tail/joint_states", 2)
-    m_ns, motor = _series(reader, f"{ns}/motor/state", 1)
+
+def bag_params(custom: dict[str, str], path: Path) -> FishParams:
+    """The parameter set stored in the bag's metadata, else config/fish.yaml."""
+    if "fish_twin.fish_params" in custom:
+        return params_from_mapping(yaml.safe_load(custom["fish_twin.fish_params"]), source=f"{path} metadata")
+    return load_params()
+
+
+def _joined(reader: AnyReader, ns: str, path: Path) -> _Joined:
+    t_ns, tail = _series(reader, TAIL_JOINT_STATES.resolve(ns), 2)
+    m_ns, motor = _series(reader, MOTOR_STATE.resolve(ns), 1)
     common, it, im = np.intersect1d(t_ns, m_ns, assume_unique=False, return_indices=True)
     if common.size < 10:
         raise BagError(f"{path}: tail and motor states share only {common.size} stamps")
-    theta1, theta_s, rate1 = tail[it, 0], tail[it, 1], tail[it, 2]
-    phase, omega, torque = motor[im, 0], motor[im, 1], motor[im, 2]
-    power = torque * omega
-    b = 4.0 * theta1 * rate1
-    t = (common - common[0]) * 1e-9
+    return _Joined(stamps_ns=common, t=(common - common[0]) * 1e-9, theta1=tail[it, 0], theta_s=tail[it, 1],
+                   rate1=tail[it, 2], phase=motor[im, 0], omega=motor[im, 1], torque=motor[im, 2])
 
-    stats_topic = f"{ns}/motor/power_stats"
-    recorded = power_stats(reader, stats_topic) if stats_topic in topics else []
-    kappa = np.full(t.shape, np.nan)
-    source = "given"
-    if aes_stiffness is not None:
-        kappa[:] = aes_stiffness
-    else:
-        t0_abs = common[0] * 1e-9
+
+def _installed_stiffness(j: _Joined, recorded: list[PowerStats], custom: dict[str, str],
+                         given: float | None, path: Path) -> tuple[np.ndarray, str]:
+    """κ1,inst [N m] at every sample, and where it came from."""
+    kappa = np.full(j.t.shape, np.nan)
+    if given is not None:
+        kappa[:] = given
+        return kappa, "given"
+    if recorded:
+        t_abs = j.t + j.stamps_ns[0] * 1e-9
         for s in recorded:
-            inside = (t + t0_abs >= s.window_start_s - 1e-9) & (t + t0_abs <= s.window_start_s + s.window_duration_s
-                                                                + 1e-9)
+            inside = (t_abs >= s.window_start_s - 1e-9) & (t_abs <= s.window_start_s + s.window_duration_s + 1e-9)
             kappa[inside] = s.aes_stiffness
-        default = float(custom.get("fish_twin.aes_stiffness", "nan"))
-        if recorded:
-            source = "motor/power_stats"
-            # Outside recorded windows: the stiffness of the nearest window before (or the first).
-            last = recorded[0].aes_stiffness
-            for i in range(t.size):
-                if math.isnan(kappa[i]):
-                    kappa[i] = last
-                else:
-                    last = kappa[i]
-        elif math.isfinite(default):
-            kappa[:], source = default, "bag metadata"
-        else:
-            raise BagError(f"{path}: installed AES stiffness unknown (no motor/power_stats, no metadata): "
-                           "pass --aes-stiffness")
-    a = power - kappa * b
+        # Outside recorded windows: the stiffness of the nearest window before (or the first).
+        last = recorded[0].aes_stiffness
+        for i in range(j.t.size):
+            if math.isnan(kappa[i]):
+                kappa[i] = last
+            else:
+                last = kappa[i]
+        return kappa, MOTOR_POWER_STATS.name
+    default = float(custom.get("fish_twin.aes_stiffness", "nan"))
+    if math.isfinite(default):
+        kappa[:] = default
+        return kappa, "bag metadata"
+    raise BagError(f"{path}: installed AES stiffness unknown (no motor/power_stats, no metadata): "
+                   "pass --aes-stiffness")
 
-    k2 = recorded[-1].pes_stiffness if recorded else params.pes_stiffness
-    window = PowerWindow(int(recorded[0].cycles) if recorded else 6, aes_stiffness=float(kappa[0]),
-                         pes_stiffness=k2)
+
+def _windows(j: _Joined, a: np.ndarray, b: np.ndarray, power: np.ndarray, kappa: np.ndarray, cycles: int,
+             pes_stiffness: float, skip_s: float) -> list[PowerStats]:
+    """The live graph's windows of whole cycles, recomputed; those starting after ``skip_s`` [s]."""
+    window = PowerWindow(cycles, aes_stiffness=float(kappa[0]), pes_stiffness=pes_stiffness)
     windows: list[PowerStats] = []
-    for i in range(t.size):
+    for i in range(j.t.size):
         if i and kappa[i] != kappa[i - 1]:
             window.reset(aes_stiffness=float(kappa[i]))
-        out = window.add(float(t[i]), float(phase[i]), float(a[i]), float(b[i]), float(power[i]), float(omega[i]))
+        out = window.add(float(j.t[i]), float(j.phase[i]), float(a[i]), float(b[i]), float(power[i]),
+                         float(j.omega[i]))
         if out is not None and out.window_start_s >= skip_s:
             windows.append(out)
+    return windows
+
+
+def _pooled_tune(params: FishParams, windows: list[PowerStats], pes_stiffness: float) -> TuneResult:
+    """κ1* from the windows' moments pooled by duration (M13–M14), bounded by the model (M17–M18)."""
+    dur = np.array([w.window_duration_s for w in windows])
+
+    def pooled(field: str) -> float:
+        return float(np.sum(dur * np.array([getattr(w, field) for w in windows])) / dur.sum())
+    f_mean = pooled("frequency_hz")
+    lower, upper = aes_stiffness_bounds(params, f_mean, pes_stiffness)
+    return tune_from_quadratic(params, VarianceQuadratic(pooled("a_var"), pooled("ab_cov"), pooled("b_var")),
+                               frequency_hz=f_mean, pes_stiffness=pes_stiffness, lower=lower, upper=upper,
+                               power_mean=float(np.mean([w.a_mean for w in windows])))
+
+
+def _mean_thrust(reader: AnyReader, topic: str, t0_ns: int, start_s: float, end_s: float) -> float:
+    """Mean force.x [N] of ``tail/wrench`` over [start_s, end_s) (whole cycles, like the model's)."""
+    conns = [c for c in reader.connections if c.topic == topic]
+    fx, fx_t = [], []
+    for c, _, raw in reader.messages(connections=conns):
+        msg: Any = reader.deserialize(raw, c.msgtype)
+        fx.append(msg.wrench.force.x)
+        fx_t.append((stamp_ns(msg.header.stamp) - t0_ns) * 1e-9)
+    t_fx, f_x = np.asarray(fx_t), np.asarray(fx)
+    inside = (t_fx >= start_s) & (t_fx < end_s)
+    return float(np.mean(f_x[inside])) if np.any(inside) else math.nan
+
+
+def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: FishParams | None,
+             aes_stiffness: float | None, skip_s: float) -> BagAnalysis:
+    topics = {c.topic: c.msgtype for c in reader.connections}
+    ns = namespace(topics, path)
+    params = params if params is not None else bag_params(custom, path)
+    j = _joined(reader, ns, path)
+    recorded = power_stats(reader, MOTOR_POWER_STATS.resolve(ns)) if MOTOR_POWER_STATS.resolve(ns) in topics else []
+    kappa, source = _installed_stiffness(j, recorded, custom, aes_stiffness, path)
+    power = j.torque * j.omega
+    b = 4.0 * j.theta1 * j.rate1
+    a = power - kappa * b
+    k2 = recorded[-1].pes_stiffness if recorded else params.pes_stiffness
+    windows = _windows(j, a, b, power, kappa, int(recorded[0].cycles) if recorded else 6, k2, skip_s)
     if not windows:
         raise BagError(f"{path}: no whole window of cycles after the first {skip_s:g} s")
-    last = windows[-1]
-    dur = np.array([w.window_duration_s for w in windows])
-    pooled = VarianceQuadratic(*(float(np.sum(dur * np.array([getattr(w, f) for w in windows])) / dur.sum())
-                                 for f in ("a_var", "ab_cov", "b_var")))
-    f_mean = float(np.sum(dur * np.array([w.frequency_hz for w in windows])) / dur.sum())
-    lower, upper = aes_stiffness_bounds(params, f_mean, k2)
-    result = tune_from_quadratic(params, pooled, frequency_hz=f_mean, pes_stiffness=k2, lower=lower, upper=upper,
-                                 power_mean=float(np.mean([w.a_mean for w in windows])))
-    span = (t >= windows[0].window_start_s) & (t <= last.window_start_s + last.window_duration_s)
-    thrust = math.nan
-    wrench_topic = f"{ns}/tail/wrench"
-    if wrench_topic in topics:
-        conns = [c for c in reader.connections if c.topic == wrench_topic]
-        # The mean over the analysed windows' whole cycles (the start-up transient excluded), as the model's.
-        fx, fx_t = [], []
-        for c, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, c.msgtype)
-            fx.append(msg.wrench.force.x)
-            fx_t.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec - common[0]) * 1e-9)
-        t_fx, f_x = np.asarray(fx_t), np.asarray(fx)
-        inside = (t_fx >= windows[0].window_start_s) & (t_fx < last.window_start_s + last.window_duration_s)
-        thrust = float(np.mean(f_x[inside])) if np.any(inside) else math.nan
-    theta2 = 2.0 * theta1 + theta_s
+    result = _pooled_tune(params, windows, k2)
+    first, last = windows[0], windows[-1]
+    end_s = last.window_start_s + last.window_duration_s
+    span = (j.t >= first.window_start_s) & (j.t <= end_s)
+    wrench = TAIL_WRENCH.resolve(ns)
+    thrust = (_mean_thrust(reader, wrench, int(j.stamps_ns[0]), first.window_start_s, end_s)
+              if wrench in topics else math.nan)
+    theta2 = 2.0 * j.theta1 + j.theta_s
     summary: dict[str, Any] = {
-        "bag": str(path), "namespace": ns or "/", "samples": int(common.size), "windows": len(windows),
+        "bag": str(path), "namespace": ns or "/", "samples": int(j.t.size), "windows": len(windows),
         "aes_stiffness_source": source, "installed_aes_stiffness": float(kappa[-1]),
         "kappa1_star_last_window": float(-last.ab_cov / last.b_var),
-        **{k: v for k, v in result.as_dict().items()},
+        **result.as_dict(),
         "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,
         "stock_thickness_mm": result.stock_thickness * 1e3,
         "power_mean_last_window": last.power_mean, "power_var_last_window": last.power_var,
         "thrust_mean": thrust,
-        "amp_theta1": float(0.5 * np.ptp(theta1[span])), "amp_theta2": float(0.5 * np.ptp(theta2[span])),
-        "amp_theta_s": float(0.5 * np.ptp(theta_s[span])),
+        "amp_theta1": float(0.5 * np.ptp(j.theta1[span])), "amp_theta2": float(0.5 * np.ptp(theta2[span])),
+        "amp_theta_s": float(0.5 * np.ptp(j.theta_s[span])),
     }
     return BagAnalysis(summary=summary, windows=windows, series={
-        "t": t, "power": power, "a": a, "b": b, "theta1": theta1, "theta2": theta2, "theta_s": theta_s,
+        "t": j.t, "power": power, "a": a, "b": b, "theta1": j.theta1, "theta2": theta2, "theta_s": j.theta_s,
         "kappa": kappa})
 
 
-def write_outputs(analysis: BagAnalysis, out: Path, params: FishParams | None = None) -> list[str]:
-    """summary.yaml, windows.csv and three PNGs into the new directory ``out``."""
+def write_outputs(analysis: BagAnalysis, out: Path) -> list[str]:
+    """summary.yaml and windows.csv into the new directory ``out``; the file names written."""
     if out.exists():
         raise BagError(f"{out} already exists: not overwriting")
     out.mkdir(parents=True)
@@ -231,7 +281,4 @@ def write_outputs(analysis: BagAnalysis, out: Path, params: FishParams | None = 
         w.writerow([*POWER_STATS_FIELDS, "kappa1_star"])
         for s in analysis.windows:
             w.writerow([f"{x:.10g}" for x in s.to_list()] + [f"{-s.ab_cov / s.b_var:.10g}"])
-    from fish_twin.cli.plots import plot_bag
-
-    plot_bag(analysis, out, params)
-    return ["summary.yaml", "windows.csv", "power.png", "variance.png", "angles.png"]
+    return ["summary.yaml", "windows.csv"]

@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
 
-from fish_twin.bag.analyze import JOINT_STATE, _series, custom_data, open_reader, power_stats
+from fish_twin.bag.analyze import _series, custom_data, namespace, open_reader, power_stats
 from fish_twin.bag.errors import BagError
 from fish_twin.calibration.observations import SIGNALS, HarmonicObservation, harmonic_fit
+from fish_twin.interfaces import MOTOR_POWER_STATS, MOTOR_STATE, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
 from fish_twin.model.params import params_from_mapping
 
 __all__ = ["bag_observation"]
@@ -34,22 +36,18 @@ def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
     custom = custom_data(paths)
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
-        tails = [t for t in topics if t.endswith("/tail/joint_states")]
-        if not tails:
-            raise BagError(f"{path}: missing topic */tail/joint_states")
-        ns = tails[0][: -len("/tail/joint_states")]
-        for topic in (f"{ns}/tail/joint_states", f"{ns}/motor/state"):
-            if topics.get(topic) != JOINT_STATE:
-                raise BagError(f"{path}: {topic} missing or not {JOINT_STATE}")
-        t_ns, tail = _series(reader, f"{ns}/tail/joint_states", 2)
-        m_ns, motor = _series(reader, f"{ns}/motor/state", 1)
+        ns = namespace(topics, path)
+        t_ns, tail = _series(reader, TAIL_JOINT_STATES.resolve(ns), 2)
+        m_ns, motor = _series(reader, MOTOR_STATE.resolve(ns), 1)
         thrust: dict[int, float] = {}
-        if f"{ns}/tail/wrench" in topics:
-            conns = [c for c in reader.connections if c.topic == f"{ns}/tail/wrench"]
+        wrench = TAIL_WRENCH.resolve(ns)
+        if wrench in topics:
+            conns = [c for c in reader.connections if c.topic == wrench]
             for conn, _, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                thrust[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg.wrench.force.x
-        stats = power_stats(reader, f"{ns}/motor/power_stats") if f"{ns}/motor/power_stats" in topics else []
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                thrust[stamp_ns(msg.header.stamp)] = msg.wrench.force.x
+        stats_topic = MOTOR_POWER_STATS.resolve(ns)
+        stats = power_stats(reader, stats_topic) if stats_topic in topics else []
     finally:
         reader.close()
 

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from fish_twin.bag.writer import BagWriter, typestore
-from fish_twin.interfaces import TWIN_TOPICS
+from fish_twin.interfaces import NS_PER_S, TUNER_OPTIMUM, TWIN_TOPICS
 from fish_twin.live.command import Command
 from fish_twin.live.motor_from_tail import MotorFromTail
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
@@ -60,7 +60,7 @@ class _Serializer:
         return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
 
     def stamp(self, stamp_ns: int) -> Any:
-        return self.time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        return self.time(sec=stamp_ns // NS_PER_S, nanosec=stamp_ns % NS_PER_S)
 
     def joints(self, stamp: Any, names: list[str], position: list[float], velocity: list[float],
                effort: list[float] | None = None) -> bytes:
@@ -97,16 +97,16 @@ def write_simulated_bag(params: FishParams, path: Path, *, frequency_hz: float, 
     t_wall = time.perf_counter()
     cdr = _Serializer()
     ns = namespace.rstrip("/")
-    topics = {rel: f"{ns}/{rel}" for rel in TWIN_TOPICS}
+    topics = {t.name: t.resolve(ns) for t in TWIN_TOPICS}
     writer = BagWriter(path, storage=storage, flush_period_s=1e9, custom_data={
         "fish_twin.fish_params": yaml.safe_dump(params_to_mapping(params), sort_keys=False),
         "fish_twin.aes_stiffness": repr(float(aes_stiffness)), "fish_twin.namespace": namespace or "/",
         "fish_twin.source": "fish-twin simulate --bag"})
-    for rel, topic in topics.items():
-        if rel != "tuner/optimal_aes_stiffness":
-            writer.add_topic(topic, TWIN_TOPICS[rel])
+    for t in TWIN_TOPICS:
+        if t is not TUNER_OPTIMUM:      # no tuner in a simulated bag
+            writer.add_topic(topics[t.name], t.type_name)
     omega = 2.0 * math.pi * frequency_hz
-    t0_ns = math.floor(time.time() if start_time_s is None else start_time_s) * 1_000_000_000
+    t0_ns = math.floor(time.time() if start_time_s is None else start_time_s) * NS_PER_S
     n = round(duration_s * rate_hz)
     integ = TailIntegrator(params, pes_stiffness)
     motor = MotorFromTail(params)

@@ -17,6 +17,7 @@ stock thickness's stiffness (``spine.stock_thickness_step``) means that thicknes
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -54,30 +55,41 @@ __all__ = [
 ]
 
 
+class MetricKind(str, enum.Enum):
+    """How a metric is computed."""
+
+    STEADY = "steady"
+    """Over whole cycles of the periodic steady state."""
+    FROM_REST = "from_rest"
+    """Over the first window of a run from rest."""
+    STATIC = "static"
+    """Independent of the motion (e.g. κ1_max, M17)."""
+
+
 @dataclass(frozen=True)
 class MetricSpec:
-    """How a metric is computed: ``kind`` steady | from_rest | static; κ1 required or not."""
+    """How a metric is computed (:class:`MetricKind`), its unit, and whether it needs κ1."""
 
-    kind: str
+    kind: MetricKind
     unit: str
     needs_kappa1: bool = False
     doc: str = ""
 
 
 METRICS: dict[str, MetricSpec] = {
-    "mean_P": MetricSpec("steady", "W", doc="cycle mean of P_m (M12) at κ1 (default 0)"),
-    "peak_tauJ1": MetricSpec("steady", "N m", doc="max over the cycle of |τJ1| (M8)"),
-    "kappa1_star": MetricSpec("steady", "N m", doc="κ1* (M14) clipped to [κ1_min, κ1_max]"),
-    "var_P_opt": MetricSpec("steady", "W^2", doc="var P_m (M13) at the model's own κ1* (kappa1 ignored)"),
-    "eta_r": MetricSpec("steady", "-", doc="(var A − var*)/var A, compared through 1 − η_r"),
-    "kappa1_min": MetricSpec("steady", "N m", doc="κ1_min (M18) from F_cr"),
-    "kappa1_max": MetricSpec("static", "N m", doc="κ1_max (M17)"),
-    "mean_thrust": MetricSpec("steady", "N", doc="cycle mean of the x force on the body"),
-    "Eaes_max": MetricSpec("steady", "J", needs_kappa1=True, doc="max over the cycle of ½κ1β² (M9)"),
-    "phase_lag": MetricSpec("steady", "rad", doc="θ1's fundamental phase minus θ2's"),
-    "amp_thetas": MetricSpec("from_rest", "rad", doc="half peak-to-peak of θs from rest"),
-    "amp_theta1": MetricSpec("from_rest", "rad", doc="half peak-to-peak of θ1 from rest"),
-    "amp_theta2": MetricSpec("from_rest", "rad", doc="half peak-to-peak of θ2 from rest"),
+    "mean_P": MetricSpec(MetricKind.STEADY, "W", doc="cycle mean of P_m (M12) at κ1 (default 0)"),
+    "peak_tauJ1": MetricSpec(MetricKind.STEADY, "N m", doc="max over the cycle of |τJ1| (M8)"),
+    "kappa1_star": MetricSpec(MetricKind.STEADY, "N m", doc="κ1* (M14) clipped to [κ1_min, κ1_max]"),
+    "var_P_opt": MetricSpec(MetricKind.STEADY, "W^2", doc="var P_m (M13) at the model's own κ1* (kappa1 ignored)"),
+    "eta_r": MetricSpec(MetricKind.STEADY, "-", doc="(var A − var*)/var A, compared through 1 − η_r"),
+    "kappa1_min": MetricSpec(MetricKind.STEADY, "N m", doc="κ1_min (M18) from F_cr"),
+    "kappa1_max": MetricSpec(MetricKind.STATIC, "N m", doc="κ1_max (M17)"),
+    "mean_thrust": MetricSpec(MetricKind.STEADY, "N", doc="cycle mean of the x force on the body"),
+    "Eaes_max": MetricSpec(MetricKind.STEADY, "J", needs_kappa1=True, doc="max over the cycle of ½κ1β² (M9)"),
+    "phase_lag": MetricSpec(MetricKind.STEADY, "rad", doc="θ1's fundamental phase minus θ2's"),
+    "amp_thetas": MetricSpec(MetricKind.FROM_REST, "rad", doc="half peak-to-peak of θs from rest"),
+    "amp_theta1": MetricSpec(MetricKind.FROM_REST, "rad", doc="half peak-to-peak of θ1 from rest"),
+    "amp_theta2": MetricSpec(MetricKind.FROM_REST, "rad", doc="half peak-to-peak of θ2 from rest"),
 }
 
 RANGES = ("min_over_f", "max_over_f", "min_over_grid", "max_over_grid")
@@ -169,7 +181,7 @@ def _item(raw: Any, index: int, source: str) -> Target:
         raise TargetError(f"{where}: range {rng!r} unknown (known: {', '.join(RANGES)})")
     cond = {key: (None if raw.get(key) is None else _number(f"{where}: {key}", raw[key], positive=True))
             for key in ("f", "kappa1", "kappa2")}
-    if spec.kind == "static":
+    if spec.kind is MetricKind.STATIC:
         if rng is not None:
             raise TargetError(f"{where}: {metric} depends on no condition, it takes no range")
     elif rng is None:
@@ -350,7 +362,7 @@ def residuals(targets: TargetSet, model: np.ndarray) -> np.ndarray:
 
 def target_conditions(params: FishParams, targets: TargetSet, t: Target) -> list[tuple[float, float]]:
     """The (f [Hz], κ2 [N m]) conditions item ``t`` needs: one, a row of the grid, or all of it."""
-    if METRICS[t.metric].kind == "static":
+    if METRICS[t.metric].kind is MetricKind.STATIC:
         return []
     if t.range is None:
         assert t.frequency_hz is not None and t.pes_stiffness is not None
@@ -371,9 +383,9 @@ def evaluate(params: FishParams, targets: TargetSet, *, warm_start: WarmStart | 
     """
     per_item = [target_conditions(params, targets, t) for t in targets.items]
     steady_conds = sorted({c for t, cs in zip(targets.items, per_item, strict=True)
-                           if METRICS[t.metric].kind == "steady" for c in cs})
+                           if METRICS[t.metric].kind is MetricKind.STEADY for c in cs})
     rest_conds = sorted({c for t, cs in zip(targets.items, per_item, strict=True)
-                         if METRICS[t.metric].kind == "from_rest" for c in cs})
+                         if METRICS[t.metric].kind is MetricKind.FROM_REST for c in cs})
     s_index = {c: i for i, c in enumerate(steady_conds)}
     r_index = {c: i for i, c in enumerate(rest_conds)}
     solved: WarmStart = {}
@@ -389,7 +401,7 @@ def evaluate(params: FishParams, targets: TargetSet, *, warm_start: WarmStart | 
         if t.metric == "kappa1_max":
             model[i] = k1_max
             continue
-        if METRICS[t.metric].kind == "from_rest":
+        if METRICS[t.metric].kind is MetricKind.FROM_REST:
             vals = amps[t.metric][[r_index[c] for c in conds]]
         else:
             assert steady is not None

@@ -220,7 +220,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
               f"{w.aes_stiffness:>9.4f} {-w.ab_cov / w.b_var:>9.4f}", file=sys.stderr)
     summary = dict(analysis.summary)
     if args.out is not None:
-        summary["files"] = write_outputs(analysis, args.out, params or load_params())
+        from fish_twin.cli.plots import plot_bag
+
+        summary["files"] = [*write_outputs(analysis, args.out), *plot_bag(analysis, args.out, params or load_params())]
         summary["out"] = str(args.out)
     _emit(summary)
     return 0
@@ -228,13 +230,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def _bag_params(bag: Path) -> FishParams:
     """The parameter set stored in a bag's metadata (else config/fish.yaml)."""
-    from fish_twin.bag.analyze import bag_paths, custom_data
-    from fish_twin.model.params import params_from_mapping
+    from fish_twin.bag.analyze import bag_params, bag_paths, custom_data
 
-    custom = custom_data(bag_paths(bag))
-    if "fish_twin.fish_params" in custom:
-        return params_from_mapping(yaml.safe_load(custom["fish_twin.fish_params"]), source=f"{bag} metadata")
-    return load_params()
+    return bag_params(custom_data(bag_paths(bag)), bag)
 
 
 def cmd_bag_recover(args: argparse.Namespace) -> int:

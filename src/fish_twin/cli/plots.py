@@ -10,7 +10,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from fish_twin.bag.analyze import BagAnalysis
 from fish_twin.model.analysis import StiffnessMap
+from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import Trajectory
 
 __all__ = ["plot_bag", "plot_cycle", "plot_map"]
@@ -36,10 +38,10 @@ def plot_cycle(traj: Trajectory, aes_stiffness: float, path: Path, cycles: int =
     axes[1].set_ylabel("P_m [W]")
     axes[1].legend(loc="upper right")
     for name, label in (("theta1", "θ1"), ("theta2", "θ2"), ("theta_s", "θs")):
-        axes[2].plot(t, rep(getattr(ld, name)), label=label)
+        axes[2].plot(t, rep(np.asarray(getattr(ld, name))), label=label)
     axes[2].set_ylabel("angle [rad]")
     axes[2].legend(loc="upper right")
-    axes[3].plot(t, rep(ld.force_x), color="tab:green")
+    axes[3].plot(t, rep(np.asarray(ld.force_x)), color="tab:green")
     axes[3].axhline(float(np.mean(ld.force_x)), color="k", ls="--", lw=1)
     axes[3].set_ylabel("thrust F_x [N]")
     axes[4].plot(t, rep(traj.aes_energy(aes_stiffness)), color="tab:purple")
@@ -81,12 +83,12 @@ def plot_map(result: StiffnessMap, field: str, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_bag(analysis: object, out: Path, params: object = None) -> None:
+def plot_bag(analysis: BagAnalysis, out: Path, params: FishParams | None = None) -> list[str]:
     """power.png (P_m with its mean), variance.png (var vs κ1: optimum, bounds, stock), angles.png."""
     from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness
 
-    s = analysis.summary  # type: ignore[attr-defined]
-    series = analysis.series  # type: ignore[attr-defined]
+    s = analysis.summary
+    series = analysis.series
     t, power = series["t"], series["power"]
     fig, ax = plt.subplots(figsize=(9, 3.5))
     ax.plot(t, power, lw=0.6, color="tab:red", label="P_m")
@@ -130,3 +132,4 @@ def plot_bag(analysis: object, out: Path, params: object = None) -> None:
     fig.tight_layout()
     fig.savefig(out / "angles.png", dpi=110)
     plt.close(fig)
+    return ["power.png", "variance.png", "angles.png"]

@@ -8,9 +8,11 @@ rates are derived from the stamps. Pure Python: no ROS types; the nodes convert 
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
+from fish_twin.model.errors import FishTwinError
 from fish_twin.model.kinematics import (
     Drive,
     ReelMotion,
@@ -21,12 +23,12 @@ from fish_twin.model.kinematics import (
 )
 from fish_twin.model.params import FishParams
 
-__all__ = ["Command", "CommandRejected", "DriveTrack", "cubic", "hermite"]
+__all__ = ["Command", "CommandRejected", "DriveJoint", "DriveTrack", "cubic", "hermite"]
 
 TWO_PI = 2.0 * math.pi
 
 
-class CommandRejected(ValueError):
+class CommandRejected(FishTwinError, ValueError):
     """A command the tracker refuses; ``reason`` is a short machine-readable code."""
 
     def __init__(self, reason: str, message: str) -> None:
@@ -80,10 +82,19 @@ def _derivative(x: tuple[float, ...], t: tuple[float, ...]) -> float:
             + x[2] * (h1 + 2 * h2) / (h2 * (h1 + h2)))
 
 
+class DriveJoint(str, enum.Enum):
+    """Which joint of a command defines the drive."""
+
+    MOTOR = "motor"
+    """φm and ω (the motor turns the eccentric; M1 gives the reel)."""
+    REEL = "reel"
+    """φD and φ̇D (reel-only streams)."""
+
+
 @dataclass(frozen=True)
 class _Knot:
     stamp_s: float
-    mode: str            # "motor" or "reel"
+    mode: DriveJoint
     angle: float         # φm unwrapped (motor) or φD (reel) [rad]
     rate: float          # ω or φ̇D [rad/s]
     derived: bool        # the rate was derived from the stamps
@@ -132,12 +143,13 @@ class DriveTrack:
         values = (cmd.stamp_s, cmd.motor_angle, cmd.motor_speed, cmd.reel_angle, cmd.reel_rate)
         if any(v is not None and not math.isfinite(v) for v in values):
             raise CommandRejected("non_finite", "command holds NaN or inf")
-        mode = "motor" if cmd.motor_angle is not None else "reel" if cmd.reel_angle is not None else ""
-        if not mode:
+        mode = (DriveJoint.MOTOR if cmd.motor_angle is not None
+                else DriveJoint.REEL if cmd.reel_angle is not None else None)
+        if mode is None:
             raise CommandRejected("no_position", "command has neither a motor nor a reel position")
-        rate = cmd.motor_speed if mode == "motor" else cmd.reel_rate
-        angle = float(cmd.motor_angle if mode == "motor" else cmd.reel_angle)  # type: ignore[arg-type]
-        if mode == "reel" and abs(angle) > math.asin(self.params.transmission.eccentric_ratio) + 1e-6:
+        rate = cmd.motor_speed if mode is DriveJoint.MOTOR else cmd.reel_rate
+        angle = float(cmd.motor_angle if mode is DriveJoint.MOTOR else cmd.reel_angle)  # type: ignore[arg-type]
+        if mode is DriveJoint.REEL and abs(angle) > math.asin(self.params.transmission.eccentric_ratio) + 1e-6:
             raise CommandRejected("out_of_range",
                                   f"reel angle {angle:.4g} rad beyond the eccentric's reach "
                                   f"±{math.asin(self.params.transmission.eccentric_ratio):.4g} rad")
@@ -161,12 +173,12 @@ class DriveTrack:
                 self.reset()
                 self.restarted = True
                 last = None
-        if mode == "motor" and last is not None:
+        if mode is DriveJoint.MOTOR and last is not None:
             # Unwrap: pick the branch nearest to what the speeds predict.
             guess = last.angle + 0.5 * (last.rate + (rate if rate is not None else last.rate)) * (
                 cmd.stamp_s - last.stamp_s)
             angle = angle + TWO_PI * round((guess - angle) / TWO_PI)
-        if mode == "motor" and last is None and self._raw and rate is None:
+        if mode is DriveJoint.MOTOR and last is None and self._raw and rate is None:
             # The motor angle before this one came without a speed: unwrap against it.
             prev = self._raw[-1][1]
             angle = angle + TWO_PI * round((prev - angle) / TWO_PI)
@@ -176,7 +188,7 @@ class DriveTrack:
         derived = rate is None
         if rate is None:
             if len(history) < 2:
-                if mode == "motor":
+                if mode is DriveJoint.MOTOR:
                     self._raw = history
                     return False
                 rate = 0.0
@@ -199,7 +211,7 @@ class DriveTrack:
             k = self._knots[0]
             return self._drive(k.mode, k.angle, k.rate, 0.0)
         k0, k1 = self._knots
-        if k1.derived and k1.mode == "reel" and len(self._raw) == 4:
+        if k1.derived and k1.mode is DriveJoint.REEL and len(self._raw) == 4:
             # Rates derived from positions: the cubic through the last four positions gives
             # consistent value, rate and acceleration (Hermite's acceleration would amplify
             # the derived rates' error by 4/h).
@@ -211,12 +223,12 @@ class DriveTrack:
     def motor_angle(self) -> float:
         """Motor angle φm [rad] at the newest command, in [0, 2π) (derived from the reel if needed)."""
         k = self._knots[-1]
-        if k.mode == "motor":
+        if k.mode is DriveJoint.MOTOR:
             return k.angle % TWO_PI
         return float(motor_angle_from_reel(k.angle, k.rate, self.params.transmission.eccentric_ratio)) % TWO_PI
 
-    def _drive(self, mode: str, x: float, v: float, a: float) -> Drive:
-        if mode == "motor":
+    def _drive(self, mode: DriveJoint, x: float, v: float, a: float) -> Drive:
+        if mode is DriveJoint.MOTOR:
             return drive_from_motor(x, v, self.params, a)
         # The eccentric's ratio dφD/dφm from the motor angle that the reel angle implies.
         ratio = reel_from_motor_angle(motor_angle_from_reel(x, v, self.params.transmission.eccentric_ratio),

@@ -13,7 +13,7 @@ import bisect
 import math
 from collections import deque
 
-from fish_twin.live.power_window import PowerStats, PowerWindow
+from fish_twin.live.power_window import PowerSource, PowerStats, PowerWindow
 
 __all__ = ["MeasuredPower"]
 
@@ -25,7 +25,7 @@ class MeasuredPower:
 
     def __init__(self, cycles: int, *, aes_stiffness: float, pes_stiffness: float, history: int = 5000) -> None:
         self.window = PowerWindow(cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness,
-                                  power_source=1)
+                                  power_source=PowerSource.MEASURED)
         self._t: deque[float] = deque(maxlen=history)
         self._rows: deque[tuple[float, float, float]] = deque(maxlen=history)   # unwrapped φm, ω, B
         self._pending: deque[tuple[float, float]] = deque(maxlen=history)

@@ -9,10 +9,26 @@ averages as the offline model. :class:`PowerStats` is the one definition of the 
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import astuple, dataclass, fields
+from typing import Any
 
-__all__ = ["POWER_STATS_FIELDS", "PowerStats", "PowerWindow"]
+__all__ = ["POWER_STATS_FIELDS", "PowerSource", "PowerStats", "PowerWindow"]
+
+
+class PowerSource(enum.IntEnum):
+    """Where a window's P_m comes from; the integer is its code in the ``motor/power_stats`` layout."""
+
+    MODEL = 0
+    """The twin's own P_m (M12)."""
+    MEASURED = 1
+    """The real fish's measured motor power (MODEL.md §5, live use)."""
+
+    @property
+    def label(self) -> str:
+        """The lower-case name, as the ``power_source`` parameter spells it."""
+        return self.name.lower()
 
 
 @dataclass(frozen=True)
@@ -20,7 +36,7 @@ class PowerStats:
     """Statistics of one window of whole cycles. The field order is the message layout.
 
     Units: W (power), W² (variances), rad²/s (B), W·rad²/s (cov), N m (κ), Hz, s.
-    ``power_source``: 0 = the twin's own P_m, 1 = measured motor power.
+    ``power_source``: :class:`PowerSource` (0 = the twin's own P_m, 1 = measured motor power).
     """
 
     power_mean: float
@@ -37,9 +53,10 @@ class PowerStats:
     window_start_s: float
     window_duration_s: float
     pes_stiffness: float
-    power_source: float
+    power_source: PowerSource
 
     def to_list(self) -> list[float]:
+        """The message's data (the enum as its code)."""
         return [float(x) for x in astuple(self)]
 
     @classmethod
@@ -50,7 +67,11 @@ class PowerStats:
             raise ValueError(f"power stats need {n} values ({', '.join(POWER_STATS_FIELDS)}), got {len(values)}")
         if not all(math.isfinite(v) for v in values):
             raise ValueError("power stats hold NaN or inf")
-        return cls(*(float(v) for v in values))
+        named: dict[str, Any] = {name: float(v) for name, v in zip(POWER_STATS_FIELDS, values, strict=True)}
+        source = named.pop("power_source")
+        if source not in (float(s) for s in PowerSource):
+            raise ValueError(f"power_source must be one of {[int(s) for s in PowerSource]}, got {source:g}")
+        return cls(**named, power_source=PowerSource(int(source)))
 
 
 POWER_STATS_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(PowerStats))
@@ -75,7 +96,7 @@ class PowerWindow:
     """
 
     def __init__(self, cycles: int, *, aes_stiffness: float, pes_stiffness: float,
-                 power_source: int = 0) -> None:
+                 power_source: PowerSource = PowerSource.MODEL) -> None:
         if cycles < 1:
             raise ValueError("cycles must be >= 1")
         self.cycles = cycles
@@ -121,7 +142,7 @@ class PowerWindow:
             a_mean=a, a_var=max(a2 - a * a, 0.0), b_var=max(b2 - b * b, 0.0), ab_cov=ab - a * b,
             aes_stiffness=self.aes_stiffness, frequency_hz=w / (2.0 * math.pi),
             cycles=float(self._done), window_start_s=self._start, window_duration_s=d,
-            pes_stiffness=self.pes_stiffness, power_source=float(self.power_source))
+            pes_stiffness=self.pes_stiffness, power_source=self.power_source)
 
     def add(self, t: float, phase: float, a: float, b: float, p: float, omega: float) -> PowerStats | None:
         """Add a sample (t [s], φm in [0, 2π) [rad], A [W], B [rad²/s], P [W], ω [rad/s]).

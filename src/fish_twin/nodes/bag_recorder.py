@@ -24,9 +24,12 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from std_msgs.msg import Float64MultiArray
 
 from fish_twin.bag.writer import BagWriter
-from fish_twin.interfaces import RECORDED_ABSOLUTE, TWIN_TOPICS
+from fish_twin.interfaces import MOTOR_POWER_STATS, RECORDED_ABSOLUTE, TWIN_TOPICS, QosKind, topic_by_name
 from fish_twin.model.params import FishParams, default_params_path
-from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, create_draining_subscription, guarded, run_node
+from fish_twin.nodes.diagnostics import OK, WARN
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.run import run_node
+from fish_twin.nodes.twin_node import TwinNode, create_draining_subscription
 from fish_twin.paths import config_file
 
 
@@ -71,7 +74,7 @@ def message_class(type_name: str) -> Any:
 class BagRecorder(TwinNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("bag_recorder", specs, **kwargs)
-        out = self.p("output_dir")
+        out = self.param("output_dir")
         if not out:
             raise ValueError("output_dir is required (the bag directory to create)")
         fish_file = Path(self.get_parameter("params_file").value or default_params_path())
@@ -79,7 +82,7 @@ class BagRecorder(TwinNode):
                   "fish_twin.fish_params_file": str(fish_file),
                   "fish_twin.aes_stiffness": repr(self.fish.aes_stiffness),
                   "fish_twin.namespace": self.get_namespace()}
-        twin_file = Path(self.p("twin_params_file"))
+        twin_file = Path(self.param("twin_params_file"))
         if twin_file.is_file():
             custom["fish_twin.twin_params"] = twin_file.read_text(encoding="utf-8")
         path = Path(out)
@@ -91,21 +94,19 @@ class BagRecorder(TwinNode):
                 n += 1
             path = path.with_name(f"{path.name}.{n}")
             self.get_logger().warning(f"{out} exists: recording into {path}")
-        self.writer = BagWriter(path, storage=self.p("storage"), flush_period_s=self.p("flush_period_s"),
-                                split_duration_s=self.p("split_duration_s"),
-                                split_size_bytes=int(self.p("split_size_mb") * 1e6), custom_data=custom)
+        self.writer = BagWriter(path, storage=self.param("storage"), flush_period_s=self.param("flush_period_s"),
+                                split_duration_s=self.param("split_duration_s"),
+                                split_size_bytes=int(self.param("split_size_mb") * 1e6), custom_data=custom)
         self.bad_types: dict[str, str] = {}
         self._subs: dict[str, Any] = {}
         ns = self.get_namespace().rstrip("/")
-        self._regex = re.compile(self.p("topic_regex")) if self.p("topic_regex") else None
-        self._wanted = {self._resolve(t.strip()) for t in self.p("topics").split(",") if t.strip()}
-        if self.p("twin_topics"):
-            for rel, type_name in TWIN_TOPICS.items():
-                self._subscribe(f"{ns}/{rel}", type_name, None)
-            for topic, type_name in RECORDED_ABSOLUTE.items():
-                self._subscribe(topic, type_name, None)
-        self._stats_topic = f"{ns}/motor/power_stats"
-        self.create_timer(self.p("discovery_period_s"), guarded(self, self._discover))
+        self._regex = re.compile(self.param("topic_regex")) if self.param("topic_regex") else None
+        self._wanted = {self._resolve(t.strip()) for t in self.param("topics").split(",") if t.strip()}
+        if self.param("twin_topics"):
+            for topic in (*TWIN_TOPICS, *RECORDED_ABSOLUTE):
+                self._subscribe(topic.resolve(ns), topic.type_name, None)
+        self._stats_topic = MOTOR_POWER_STATS.resolve(ns)
+        self.create_timer(self.param("discovery_period_s"), self._discover)
 
     def _resolve(self, name: str) -> str:
         return name if name.startswith("/") else f"{self.get_namespace().rstrip('/')}/{name}"
@@ -116,8 +117,9 @@ class BagRecorder(TwinNode):
         if infos:
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-        else:   # not published yet: what the twin offers on it
-            latched = topic.endswith(("motor/power_stats", "tuner/optimal_aes_stiffness"))
+        else:   # not published yet: what the twin offers on it (or reliable, volatile)
+            known_topic = topic_by_name(topic, self.get_namespace())
+            latched = known_topic is not None and known_topic.qos is QosKind.LATCHED
             reliable = topic != "/clock"
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10 if latched else 5000,
                           reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
@@ -134,8 +136,10 @@ class BagRecorder(TwinNode):
             self.bad_types[topic] = type_name
             self.diagnostics.refuse("unknown_type", f"{topic} ({type_name}): {exc}")
             return
-        self._subs[topic] = create_draining_subscription(
-            self, cls, topic, lambda data, t=topic: self._on_message(t, data), profile, raw=True)
+
+        def on_message(data: bytes) -> None:
+            self._on_message(topic, data)
+        self._subs[topic] = create_draining_subscription(self, cls, topic, on_message, profile, raw=True)
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():

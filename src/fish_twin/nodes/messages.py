@@ -8,7 +8,7 @@ from typing import Any
 from sensor_msgs.msg import JointState
 
 from fish_twin.live.command import Command, CommandRejected
-from fish_twin.nodes.common import StampOrigin
+from fish_twin.nodes.stamps import StampOrigin
 
 __all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
 

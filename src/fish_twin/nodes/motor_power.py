@@ -21,27 +21,30 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
+from fish_twin.interfaces import (
+    AES_ENERGY,
+    MOTOR_POWER,
+    MOTOR_POWER_MEASURED,
+    MOTOR_POWER_STATS,
+    MOTOR_STATE,
+    MOTOR_STATE_MEASURED,
+    TAIL_JOINT_STATES,
+    stamp_ns,
+)
 from fish_twin.live.command import CommandRejected
 from fish_twin.live.measured import MeasuredPower
 from fish_twin.live.motor_from_tail import MAX_GAP_S, MotorFromTail
-from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
+from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerStats, PowerWindow
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
-from fish_twin.nodes.common import (
-    ERROR,
-    OK,
-    WARN,
-    ParamSpec,
-    StampOrigin,
-    TwinNode,
-    create_draining_subscription,
-    latched_qos,
-    reliable_qos,
-    run_node,
-)
+from fish_twin.nodes.diagnostics import ERROR, OK, WARN
 from fish_twin.nodes.messages import joint_map
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.run import run_node
+from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.telemetry.latency import LatencyHistogram
 from fish_twin.nodes.telemetry.stream import StreamMonitor
+from fish_twin.nodes.twin_node import TwinNode
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -55,14 +58,10 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
                   choices=tuple(c.value for c in ModelConvention)),
         ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 reported with the statistics",
                   "N m", 1e-3, 100.0),
-        ParamSpec("power_source", "model", "motor/power_stats from the twin's P_m, or from the measured motor "
-                  "power (motor/power_measured, or effort x velocity of motor/state_measured)",
-                  choices=("model", "measured")),
+        ParamSpec("power_source", PowerSource.MODEL.label, "motor/power_stats from the twin's P_m, or from the "
+                  "measured motor power (motor/power_measured, or effort x velocity of motor/state_measured)",
+                  choices=tuple(s.label for s in PowerSource)),
     )
-
-
-def _key(msg: JointState) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def stats_message(stats: PowerStats) -> Float64MultiArray:
@@ -77,21 +76,22 @@ def stats_message(stats: PowerStats) -> Float64MultiArray:
 class MotorPower(TwinNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("motor_power", specs, **kwargs)
-        self.installed = float(self.p("aes_stiffness"))
-        self._convention = ModelConvention(self.p("model_convention"))
+        self.installed = float(self.param("aes_stiffness"))
+        self._convention = ModelConvention(self.param("model_convention"))
+        self._power_source = PowerSource[self.param("power_source").upper()]
         self._motor = MotorFromTail(self.fish)
         self.stream = StreamMonitor()
         self._origin = StampOrigin()
-        self._window = PowerWindow(self.p("window_cycles"), aes_stiffness=self.installed,
-                                   pes_stiffness=self.p("pes_stiffness"))
-        self._state_pub = self.create_publisher(JointState, "motor/state", reliable_qos())
-        self._power_pub = self.create_publisher(Float64, "motor/power", reliable_qos())
-        self._energy_pub = self.create_publisher(Float64, "aes/energy", reliable_qos())
-        self._stats_pub = self.create_publisher(Float64MultiArray, "motor/power_stats", latched_qos())
-        create_draining_subscription(self, JointState, "tail/joint_states", self.on_tail_state, reliable_qos())
+        self._window = PowerWindow(self.param("window_cycles"), aes_stiffness=self.installed,
+                                   pes_stiffness=self.param("pes_stiffness"))
+        self._state_pub = self.publisher(JointState, MOTOR_STATE)
+        self._power_pub = self.publisher(Float64, MOTOR_POWER)
+        self._energy_pub = self.publisher(Float64, AES_ENERGY)
+        self._stats_pub = self.publisher(Float64MultiArray, MOTOR_POWER_STATS)
+        self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state)
         self._measured = self._make_measured()
-        create_draining_subscription(self, JointState, "motor/state_measured", self.on_measured_state, reliable_qos())
-        create_draining_subscription(self, Float64, "motor/power_measured", self.on_measured_power, reliable_qos())
+        self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state)
+        self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
         self.windows = 0
@@ -101,18 +101,20 @@ class MotorPower(TwinNode):
         self.latency = LatencyHistogram()          # command stamp → motor/power, whole run
         self.latency_recent = LatencyHistogram()   # the same, since the last diagnostics report
 
-    def _on_parameters_set(self, params: list[Parameter]) -> None:
+    def _on_parameters_set(self, params: list[Parameter[Any]]) -> None:
         names = [p.name for p in params]
         if "aes_thickness_mm" in names:
-            self.installed = float(aes_stiffness(self.fish, self.p("aes_thickness_mm") * 1e-3))
+            self.installed = float(aes_stiffness(self.fish, self.param("aes_thickness_mm") * 1e-3))
         if "aes_stiffness" in names:
-            self.installed = float(self.p("aes_stiffness"))
+            self.installed = float(self.param("aes_stiffness"))
         if "model_convention" in names:
-            self._convention = ModelConvention(self.p("model_convention"))
+            self._convention = ModelConvention(self.param("model_convention"))
+        if "power_source" in names:
+            self._power_source = PowerSource[self.param("power_source").upper()]
         if set(names) & {"aes_thickness_mm", "aes_stiffness", "model_convention", "pes_stiffness",
                          "window_cycles", "power_source"}:
-            self._window = PowerWindow(self.p("window_cycles"), aes_stiffness=self.installed,
-                                       pes_stiffness=self.p("pes_stiffness"))
+            self._window = PowerWindow(self.param("window_cycles"), aes_stiffness=self.installed,
+                                       pes_stiffness=self.param("pes_stiffness"))
             self._measured = self._make_measured()
             self.get_logger().info(f"installed AES κ1 = {self.installed:.6g} N m "
                                    f"(d_T1 = {aes_thickness(self.fish, self.installed) * 1e3:.4g} mm); "
@@ -149,22 +151,22 @@ class MotorPower(TwinNode):
         state.effort = [s.torque]
         self._state_pub.publish(state)
         self._power_pub.publish(Float64(data=s.power))
-        latency = (self.get_clock().now().nanoseconds - _key(msg)) * 1e-9
+        latency = (self.get_clock().now().nanoseconds - stamp_ns(msg.header.stamp)) * 1e-9
         self.latency.add(latency)
         self.latency_recent.add(latency)
         self._energy_pub.publish(Float64(data=s.energy))
         self.samples += 1
         stats = self._window.add(t, s.phase, s.a, s.b, s.power, s.omega)
         measured = self._measured.add_tail(t, s.phase, s.omega, s.b)
-        if self.p("power_source") == "measured":
+        if self._power_source is PowerSource.MEASURED:
             for m in measured:
                 self._emit(m)
         elif stats is not None:
             self._emit(stats)
 
     def _make_measured(self) -> MeasuredPower:
-        return MeasuredPower(self.p("window_cycles"), aes_stiffness=self.installed,
-                             pes_stiffness=self.p("pes_stiffness"))
+        return MeasuredPower(self.param("window_cycles"), aes_stiffness=self.installed,
+                             pes_stiffness=self.param("pes_stiffness"))
 
     def _emit(self, stats: PowerStats) -> None:
         stats = dataclasses.replace(stats, window_start_s=self._origin.absolute(stats.window_start_s))
@@ -197,7 +199,7 @@ class MotorPower(TwinNode):
             self.diagnostics.refuse("bad_measured", f"measured power {power!r} W refused")
             return
         for stats in self._measured.add_measured(t, power):
-            if self.p("power_source") == "measured":
+            if self._power_source is PowerSource.MEASURED:
                 self._emit(stats)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:

@@ -12,14 +12,19 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from fish_twin.interfaces import REEL_COMMAND, set_stamp
 from fish_twin.model.kinematics import reel_from_motor
-from fish_twin.nodes.common import OK, ParamSpec, TwinNode, guarded, reliable_qos, run_node
+from fish_twin.nodes.diagnostics import OK
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.run import run_node
+from fish_twin.nodes.twin_node import TwinNode, guarded
 
 SPECS = (
     ParamSpec("frequency_hz", 6.0, "tail-beat (motor) frequency f; 0 stops the motor", "Hz", 0.0, 20.0),
@@ -46,16 +51,16 @@ _MAX_CATCH_UP = 200
 class ReelCommander(TwinNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("reel_commander", SPECS, **kwargs)
-        self._pub = self.create_publisher(JointState, "reel/command", reliable_qos())
-        self._sim = self.p("clock_mode") == "sim"
+        self._pub = self.publisher(JointState, REEL_COMMAND)
+        self._sim = self.param("clock_mode") == "sim"
         self._clock_pub = (self.create_publisher(ClockMsg, "/clock",
                                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
                            if self._sim else None)
         self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
-        self._omega = 2.0 * math.pi * self.p("frequency_hz")
-        self._period_ns = 1e9 / self.p("rate_hz")       # cached: used at every tick
-        self._burst = self.p("burst")
-        self._phase0 = self.p("start_phase")
+        self._omega = 2.0 * math.pi * self.param("frequency_hz")
+        self._period_ns = 1e9 / self.param("rate_hz")       # cached: used at every tick
+        self._burst = self.param("burst")
+        self._phase0 = self.param("start_phase")
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
         self._sim_ns = 0
         self._sim_origin_ns = 0
@@ -76,7 +81,7 @@ class ReelCommander(TwinNode):
         if self._sim:
             if self._timer is not None:
                 self.destroy_timer(self._timer)
-            rate = self.p("rate_hz") * self.p("real_time_factor")
+            rate = self.param("rate_hz") * self.param("real_time_factor")
             self._ticks_per_callback = max(1, math.ceil(rate / _MAX_CALLBACK_HZ))
             self._timer = self.create_timer(self._ticks_per_callback / rate, self._on_timer, clock=self._wall)
         elif self._thread is None:
@@ -116,9 +121,9 @@ class ReelCommander(TwinNode):
         """φm(t) [rad], continuous across frequency changes (times in integer ns: no rounding)."""
         if self._t_ref_ns is None:
             self._t_ref_ns = t_ns
-        return self._phase0 + self._omega * (t_ns - self._t_ref_ns) * 1e-9
+        return float(self._phase0 + self._omega * (t_ns - self._t_ref_ns) * 1e-9)
 
-    def _on_parameters_set(self, params: list[Parameter]) -> None:
+    def _on_parameters_set(self, params: list[Parameter[Any]]) -> None:
         with self._lock:
             self._apply_parameters({p.name for p in params})
 
@@ -127,11 +132,11 @@ class ReelCommander(TwinNode):
             t = self._last_ns if self._last_ns is not None else self._now_ns()
             self._phase0 = self.motor_angle(t) % (2.0 * math.pi)
             self._t_ref_ns = t
-            self._omega = 2.0 * math.pi * self.p("frequency_hz")
+            self._omega = 2.0 * math.pi * self.param("frequency_hz")
         if "burst" in names:
-            self._burst = self.p("burst")
+            self._burst = self.param("burst")
         if names & {"rate_hz", "real_time_factor"}:
-            self._period_ns = 1e9 / self.p("rate_hz")
+            self._period_ns = 1e9 / self.param("rate_hz")
             self._grid_origin_ns = None                       # wall: a new grid from now
             self._sim_origin_ns, self._tick_index = self._sim_ns, 0   # sim: continue from here
             self._make_timer()
@@ -143,13 +148,13 @@ class ReelCommander(TwinNode):
             self._publish(self._sim_ns)
         now_wall = self._wall.now().nanoseconds
         if self._clock_pub is not None and now_wall >= self._next_clock_ns:
-            self._next_clock_ns = now_wall + round(1e9 / self.p("clock_rate_hz"))
+            self._next_clock_ns = now_wall + round(1e9 / self.param("clock_rate_hz"))
             clock = ClockMsg()
-            clock.clock.sec, clock.clock.nanosec = divmod(self._sim_ns, 1_000_000_000)
+            set_stamp(clock.clock, self._sim_ns)
             self._clock_pub.publish(clock)
 
     def _tick_ns(self, k: int, origin: int) -> int:
-        return origin + round(k * self._period_ns)
+        return int(origin + round(k * self._period_ns))
 
     def _catch_up(self) -> None:
         """Wall mode: publish every tick of the nominal grid t_k = t_0 + k/rate that is due.
@@ -173,8 +178,8 @@ class ReelCommander(TwinNode):
         phi = self.motor_angle(t_ns) % (2.0 * math.pi)
         reel = reel_from_motor(phi, self._omega, self.fish.transmission.eccentric_ratio)
         msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-        joints = self.p("joints")
+        set_stamp(msg.header.stamp, t_ns)
+        joints = self.param("joints")
         if joints in ("both", "motor"):
             msg.name.append("motor")
             msg.position.append(phi)
@@ -188,9 +193,9 @@ class ReelCommander(TwinNode):
         self.last_sent_ns = t_ns
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
-        return OK, f"commanding {self.p('frequency_hz'):g} Hz", {
-            "frequency_hz": self.p("frequency_hz"), "rate_hz": self.p("rate_hz"),
-            "clock_mode": self.p("clock_mode"), "commands_sent": self.sent}
+        return OK, f"commanding {self.param('frequency_hz'):g} Hz", {
+            "frequency_hz": self.param("frequency_hz"), "rate_hz": self.param("rate_hz"),
+            "clock_mode": self.param("clock_mode"), "commands_sent": self.sent}
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -13,6 +13,7 @@ the reason; the node keeps running.
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -25,19 +26,35 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from fish_twin.live.power_window import PowerStats
+from fish_twin.interfaces import MOTOR_POWER_STATS, TUNER_OPTIMUM
+from fish_twin.live.power_window import PowerSource, PowerStats
 from fish_twin.model.analysis import Objective, TuneResult, tune, tune_from_quadratic
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
-from fish_twin.nodes.common import OK, WARN, ParamSpec, TwinNode, guarded, latched_qos, run_node
+from fish_twin.nodes.diagnostics import OK, WARN
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.qos import qos_profile
+from fish_twin.nodes.run import run_node
+from fish_twin.nodes.twin_node import TwinNode
+
+
+class TuneSource(str, enum.Enum):
+    """Where κ1* comes from (the ``source`` parameter)."""
+
+    LIVE = "live"
+    """The latest ``motor/power_stats`` window, whatever its power source."""
+    MEASURED = "measured"
+    """The same, required to come from measured motor power."""
+    MODEL = "model"
+    """The offline model at ``frequency_hz`` and ``pes_stiffness``."""
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
     return (
         ParamSpec("source", "live", "where κ1* comes from: the latest statistics (live), the same but required "
-                  "to come from measured motor power (measured), or the offline model", choices=("live", "measured",
-                                                                                                "model")),
+                  "to come from measured motor power (measured), or the offline model",
+                  choices=tuple(s.value for s in TuneSource)),
         ParamSpec("frequency_hz", 6.0, "frequency for source model", "Hz", 0.05, 30.0),
         ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 for source model", "N m", 1e-3, 100.0),
         ParamSpec("objective", "variance", "what κ1 minimises (peak-to-peak needs source model)",
@@ -56,7 +73,7 @@ def _reason(exc: Exception) -> str:
 
 def _yaml(data: dict[str, Any]) -> str:
     clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in data.items()}
-    return yaml.safe_dump(clean, sort_keys=False, allow_unicode=True)
+    return str(yaml.safe_dump(clean, sort_keys=False, allow_unicode=True))
 
 
 class StiffnessTuner(TwinNode):
@@ -65,14 +82,15 @@ class StiffnessTuner(TwinNode):
         self.stats: PowerStats | None = None
         self.result: TuneResult | None = None
         self._bounds_cache: dict[tuple[float, float], tuple[float, float]] = {}
-        self._pub = self.create_publisher(Float64, "tuner/optimal_aes_stiffness", latched_qos())
-        self.create_subscription(Float64MultiArray, "motor/power_stats", guarded(self, self.on_stats), latched_qos())
+        self._pub = self.publisher(Float64, TUNER_OPTIMUM)
+        self.create_subscription(Float64MultiArray, MOTOR_POWER_STATS.name, self.on_stats,
+                                 qos_profile(MOTOR_POWER_STATS))
         self.create_service(Trigger, "~/tune", self.on_tune)
         self.create_service(Trigger, "~/apply", self.on_apply)
-        target = self.p("motor_power_node")
+        target = self.param("motor_power_node")
         # Its own callback group: the response (and the timeout) must run while ~/apply awaits.
         self._apply_group = MutuallyExclusiveCallbackGroup()
-        self._set_client = self.create_client(SetParameters, f"{target}/set_parameters",
+        self._set_client: Any = self.create_client(SetParameters, f"{target}/set_parameters",
                                               callback_group=self._apply_group)
 
     def on_stats(self, msg: Float64MultiArray) -> None:
@@ -86,9 +104,9 @@ class StiffnessTuner(TwinNode):
         if s is None:
             raise FishTwinError("no motor/power_stats received yet (is motor_power running and has a "
                                 "whole window of cycles passed?)")
-        if self.p("objective") != Objective.VARIANCE.value:
+        if self.param("objective") != Objective.VARIANCE.value:
             raise FishTwinError("the peak-to-peak objective needs the cycle's samples: use source model")
-        if self.p("source") == "measured" and s.power_source != 1.0:
+        if self._source() is TuneSource.MEASURED and s.power_source is not PowerSource.MEASURED:
             raise FishTwinError("the latest statistics come from the twin's own power: set motor_power's "
                                 "power_source to measured and publish motor/power_measured or motor/state_measured")
         if s.b_var <= 0.0:
@@ -100,26 +118,29 @@ class StiffnessTuner(TwinNode):
         quad = VarianceQuadratic(s.a_var, s.ab_cov, s.b_var)
         return tune_from_quadratic(self.fish, quad, frequency_hz=s.frequency_hz, pes_stiffness=s.pes_stiffness,
                                    lower=lower, upper=upper,
-                                   power_mean=s.a_mean, convention=ModelConvention(self.p("model_convention")))
+                                   power_mean=s.a_mean, convention=ModelConvention(self.param("model_convention")))
 
     def _model(self) -> TuneResult:
-        return tune(self.fish, self.p("frequency_hz"), self.p("pes_stiffness"),
-                    objective=Objective(self.p("objective")),
-                    convention=ModelConvention(self.p("model_convention")))
+        return tune(self.fish, self.param("frequency_hz"), self.param("pes_stiffness"),
+                    objective=Objective(self.param("objective")),
+                    convention=ModelConvention(self.param("model_convention")))
+
+    def _source(self) -> TuneSource:
+        return TuneSource(self.param("source"))
 
     def compute(self) -> dict[str, Any]:
-        source = self.p("source")
-        result = self._model() if source == "model" else self._live()
+        source = self._source()
+        result = self._model() if source is TuneSource.MODEL else self._live()
         self.result = result
         self._pub.publish(Float64(data=result.aes_stiffness_optimal))
-        report = {"source": source, **result.as_dict(),
+        report = {"source": source.value, **result.as_dict(),
                   "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,
                   "stock_thickness_mm": result.stock_thickness * 1e3}
-        if source != "model" and self.stats is not None:
+        if source is not TuneSource.MODEL and self.stats is not None:
             report.update(window_start_s=self.stats.window_start_s, window_cycles=self.stats.cycles,
                           installed_aes_stiffness=self.stats.aes_stiffness,
                           live_power_var=self.stats.power_var,
-                          power_source="measured" if self.stats.power_source == 1.0 else "twin")
+                          power_source="measured" if self.stats.power_source is PowerSource.MEASURED else "twin")
         return report
 
     def on_tune(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -154,12 +175,12 @@ class StiffnessTuner(TwinNode):
             if not future.done():
                 self._set_client.remove_pending_request(future)
                 future.cancel()
-        timer = self.create_timer(self.p("apply_timeout_s"), give_up, callback_group=self._apply_group)
+        timer = self.create_timer(self.param("apply_timeout_s"), give_up, callback_group=self._apply_group)
         result = await future
         self.destroy_timer(timer)
         if result is None:
             response.success = False
-            response.message = f"no answer from {self._set_client.srv_name} within {self.p('apply_timeout_s')} s"
+            response.message = f"no answer from {self._set_client.srv_name} within {self.param('apply_timeout_s')} s"
             return response
         outcome = result.results[0] if result.results else None
         if outcome is None or not outcome.successful:
@@ -173,11 +194,11 @@ class StiffnessTuner(TwinNode):
         return response
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
-        values: dict[str, Any] = {"source": self.p("source"), "have_stats": self.stats is not None}
+        values: dict[str, Any] = {"source": self.param("source"), "have_stats": self.stats is not None}
         if self.result is not None:
             values.update(aes_stiffness_optimal=self.result.aes_stiffness_optimal,
                           eta_r=self.result.eta_r)
-        if self.p("source") != "model" and self.stats is None:
+        if self._source() is not TuneSource.MODEL and self.stats is None:
             return WARN, "waiting for motor/power_stats", values
         return OK, "ready", values
 

@@ -16,22 +16,17 @@ from typing import Any
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
+from fish_twin.interfaces import REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH
 from fish_twin.live.command import CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
-from fish_twin.nodes.common import (
-    ERROR,
-    OK,
-    WARN,
-    ParamSpec,
-    StampOrigin,
-    TwinNode,
-    create_draining_subscription,
-    reliable_qos,
-    run_node,
-)
+from fish_twin.nodes.diagnostics import ERROR, OK, WARN
 from fish_twin.nodes.messages import command_from_joint_state
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.run import run_node
+from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.telemetry.stream import StreamMonitor
+from fish_twin.nodes.twin_node import TwinNode
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -47,12 +42,12 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
 class TailDynamics(TwinNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("tail_dynamics", specs, **kwargs)
-        self._state_pub = self.create_publisher(JointState, "tail/joint_states", reliable_qos())
-        self._wrench_pub = self.create_publisher(WrenchStamped, "tail/wrench", reliable_qos())
+        self._state_pub = self.publisher(JointState, TAIL_JOINT_STATES)
+        self._wrench_pub = self.publisher(WrenchStamped, TAIL_WRENCH)
         self._integrator = self._make_integrator()
         self._origin = StampOrigin()
         self.stream = StreamMonitor()
-        create_draining_subscription(self, JointState, "reel/command", self.on_command, reliable_qos())
+        self.subscribe(JointState, REEL_COMMAND, self.on_command)
         self.accepted = 0
         self.diverged = 0
         self.holding = False
@@ -61,21 +56,21 @@ class TailDynamics(TwinNode):
         self.add_post_set_parameters_callback(lambda _: self._rebuild())
 
     def _make_integrator(self) -> TailIntegrator:
-        return TailIntegrator(self.fish, self.p("pes_stiffness"), max_step_s=self.p("max_step_s"),
-                              max_gap_s=self.p("command_timeout_s"))
+        return TailIntegrator(self.fish, self.param("pes_stiffness"), max_step_s=self.param("max_step_s"),
+                              max_gap_s=self.param("command_timeout_s"))
 
     def _rebuild(self) -> None:
         # κ2 or the step changed: keep the tail's state, continue the stream with the new values.
         old = self._integrator
         self._integrator = self._make_integrator()
         self._integrator.track, self._integrator.state = old.track, old.state
-        self._integrator.track.max_gap_s = self.p("command_timeout_s")
+        self._integrator.track.max_gap_s = self.param("command_timeout_s")
 
     def _check_timeout(self) -> None:
         if self._last_receive_ns is None or self.holding:
             return
         idle = (self.get_clock().now().nanoseconds - self._last_receive_ns) * 1e-9
-        if idle > self.p("command_timeout_s"):
+        if idle > self.param("command_timeout_s"):
             self.holding = True
             self._integrator.reset()
             self.get_logger().warning(f"no command for {idle:.2f} s: hold (next command restarts from rest)")

@@ -1,0 +1,68 @@
+"""One DiagnosticStatus per node on ``/diagnostics``, with refusal counters."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from fish_twin.interfaces import DIAGNOSTICS
+from fish_twin.nodes.qos import qos_profile
+
+__all__ = ["ERROR", "OK", "WARN", "Diagnostics", "Report"]
+
+OK, WARN, ERROR = 0, 1, 2
+"""diagnostic_msgs/DiagnosticStatus levels as ints (the message field takes a byte)."""
+
+Report = tuple[int, str, dict[str, Any]]
+"""(level, message, key-values) of a node's diagnostic report."""
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus for a node on ``/diagnostics`` at ``rate_hz``.
+
+    ``report()`` returns (level, message, key-values); refusal counters are added to the values.
+    Nothing is published while the node's clock reads zero (sim time before the first /clock).
+    """
+
+    def __init__(self, node: Node, report: Callable[[], tuple[int, str, dict[str, Any]]],
+                 rate_hz: float = 1.0) -> None:
+        self._node = node
+        self._report = report
+        self.refused: Counter[str] = Counter()
+        self._reported_refusals = 0
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS.name, qos_profile(DIAGNOSTICS))
+        self._timer = node.create_timer(1.0 / rate_hz, self.publish)
+
+    def refuse(self, reason: str, detail: str) -> None:
+        """Count a refused input and log why (throttled)."""
+        self.refused[reason] += 1
+        self._node.get_logger().warning(f"refused ({reason}): {detail}", throttle_duration_sec=1.0)
+
+    def publish(self) -> None:
+        now = self._node.get_clock().now()
+        if now.nanoseconds == 0:
+            return
+        level, message, values = self._report()
+        total = sum(self.refused.values())
+        if total > self._reported_refusals:      # WARN while refusals keep coming
+            level = max(level, WARN)
+            message = f"{message}; refused {total - self._reported_refusals} input(s) since last report"
+        self._reported_refusals = total
+        if self.refused:
+            values = {**values, **{f"refused_{k}": v for k, v in sorted(self.refused.items())},
+                      "refused_total": sum(self.refused.values())}
+        status = DiagnosticStatus(level=bytes([level]),
+                                  name=f"{self._node.get_namespace().rstrip('/')}/{self._node.get_name()}",
+                                  message=message, hardware_id="fish_twin",
+                                  values=[KeyValue(key=k, value=_fmt(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = now.to_msg()
+        self._pub.publish(msg)
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)

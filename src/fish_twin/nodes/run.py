@@ -1,0 +1,68 @@
+"""The standard ``main()`` of a node: init, build, spin single-threaded, stop between callbacks."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from fish_twin.runtime.stop_signals import record_stop_signals
+
+__all__ = ["run_node"]
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Standard main(): init, build the node, print a ready line, spin single-threaded, shut down.
+
+    Ctrl-C/SIGINT and SIGTERM end the spin between callbacks, never inside one: the handlers
+    installed here before ``rclpy.init`` only record the signal, and rclpy's own handler (SIGINT
+    and SIGTERM) shuts the context down and wakes the executor. Then ``on_shutdown`` runs (bags
+    close, …). Exit code 0 after a stop signal, even if rclpy raises while the context is going
+    down; 1 only for an error while running; 2 if the node cannot start.
+    """
+    stop = record_stop_signals()
+    rclpy.init(args=list(args) if args is not None else None)
+    node = None
+    executor = SingleThreadedExecutor()
+    code = 0
+    try:
+        try:
+            node = factory()
+        except Exception as exc:
+            if stop.requested or not rclpy.ok():
+                return 0
+            print(f"[fish_twin] cannot start: {exc}", file=sys.stderr, flush=True)
+            return 2
+        executor.add_node(node)
+        print(f"[fish_twin] ready: {node.get_fully_qualified_name()}", flush=True)
+        if not stop.requested:
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:
+        # The context is shut down from rclpy's signal thread, so a callback in flight can see an
+        # rclpy error just before the signal is recorded: give it a moment before calling it a failure.
+        deadline = time.monotonic() + 0.5
+        while not stop.requested and rclpy.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if not stop.requested and rclpy.ok():
+            print(f"[fish_twin] stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+            code = 1
+    finally:
+        steps: list[Callable[[], Any]] = []
+        if node is not None:
+            steps += [getattr(node, "on_shutdown", lambda: None), lambda: executor.remove_node(node),
+                      node.destroy_node]
+        steps += [executor.shutdown, rclpy.try_shutdown]
+        for step in steps:
+            try:
+                step()
+            except Exception as exc:
+                print(f"[fish_twin] while shutting down: {type(exc).__name__}: {exc}", file=sys.stderr,
+                      flush=True)
+    return code

@@ -1,0 +1,197 @@
+"""The base of every fish_twin node: validated parameters, the fish parameter set, diagnostics,
+callbacks that cannot take the node down, and publishers/subscriptions from the topic table.
+
+Parameters are declared from :class:`~fish_twin.nodes.parameters.ParamSpec` with descriptors
+(range, unit in the description); a set that fails validation is refused with a reason, logged,
+counted in ``/diagnostics``, and the old value stays.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+
+from fish_twin.interfaces import Topic
+from fish_twin.model.params import FishParams, load_params
+from fish_twin.nodes.diagnostics import OK, Diagnostics, Report
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.qos import qos_profile
+
+__all__ = ["TwinNode", "create_draining_subscription", "guarded"]
+
+
+def _report_failure(node: Node, exc: Exception) -> None:
+    diagnostics = getattr(node, "diagnostics", None)
+    if diagnostics is not None:
+        diagnostics.refuse("internal_error", f"{type(exc).__name__}: {exc}")
+    else:
+        node.get_logger().error(f"callback failed: {type(exc).__name__}: {exc}")
+
+
+def guarded(node: Node, callback: Callable[..., Any]) -> Callable[..., Any]:
+    """``callback`` that never takes the node down.
+
+    An unexpected exception is logged and counted as a refused input (``internal_error`` in
+    ``/diagnostics``), and the node goes on. Coroutine callbacks (async services) are guarded
+    the same way. While the node is stopping, rclpy calls fail and nothing is reported.
+    """
+    if inspect.iscoroutinefunction(callback):
+        async def run_async(*args: Any) -> Any:
+            try:
+                return await callback(*args)
+            except Exception as exc:
+                if node.context.ok():
+                    _report_failure(node, exc)
+                return _failed_response(args, exc)
+        return run_async
+
+    def run(*args: Any) -> Any:
+        try:
+            return callback(*args)
+        except Exception as exc:
+            if node.context.ok():
+                _report_failure(node, exc)
+            return _failed_response(args, exc)
+    return run
+
+
+def _failed_response(args: tuple[Any, ...], exc: Exception) -> Any:
+    """For a service callback (request, response): the response, answering failure with the reason."""
+    if len(args) != 2:
+        return None
+    response = args[1]
+    if hasattr(response, "success"):
+        response.success = False
+    if hasattr(response, "message"):
+        response.message = f"internal error: {type(exc).__name__}: {exc}"
+    return response
+
+
+def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                                 qos: QoSProfile, max_batch: int = 50, raw: bool = False) -> Any:
+    """A guarded subscription whose callback also takes every message already queued behind the first.
+
+    Each executor wake-up costs far more than handling a message here (~0.5 ms on a busy
+    2-core machine); when messages queue up, one wake-up serves up to ``max_batch`` of them, so
+    a node keeps up at 1 kHz instead of falling behind, and a node with two busy subscriptions
+    still alternates between them. Order within a topic is preserved. Each message is handled
+    through :func:`guarded`.
+    """
+    holder: list[Any] = []
+    guarded_callback = guarded(node, callback)
+
+    def on_message(msg: Any) -> None:
+        guarded_callback(msg)
+        sub = holder[0]
+        for _ in range(max_batch):
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:
+                return
+            if taken is None:
+                return
+            guarded_callback(taken[0])
+
+    # Node's own create_subscription: on_message guards each message itself.
+    holder.append(Node.create_subscription(node, msg_type, topic, on_message, qos, raw=raw))
+    return holder[0]
+
+
+class TwinNode(Node):
+    """A Node with validated parameters, the fish parameter set and diagnostics.
+
+    Every callback it runs (timers, subscriptions, services) goes through :func:`guarded`: an
+    exception is refused and counted, never fatal. Topics of the table
+    (:mod:`fish_twin.interfaces`) are opened with :meth:`publisher` and :meth:`subscribe`.
+
+    Parameters
+    ----------
+    name : str
+        The node's name.
+    specs : sequence of ParamSpec, or a function of the fish parameters returning one
+        The node's parameters (besides ``params_file``, the fish parameter file).
+    **kwargs
+        Passed to :class:`rclpy.node.Node`.
+    """
+
+    def __init__(self, name: str, specs: Sequence[ParamSpec] | Callable[[FishParams], Sequence[ParamSpec]],
+                 **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.declare_parameter("params_file", "", ParameterDescriptor(
+            description="fish parameter file (default config/fish.yaml)", read_only=True))
+        path = self.get_parameter("params_file").value or None
+        self.fish: FishParams = load_params(path)
+        resolved = specs(self.fish) if callable(specs) else specs
+        self._specs = {s.name: s for s in resolved}
+        for spec in resolved:
+            self.declare_parameter(spec.name, spec.default, spec.descriptor())
+        bad = [r for s in resolved if (r := s.check(self.get_parameter(s.name).value))]
+        if bad:
+            raise ValueError("; ".join(bad))
+        self.diagnostics = Diagnostics(self, self.diagnostic_report)
+        self.add_pre_set_parameters_callback(self._count_refusals)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+
+    def param(self, name: str) -> Any:
+        """The current value of parameter ``name``."""
+        return self.get_parameter(name).value
+
+    def publisher(self, msg_type: Any, topic: Topic) -> Any:
+        """A publisher on a topic of the table, with the table's QoS."""
+        return self.create_publisher(msg_type, topic.name, qos_profile(topic))
+
+    def subscribe(self, msg_type: Any, topic: Topic, callback: Callable[[Any], None]) -> Any:
+        """A draining, guarded subscription to a topic of the table (:func:`create_draining_subscription`)."""
+        return create_draining_subscription(self, msg_type, topic.name, callback, qos_profile(topic))
+
+    def create_timer(self, timer_period_sec: float, callback: Any, *args: Any, **kwargs: Any) -> Any:
+        """A timer whose callback cannot take the node down (see :func:`guarded`)."""
+        return super().create_timer(timer_period_sec, guarded(self, callback), *args, **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None], *args: Any,  # type: ignore[override]
+                            **kwargs: Any) -> Any:
+        """A subscription whose callback cannot take the node down (see :func:`guarded`)."""
+        return super().create_subscription(msg_type, topic, guarded(self, callback), *args, **kwargs)
+
+    def create_service(self, srv_type: Any, srv_name: str, callback: Callable[..., Any], *args: Any,
+                       **kwargs: Any) -> Any:
+        """A service whose callback cannot take the node down: an exception answers failure."""
+        return super().create_service(srv_type, srv_name, guarded(self, callback), *args, **kwargs)
+
+    def _reason(self, param: Parameter[Any]) -> str | None:
+        spec = self._specs.get(param.name)
+        if spec is None:
+            return None
+        if spec.read_only:
+            return f"{param.name} is read-only"
+        return spec.check(param.value) or self.validate_parameter(param.name, param.value)
+
+    def _count_refusals(self, params: list[Parameter[Any]]) -> list[Parameter[Any]]:
+        # Runs before rclpy's own descriptor checks, so every refusal is logged and counted once.
+        for param in params:
+            reason = self._reason(param)
+            if reason is not None:
+                self.diagnostics.refuse("parameter", reason)
+        return params
+
+    def _validate_parameters(self, params: list[Parameter[Any]]) -> SetParametersResult:
+        for param in params:
+            reason = self._reason(param)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def validate_parameter(self, name: str, value: Any) -> str | None:
+        """Node-specific check of a new value (after type and range); None accepts it."""
+        return None
+
+    def diagnostic_report(self) -> Report:
+        """The node's (level, message, values) for ``/diagnostics``; nodes override it."""
+        return OK, "running", {}

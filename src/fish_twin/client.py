@@ -81,6 +81,7 @@ class TwinClient:
         self.close()
 
     def close(self) -> None:
+        """Destroy the client's node and shut its private context down."""
         self._executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self._context)
@@ -103,6 +104,7 @@ class TwinClient:
             pass
 
     def spin_until(self, predicate: Any, timeout_s: float) -> bool:
+        """Spin until ``predicate()`` holds or ``timeout_s`` [s] pass; whether it held."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if predicate():
@@ -131,9 +133,11 @@ class TwinClient:
         return self.stats[-1]
 
     def _call(self, client: Any, request: Any, timeout_s: float, attempt_s: float = 5.0) -> Any:
-        """Call a service, retrying unanswered requests: right after a server (re)starts, its
-        reply to a request sent as soon as it was discovered can be lost. Every call this client
-        makes is idempotent, so a retry is safe."""
+        """Call a service, retrying unanswered requests.
+
+        Right after a server (re)starts, its reply to a request sent as soon as it was discovered
+        can be lost. Every call this client makes is idempotent, so a retry is safe.
+        """
         deadline = time.monotonic() + timeout_s
         if not self.spin_until(client.service_is_ready, timeout_s):
             raise TwinError(f"service {client.srv_name} not available")
@@ -174,6 +178,7 @@ class TwinClient:
             self.node.destroy_client(client)
 
     def get_parameters(self, node: str, names: list[str], timeout_s: float = 10.0) -> list[Any]:
+        """Values of parameters ``names`` of ``node`` (relative to the namespace)."""
         client: Any = self.node.create_client(GetParameters, f"{self.namespace}/{node}/get_parameters")
         try:
             result = self._call(client, GetParameters.Request(names=names), timeout_s)

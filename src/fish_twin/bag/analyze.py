@@ -34,6 +34,8 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 
 @dataclass(frozen=True)
 class BagAnalysis:
+    """A bag's analysis: the summary (κ1*, variances, amplitudes, thrust), its windows and series."""
+
     summary: dict[str, Any]
     windows: list[PowerStats]
     series: dict[str, np.ndarray]

@@ -39,8 +39,10 @@ def _records(path: Path) -> tuple[dict[int, Schema], dict[int, Channel], list[Me
 
 
 def recover_bag(src: Path, out: Path | None = None) -> dict[str, object]:
-    """Rebuild ``src`` (a bag directory or one ``.mcap`` file) into ``out`` (default
-    ``<src>_recovered``). Returns a summary: messages per topic, files, whether cut."""
+    """Rebuild ``src`` (a bag directory or one ``.mcap`` file) into ``out``.
+
+    ``out`` defaults to ``<src>_recovered``. Returns a summary: messages per topic, files, whether cut.
+    """
     src = Path(src)
     if not src.exists():
         raise BagError(f"{src} does not exist")

@@ -32,6 +32,8 @@ __all__ = ["SimulatedBag", "write_simulated_bag"]
 
 @dataclass(frozen=True)
 class SimulatedBag:
+    """What ``simulate --bag`` wrote: path, message counts, simulated and wall seconds."""
+
     path: Path
     messages: int
     commands: int

@@ -76,6 +76,7 @@ class BagWriter:
 
     @property
     def split(self) -> bool:
+        """Close the current part and start the next; False if there was nothing to split."""
         return self.split_duration_s > 0 or self.split_size_bytes > 0
 
     def _open_part(self) -> None:
@@ -109,6 +110,7 @@ class BagWriter:
             self._add(topic, self._topics[topic])
 
     def set_custom_data(self, key: str, value: str) -> None:
+        """Set one ``custom_data`` entry of the bag's metadata (written on close)."""
         self.custom_data[key] = value
         if self._writer is not None:
             self._writer.set_custom_data(key, value)
@@ -165,4 +167,5 @@ class BagWriter:
         return self.parts
 
     def counts(self) -> dict[str, int]:
+        """Messages written per topic, over all parts."""
         return {t: info.count for t, info in self._topics.items()}

@@ -80,6 +80,7 @@ class FreeParameter:
         return float(self.value(u)) * math.log(self.upper / self.lower) if self.log else self.upper - self.lower
 
     def spec(self) -> str:
+        """The free parameter as written on the command line (``path[:low:high]``)."""
         return f"{self.name}={self.lower:g}:{self.upper:g}{':log' if self.log else ''}"
 
 
@@ -157,6 +158,7 @@ class CalibrationData:
         return np.concatenate(parts), solved, ev
 
     def labels(self) -> list[str]:
+        """One label per residual, in order."""
         out = [t.id for t in self.targets.items] if self.targets is not None else []
         for o in self.observations:
             out.extend(o.labels())
@@ -182,6 +184,8 @@ class ParameterReport:
 
 @dataclass(frozen=True)
 class CalibrationResult:
+    """A calibration's outcome: fitted values, costs before and after, uncertainty and identifiability."""
+
     params: FishParams
     start_params: FishParams
     free: tuple[FreeParameter, ...]

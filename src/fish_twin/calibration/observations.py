@@ -52,6 +52,7 @@ class HarmonicObservation:
     weights: Mapping[str, float] = field(default_factory=dict)
 
     def labels(self) -> list[str]:
+        """One label per residual, in order."""
         h = self.harmonics
         names = ["a0", *(f"a{k}" for k in range(1, h + 1)), *(f"b{k}" for k in range(1, h + 1))]
         return [f"{self.source}:{s}.{n}" for s in self.coefficients for n in names]

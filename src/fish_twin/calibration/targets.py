@@ -137,10 +137,12 @@ class TargetSet:
 
     @property
     def values(self) -> np.ndarray:
+        """The published values, in item order."""
         return np.array([t.value for t in self.items])
 
     @property
     def weights(self) -> np.ndarray:
+        """The residual weights, in item order."""
         return np.array([t.weight for t in self.items])
 
 

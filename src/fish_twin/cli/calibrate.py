@@ -33,6 +33,7 @@ from fish_twin.calibration.fit import (
 )
 from fish_twin.calibration.observations import HarmonicObservation
 from fish_twin.calibration.targets import Evaluation, evaluate, load_targets
+from fish_twin.cli.options import add_model_options, model_params
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
 
@@ -114,12 +115,12 @@ def _observations(args: argparse.Namespace) -> tuple[HarmonicObservation, ...]:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    params = args.load_params(args)
+    params = model_params(args)
     ev = evaluate(params, load_targets(args.targets))
     print(f"parameters: {params.source} (hydrodynamics {params.model.hydrodynamics.value}); "
           f"targets: {args.targets}")
     if args.against is not None:
-        other = args.load_params(argparse.Namespace(**{**vars(args), "params": args.against}))
+        other = model_params(argparse.Namespace(**{**vars(args), "params": args.against}))
         ev_other = evaluate(other, ev.targets)
         print(f"before: {other.source} (cost {ev_other.cost:.6g}); after: {params.source}")
         print(_target_table(ev_other, ev, markdown=args.markdown))
@@ -183,8 +184,11 @@ def _rewrite_start_file(text: str, values: dict[str, float], provenance: dict[st
 
 
 def _write_params(path: Path, start_file: Path, result: CalibrationResult, provenance: dict[str, str]) -> None:
-    """Write the calibrated parameters: the start file edited in place when that reproduces them
-    exactly, else a plain dump; either way the written file is loaded back and checked."""
+    """Write the calibrated parameters to ``path``.
+
+    The start file is edited in place when that reproduces them exactly, else the parameters are
+    dumped plainly; either way the written file is loaded back and checked.
+    """
     values = {p.name: p.value for p in result.parameters}
     header = "".join(f"# {line}\n" for line in [
         "fish_twin physical parameters, SI units throughout (m, kg, kg m^2, Pa, N m, W).",
@@ -215,7 +219,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise CalibrateCliError("nothing to calibrate against: give --targets FILE and/or --bag DIR")
     if args.out.exists() and not args.force:
         raise CalibrateCliError(f"{args.out} already exists (use --force to overwrite)")
-    params = args.load_params(args)
+    params = model_params(args)
     free = parse_free(_free_specs(args), params)
     data = CalibrationData(targets=load_targets(args.targets) if args.targets else None,
                            observations=_observations(args))
@@ -239,11 +243,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_calibration_commands(sub: Any, add_model_options: Any, load_params: Any) -> None:
-    """Register ``calibrate`` and ``compare`` on the ``fish-twin`` subparsers.
-
-    ``load_params(args)`` loads ``--params`` with the model options applied (as every command does).
-    """
+def add_calibration_commands(sub: Any) -> None:
+    """Register ``calibrate`` and ``compare`` on the ``fish-twin`` subparsers."""
     p = sub.add_parser("compare", help="the model against a targets file (no fitting)",
                        description="Prints target | model | rel. error for every item of a targets file "
                                    "(format of reference/paper_targets.yaml) and the cost ½Σ(w ln ratio)².")
@@ -252,7 +253,7 @@ def add_calibration_commands(sub: Any, add_model_options: Any, load_params: Any)
                    help="also show this parameter file's values as 'before' (e.g. the calibration's start)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     add_model_options(p)
-    p.set_defaults(handler=cmd_compare, load_params=load_params)
+    p.set_defaults(handler=cmd_compare)
 
     p = sub.add_parser("calibrate", help="fit parameters to a targets file and/or bags",
                        description="Bounded weighted least squares of the free parameters against targets "
@@ -278,5 +279,5 @@ def add_calibration_commands(sub: Any, add_model_options: Any, load_params: Any)
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="parameter file to write")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     add_model_options(p)
-    p.set_defaults(handler=cmd_calibrate, load_params=load_params)
+    p.set_defaults(handler=cmd_calibrate)
 

@@ -128,9 +128,11 @@ class DriveTrack:
 
     @property
     def last_stamp(self) -> float | None:
+        """Stamp [s] of the newest accepted command, or None."""
         return self._knots[-1].stamp_s if self._knots else None
 
     def reset(self) -> None:
+        """Forget the stream; the next input starts afresh."""
         self._knots.clear()
         self._raw.clear()
 
@@ -205,8 +207,10 @@ class DriveTrack:
         return self._knots[0].stamp_s, self._knots[1].stamp_s
 
     def drive_at(self, t: float) -> Drive:
-        """The prescribed drive at time ``t`` [s] (within the current interval, or at the newest
-        command if only one is known)."""
+        """The prescribed drive at time ``t`` [s].
+
+        ``t`` lies within the current interval, or the drive is the newest command's if only one is known.
+        """
         if len(self._knots) == 1:
             k = self._knots[0]
             return self._drive(k.mode, k.angle, k.rate, 0.0)

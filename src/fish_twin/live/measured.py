@@ -33,6 +33,7 @@ class MeasuredPower:
         self.used = 0
 
     def reset(self, *, aes_stiffness: float, pes_stiffness: float) -> None:
+        """Start over with installed κ1 and κ2 [N m]; pending samples are dropped."""
         self.window.reset(aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness)
 
     def add_tail(self, t: float, phase: float, omega: float, b: float) -> list[PowerStats]:

@@ -44,6 +44,7 @@ class MotorFromTail:
         self._omega = 0.0
 
     def reset(self) -> None:
+        """Forget the stream; the next input starts afresh."""
         self._last = None
 
     def _speed(self, t: float, phase: float, reel_rate: float) -> float:

@@ -69,9 +69,12 @@ class TailIntegrator:
         self.track.reset()
 
     def push(self, cmd: Command) -> TailSample | None:
-        """Advance to ``cmd``'s stamp; raises :class:`~fish_twin.live.command.CommandRejected`
-        (state untouched) for a command the stream cannot accept. None when the command defines
-        no drive yet (a first motor angle without a speed)."""
+        """Advance the tail to ``cmd``'s stamp.
+
+        Raises :class:`~fish_twin.live.command.CommandRejected` (state untouched) for a command the
+        stream cannot accept. None when the command defines no drive yet (a first motor angle
+        without a speed).
+        """
         fresh = self.track.last_stamp is None
         if not self.track.push(cmd):
             return None

@@ -182,6 +182,7 @@ class TuneResult:
     power_mean: float
 
     def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (for YAML reports)."""
         return asdict(self)
 
 

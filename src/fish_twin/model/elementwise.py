@@ -17,18 +17,22 @@ __all__ = ["arcsin", "cos", "signed_square", "sin", "sqrt"]
 
 
 def cos(x: Any) -> Any:
+    """cos of a float (math) or an array (numpy)."""
     return math.cos(x) if type(x) is float else np.cos(x)
 
 
 def sin(x: Any) -> Any:
+    """sin of a float (math) or an array (numpy)."""
     return math.sin(x) if type(x) is float else np.sin(x)
 
 
 def sqrt(x: Any) -> Any:
+    """Square root of a float (math) or an array (numpy)."""
     return math.sqrt(x) if type(x) is float else np.sqrt(x)
 
 
 def arcsin(x: Any) -> Any:
+    """asin of a float (math) or an array (numpy)."""
     return math.asin(x) if type(x) is float else np.arcsin(x)
 
 

@@ -76,6 +76,7 @@ class Trajectory:
 
     @property
     def convention(self) -> ModelConvention:
+        """The transmission convention of the parameter set (MODEL.md §4)."""
         return self.params.model.model_convention
 
     def power_split(self, convention: ModelConvention | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -303,8 +304,10 @@ def simulate_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any
 def settle_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any, *,
                      steps_per_cycle: int | None = None, tolerance: float = 1e-8,
                      max_cycles: int = 2000) -> Trajectory:
-    """The steady state the slow way: integrate from rest, cycle by cycle, until the state at
-    the start of a cycle changes by less than ``tolerance`` [rad] (q̇2 scaled by 1/ω).
+    """The steady state the slow way: integrate from rest, cycle by cycle, until it settles.
+
+    Settled means the state at the start of a cycle changes by less than ``tolerance`` [rad]
+    (q̇2 scaled by 1/ω).
 
     Returns the last cycle as a steady trajectory; ``iterations`` counts the cycles integrated.
     Raises :class:`SteadyStateError` if it has not settled after ``max_cycles``.

@@ -34,6 +34,7 @@ from fish_twin.paths import config_file
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    """The node's parameters; defaults come from the fish parameter file."""
     return (
         ParamSpec("output_dir", "", "bag directory to create (must not exist)", read_only=True),
         ParamSpec("storage", "mcap", "rosbag2 storage", choices=("mcap", "sqlite3"), read_only=True),
@@ -72,6 +73,8 @@ def message_class(type_name: str) -> Any:
 
 
 class BagRecorder(TwinNode):
+    """The ``bag_recorder`` node (see the module docstring)."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("bag_recorder", specs, **kwargs)
         out = self.param("output_dir")
@@ -156,6 +159,7 @@ class BagRecorder(TwinNode):
                 self.writer.set_custom_data("fish_twin.aes_stiffness", repr(float(stats.data[8])))
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        """The node's status for ``/diagnostics``: (level, message, values)."""
         values: dict[str, Any] = {"written": self.writer.written, "topics": len(self._subs),
                                   "parts": len(self.writer.parts), "unknown_types": len(self.bad_types)}
         values.update({f"count {t}": n for t, n in self.writer.counts().items()})
@@ -163,6 +167,7 @@ class BagRecorder(TwinNode):
         return level, f"recording to {self.writer.path}", values
 
     def on_shutdown(self) -> None:
+        """Print the node's final counters (the launcher and the tests read this line)."""
         parts = self.writer.close()
         counts = ", ".join(f"{t}={n}" for t, n in sorted(self.writer.counts().items()))
         print(f"[fish_twin] bag_recorder closed {', '.join(map(str, parts))}: {self.writer.written} messages "
@@ -170,6 +175,7 @@ class BagRecorder(TwinNode):
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     return run_node(BagRecorder, args)
 
 

@@ -43,6 +43,7 @@ class Diagnostics:
         self._node.get_logger().warning(f"refused ({reason}): {detail}", throttle_duration_sec=1.0)
 
     def publish(self) -> None:
+        """Publish the node's status now (the timer calls this at ``rate_hz``)."""
         now = self._node.get_clock().now()
         if now.nanoseconds == 0:
             return

@@ -37,8 +37,10 @@ def joint_map(msg: JointState, allowed: tuple[str, ...]) -> dict[str, tuple[floa
 
 
 def command_from_joint_state(msg: Any, origin: StampOrigin) -> Command:
-    """A ``reel/command`` JointState → :class:`Command` (time relative to ``origin``);
-    raises CommandRejected with a reason."""
+    """A ``reel/command`` JointState → :class:`Command` (time relative to ``origin``).
+
+    Raises CommandRejected with a reason.
+    """
     joints = joint_map(msg, COMMAND_JOINTS)
     if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
         raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp)")

@@ -48,6 +48,7 @@ from fish_twin.nodes.twin_node import TwinNode
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    """The node's parameters; defaults come from the fish parameter file."""
     return (
         ParamSpec("aes_stiffness", fish.aes_stiffness, "installed AES stiffness κ1 (0 = rigid spine)", "N m",
                   0.0, 100.0),
@@ -74,6 +75,8 @@ def stats_message(stats: PowerStats) -> Float64MultiArray:
 
 
 class MotorPower(TwinNode):
+    """The ``motor_power`` node (see the module docstring)."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("motor_power", specs, **kwargs)
         self.installed = float(self.param("aes_stiffness"))
@@ -203,6 +206,7 @@ class MotorPower(TwinNode):
                 self._emit(stats)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        """The node's status for ``/diagnostics``: (level, message, values)."""
         limits = self.fish.motor
         values: dict[str, Any] = {
             "aes_stiffness": self.installed, "samples": self.samples, "windows": self.windows,
@@ -227,6 +231,7 @@ class MotorPower(TwinNode):
 
 
     def on_shutdown(self) -> None:
+        """Print the node's final counters (the launcher and the tests read this line)."""
         print(f"[fish_twin] motor_power published {self.samples} samples, {self.stream.missing} tail states "
               f"missing in the stream; latency from command stamp "
               f"p50 {1e3 * self.latency.quantile(0.5):.3f} ms p99 {1e3 * self.latency.quantile(0.99):.3f} ms "
@@ -235,6 +240,7 @@ class MotorPower(TwinNode):
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     return run_node(MotorPower, args)
 
 

@@ -30,6 +30,7 @@ class ParamSpec:
     read_only: bool = False
 
     def descriptor(self) -> ParameterDescriptor:
+        """The rclpy descriptor: type, range, read-only, unit and choices in the description."""
         unit = f" [{self.unit}]" if self.unit else ""
         extra = f" (one of: {', '.join(self.choices)})" if self.choices else ""
         d = ParameterDescriptor(name=self.name, description=f"{self.description}{unit}{extra}",

@@ -19,8 +19,10 @@ def qos_profile(topic: Topic) -> QoSProfile:
 
 
 def reliable_qos(depth: int = 5000) -> QoSProfile:
-    """Reliable, volatile, keep-last ``depth``: a 1 kHz stream survives a 5 s stall of its reader
-    (1 s at 5x real time)."""
+    """Reliable, volatile, keep-last ``depth``.
+
+    With the default depth a 1 kHz stream survives a 5 s stall of its reader (1 s at 5x real time).
+    """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 

@@ -49,6 +49,8 @@ _MAX_CATCH_UP = 200
 
 
 class ReelCommander(TwinNode):
+    """The ``reel_commander`` node (see the module docstring)."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("reel_commander", SPECS, **kwargs)
         self._pub = self.publisher(JointState, REEL_COMMAND)
@@ -102,6 +104,7 @@ class ReelCommander(TwinNode):
                 self._stop.wait(wait)
 
     def on_shutdown(self) -> None:
+        """Print the node's final counters (the launcher and the tests read this line)."""
         if self._stop.is_set():
             return
         self._stop.set()
@@ -111,6 +114,7 @@ class ReelCommander(TwinNode):
         print(f"[fish_twin] reel_commander sent {self.sent} commands, last stamp {last}", flush=True)
 
     def destroy_node(self) -> None:
+        """Stop the publishing thread, then destroy the node."""
         self.on_shutdown()
         super().destroy_node()
 
@@ -193,12 +197,14 @@ class ReelCommander(TwinNode):
         self.last_sent_ns = t_ns
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        """The node's status for ``/diagnostics``: (level, message, values)."""
         return OK, f"commanding {self.param('frequency_hz'):g} Hz", {
             "frequency_hz": self.param("frequency_hz"), "rate_hz": self.param("rate_hz"),
             "clock_mode": self.param("clock_mode"), "commands_sent": self.sent}
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     return run_node(ReelCommander, args)
 
 

@@ -18,6 +18,7 @@ class StampOrigin:
         self.origin_ns: int | None = None
 
     def seconds(self, stamp: Stamp) -> float:
+        """``stamp`` as seconds since the origin (set by the first stamp seen)."""
         ns = stamp_ns(stamp)
         if self.origin_ns is None:
             self.origin_ns = ns - ns % 1_000_000_000

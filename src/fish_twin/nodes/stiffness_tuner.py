@@ -51,6 +51,7 @@ class TuneSource(str, enum.Enum):
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    """The node's parameters; defaults come from the fish parameter file."""
     return (
         ParamSpec("source", "live", "where κ1* comes from: the latest statistics (live), the same but required "
                   "to come from measured motor power (measured), or the offline model",
@@ -77,6 +78,8 @@ def _yaml(data: dict[str, Any]) -> str:
 
 
 class StiffnessTuner(TwinNode):
+    """The ``stiffness_tuner`` node (see the module docstring)."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("stiffness_tuner", specs, **kwargs)
         self.stats: PowerStats | None = None
@@ -94,6 +97,7 @@ class StiffnessTuner(TwinNode):
                                               callback_group=self._apply_group)
 
     def on_stats(self, msg: Float64MultiArray) -> None:
+        """Keep the newest ``motor/power_stats`` window (refused if malformed)."""
         try:
             self.stats = PowerStats.from_list(list(msg.data))
         except ValueError as exc:
@@ -129,6 +133,7 @@ class StiffnessTuner(TwinNode):
         return TuneSource(self.param("source"))
 
     def compute(self) -> dict[str, Any]:
+        """κ1* and its report from the configured source; publishes the optimum."""
         source = self._source()
         result = self._model() if source is TuneSource.MODEL else self._live()
         self.result = result
@@ -144,6 +149,7 @@ class StiffnessTuner(TwinNode):
         return report
 
     def on_tune(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/tune``: the report as YAML, or success=false with the reason."""
         try:
             response.message = _yaml(self.compute())
             response.success = True
@@ -153,6 +159,7 @@ class StiffnessTuner(TwinNode):
         return response
 
     async def on_apply(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/apply``: set motor_power's ``aes_stiffness`` to the stock optimum (M19)."""
         try:
             report = self.compute()
         except Exception as exc:
@@ -194,6 +201,7 @@ class StiffnessTuner(TwinNode):
         return response
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        """The node's status for ``/diagnostics``: (level, message, values)."""
         values: dict[str, Any] = {"source": self.param("source"), "have_stats": self.stats is not None}
         if self.result is not None:
             values.update(aes_stiffness_optimal=self.result.aes_stiffness_optimal,
@@ -204,6 +212,7 @@ class StiffnessTuner(TwinNode):
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     return run_node(StiffnessTuner, args)
 
 

@@ -30,6 +30,7 @@ from fish_twin.nodes.twin_node import TwinNode
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
+    """The node's parameters; defaults come from the fish parameter file."""
     return (
         ParamSpec("pes_stiffness", fish.pes_stiffness, "PES stiffness κ2 (default: the parameter file's)",
                   "N m", 1e-3, 100.0),
@@ -40,6 +41,8 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
 
 
 class TailDynamics(TwinNode):
+    """The ``tail_dynamics`` node (see the module docstring)."""
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("tail_dynamics", specs, **kwargs)
         self._state_pub = self.publisher(JointState, TAIL_JOINT_STATES)
@@ -76,6 +79,7 @@ class TailDynamics(TwinNode):
             self.get_logger().warning(f"no command for {idle:.2f} s: hold (next command restarts from rest)")
 
     def on_command(self, msg: JointState) -> None:
+        """One ``reel/command``: integrate the tail to its stamp and publish, or refuse it."""
         try:
             command = command_from_joint_state(msg, self._origin)
             sample = self._integrator.push(command)
@@ -117,6 +121,7 @@ class TailDynamics(TwinNode):
         self._wrench_pub.publish(wrench)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        """The node's status for ``/diagnostics``: (level, message, values)."""
         values = {"commands_accepted": self.accepted, "commands_missing": self.stream.missing,
                   "command_rate_hz": self.stream.rate_hz, "holding": self.holding,
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
@@ -131,11 +136,13 @@ class TailDynamics(TwinNode):
 
 
     def on_shutdown(self) -> None:
+        """Print the node's final counters (the launcher and the tests read this line)."""
         print(f"[fish_twin] tail_dynamics accepted {self.accepted} commands, {self.stream.missing} missing "
               f"in the stream, last stamp {self._origin.text(self.stream.last_stamp)}", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     return run_node(TailDynamics, args)
 
 

@@ -1,5 +1,7 @@
-"""The base of every fish_twin node: validated parameters, the fish parameter set, diagnostics,
-callbacks that cannot take the node down, and publishers/subscriptions from the topic table.
+"""The base of every fish_twin node.
+
+Validated parameters, the fish parameter set, diagnostics, callbacks that cannot take the node
+down, and publishers/subscriptions from the topic table.
 
 Parameters are declared from :class:`~fish_twin.nodes.parameters.ParamSpec` with descriptors
 (range, unit in the description); a set that fails validation is refused with a reason, logged,

@@ -26,6 +26,7 @@ from fish_twin.paths import REPO_ROOT
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     ap = argparse.ArgumentParser(prog="fish-twin-demo", description=__doc__)
     ap.add_argument("--frequency", type=float, default=6.0)
     ap.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo", help="log directory")

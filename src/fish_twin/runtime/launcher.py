@@ -68,6 +68,7 @@ class Launcher:
             self._say(f"[{child.entry.name}] {line.rstrip()}")
 
     def start(self, child: Child) -> None:
+        """Start (or restart) one node's process and forward its output."""
         child.ready.clear()
         child.process = subprocess.Popen(
             child.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -78,10 +79,12 @@ class Launcher:
         self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})")
 
     def start_all(self) -> None:
+        """Start every node."""
         for child in self.children:
             self.start(child)
 
     def wait_ready(self, timeout_s: float) -> bool:
+        """Wait until every node printed its ready line; False after ``timeout_s`` [s]."""
         deadline = time.monotonic() + timeout_s
         for child in self.children:
             if not child.ready.wait(max(0.0, deadline - time.monotonic())):
@@ -109,6 +112,7 @@ class Launcher:
         return code
 
     def request_stop(self) -> None:
+        """Ask the watch loop to stop the graph (from a signal handler)."""
         self._stopping.set()
 
     def stop_all(self) -> list[int | None]:
@@ -189,6 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     args = build_parser().parse_args(argv)
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print("run_twin: error: --domain-id must be within 0..232", file=sys.stderr)

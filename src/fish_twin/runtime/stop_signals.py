@@ -27,6 +27,7 @@ class StopRequest:
 
     @property
     def requested(self) -> bool:
+        """True once SIGINT or SIGTERM arrived."""
         return bool(self.signals)
 
     def _handler(self, signum: int, _frame: Any) -> None:

@@ -17,6 +17,7 @@ class LatencyHistogram:
         self.max_s = 0.0
 
     def add(self, latency_s: float) -> None:
+        """Count one latency [s]."""
         i = min(max(int(latency_s / self.resolution_s), 0), len(self._bins) - 1)
         self._bins[i] += 1
         self.count += 1
@@ -35,6 +36,7 @@ class LatencyHistogram:
         return self.max_s
 
     def reset(self) -> None:
+        """Forget the stream; the next input starts afresh."""
         self._bins = [0] * len(self._bins)
         self.count = 0
         self.max_s = 0.0

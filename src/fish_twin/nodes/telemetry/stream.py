@@ -31,6 +31,7 @@ class StreamMonitor:
 
     @property
     def rate_hz(self) -> float:
+        """The typical rate [Hz] (0 until known)."""
         return 1.0 / self._period if self._period > 0 else 0.0
 
     def add(self, stamp_s: float) -> None:

@@ -5,10 +5,13 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
+from fish_twin.bag.analyze import _installed_stiffness, _Joined
 from fish_twin.cli.main import main
+from fish_twin.live.power_window import PowerSource, PowerStats
 from fish_twin.model.analysis import cycle_metrics, tune
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
@@ -67,3 +70,24 @@ def test_bad_bags_exit_2(sim_bag: Path, tmp_path: Path, capsys) -> None:
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err, (argv, err)
     assert existing.is_dir() and not any(existing.iterdir())          # nothing written into it
+
+
+def _stats(start_s: float, kappa: float) -> PowerStats:
+    return PowerStats(power_mean=1.0, power_var=1.0, power_min=0.0, power_max=2.0, a_mean=1.0, a_var=1.0,
+                      b_var=1.0, ab_cov=-1.0, aes_stiffness=kappa, frequency_hz=6.0, cycles=6.0,
+                      window_start_s=start_s, window_duration_s=1.0, pes_stiffness=10.5,
+                      power_source=PowerSource.MODEL)
+
+
+def test_installed_stiffness_is_unknown_where_it_may_have_changed_unseen() -> None:
+    # Samples every 0.1 s from t = 0 (epoch 100 s); windows [100.5, 101.5] and [102, 103] at κ1 = 1,
+    # [104, 105] at κ1 = 2: the gap 103-104 is unknown, the gap 101.5-102 is κ1 = 1, after 105 unknown.
+    t = np.round(np.arange(0.0, 6.0, 0.1), 9)
+    joined = _Joined(stamps_ns=np.round((100.0 + t) * 1e9).astype(np.int64), t=t, theta1=t, theta_s=t, rate1=t,
+                     phase=t, omega=t, torque=t)
+    recorded = [_stats(100.5, 1.0), _stats(102.0, 1.0), _stats(104.0, 2.0)]
+    kappa, source = _installed_stiffness(joined, recorded, {}, None, Path("bag"))
+    assert source == "motor/power_stats"
+    expect = np.where(t < 3.05, 1.0, np.where((t > 3.95) & (t < 5.05), 2.0, np.nan))
+    np.testing.assert_array_equal(np.isnan(kappa), np.isnan(expect))
+    np.testing.assert_array_equal(kappa[~np.isnan(kappa)], expect[~np.isnan(expect)])

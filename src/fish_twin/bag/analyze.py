@@ -164,23 +164,32 @@ def _joined(reader: AnyReader, ns: str, path: Path) -> _Joined:
 
 def _installed_stiffness(j: _Joined, recorded: list[PowerStats], custom: dict[str, str],
                          given: float | None, path: Path) -> tuple[np.ndarray, str]:
-    """κ1,inst [N m] at every sample, and where it came from."""
+    """κ1,inst [N m] at every sample (NaN where unknown), and where it came from.
+
+    Inside a recorded ``motor/power_stats`` window, that window's κ1. Outside, κ1 is known only
+    where it cannot have changed unseen: before the first window (the first window's), and
+    between two windows that agree. Between windows that differ, and after the last window
+    (κ1 may have been changed after the last report), it is unknown: those samples are left out.
+    """
     kappa = np.full(j.t.shape, np.nan)
     if given is not None:
         kappa[:] = given
         return kappa, "given"
     if recorded:
         t_abs = j.t + j.stamps_ns[0] * 1e-9
-        for s in recorded:
-            inside = (t_abs >= s.window_start_s - 1e-9) & (t_abs <= s.window_start_s + s.window_duration_s + 1e-9)
-            kappa[inside] = s.aes_stiffness
-        # Outside recorded windows: the stiffness of the nearest window before (or the first).
-        last = recorded[0].aes_stiffness
-        for i in range(j.t.size):
-            if math.isnan(kappa[i]):
-                kappa[i] = last
-            else:
-                last = kappa[i]
+        starts = np.array([s.window_start_s for s in recorded])
+        ends = starts + np.array([s.window_duration_s for s in recorded])
+        values = np.array([s.aes_stiffness for s in recorded])
+        for s0, s1, k in zip(starts, ends, values, strict=True):
+            kappa[(t_abs >= s0 - 1e-9) & (t_abs <= s1 + 1e-9)] = k
+        outside = np.isnan(kappa)
+        after = np.searchsorted(starts, t_abs, side="right")     # index of the next window
+        before_first = outside & (after == 0)
+        kappa[before_first] = values[0]
+        between = outside & (after > 0) & (after < len(recorded))
+        prev_k, next_k = values[np.maximum(after - 1, 0)], values[np.minimum(after, len(recorded) - 1)]
+        agree = between & (prev_k == next_k)
+        kappa[agree] = prev_k[agree]
         return kappa, MOTOR_POWER_STATS.name
     default = float(custom.get("fish_twin.aes_stiffness", "nan"))
     if math.isfinite(default):
@@ -192,12 +201,24 @@ def _installed_stiffness(j: _Joined, recorded: list[PowerStats], custom: dict[st
 
 def _windows(j: _Joined, a: np.ndarray, b: np.ndarray, power: np.ndarray, kappa: np.ndarray, cycles: int,
              pes_stiffness: float, skip_s: float) -> list[PowerStats]:
-    """The live graph's windows of whole cycles, recomputed; those starting after ``skip_s`` [s]."""
-    window = PowerWindow(cycles, aes_stiffness=float(kappa[0]), pes_stiffness=pes_stiffness)
+    """The live graph's windows of whole cycles, recomputed; those starting after ``skip_s`` [s].
+
+    A change of κ1,inst restarts the window (as motor_power does); samples of unknown κ1 (NaN)
+    are left out, and the window restarts after them.
+    """
+    known = np.isfinite(kappa)
+    if not np.any(known):
+        return []
+    window = PowerWindow(cycles, aes_stiffness=float(kappa[known][0]), pes_stiffness=pes_stiffness)
     windows: list[PowerStats] = []
+    restart = False
     for i in range(j.t.size):
-        if i and kappa[i] != kappa[i - 1]:
+        if not known[i]:
+            restart = True
+            continue
+        if restart or (i and kappa[i] != kappa[i - 1]):
             window.reset(aes_stiffness=float(kappa[i]))
+            restart = False
         out = window.add(float(j.t[i]), float(j.phase[i]), float(a[i]), float(b[i]), float(power[i]),
                          float(j.omega[i]))
         if out is not None and out.window_start_s >= skip_s:
@@ -256,7 +277,8 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
     theta2 = 2.0 * j.theta1 + j.theta_s
     summary: dict[str, Any] = {
         "bag": str(path), "namespace": ns or "/", "samples": int(j.t.size), "windows": len(windows),
-        "aes_stiffness_source": source, "installed_aes_stiffness": float(kappa[-1]),
+        "aes_stiffness_source": source, "installed_aes_stiffness": float(last.aes_stiffness),
+        "samples_unknown_stiffness": int(np.count_nonzero(np.isnan(kappa))),
         "kappa1_star_last_window": float(-last.ab_cov / last.b_var),
         **result.as_dict(),
         "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,

@@ -18,7 +18,18 @@ from typing import Any
 import numpy as np
 
 from fish_twin.bag.writer import BagWriter, typestore
-from fish_twin.interfaces import NS_PER_S, TUNER_OPTIMUM, TWIN_TOPICS
+from fish_twin.interfaces import (
+    AES_ENERGY,
+    MOTOR_POWER,
+    MOTOR_POWER_STATS,
+    MOTOR_STATE,
+    NS_PER_S,
+    REEL_COMMAND,
+    TAIL_JOINT_STATES,
+    TAIL_WRENCH,
+    TUNER_OPTIMUM,
+    TWIN_TOPICS,
+)
 from fish_twin.live.command import Command
 from fish_twin.live.motor_from_tail import MotorFromTail
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
@@ -85,6 +96,57 @@ class _Serializer:
             data=np.array(values)))
 
 
+class _GraphOnBag:
+    """What the live graph publishes for each command of a commander's grid, written to a bag."""
+
+    def __init__(self, params: FishParams, writer: BagWriter, *, frequency_hz: float, aes_stiffness: float,
+                 pes_stiffness: float, rate_hz: float, window_cycles: int, namespace: str, t0_ns: int) -> None:
+        self.writer, self.cdr = writer, _Serializer()
+        ns = namespace.rstrip("/")
+        self.topics = {t.name: t.resolve(ns) for t in TWIN_TOPICS}
+        for t in TWIN_TOPICS:
+            if t is not TUNER_OPTIMUM:      # no tuner in a simulated bag
+                writer.add_topic(self.topics[t.name], t.type_name)
+        self.omega = 2.0 * math.pi * frequency_hz
+        self.rate_hz, self.t0_ns = rate_hz, t0_ns
+        self.aes_stiffness, self.pes_stiffness = aes_stiffness, pes_stiffness
+        self.eccentric_ratio = params.transmission.eccentric_ratio
+        self.integrator = TailIntegrator(params, pes_stiffness)
+        self.motor = MotorFromTail(params)
+        self.window = PowerWindow(window_cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness)
+
+    def step(self, k: int) -> PowerStats | None:
+        """Command k of the grid and what the graph publishes for it; a window's statistics if it closed."""
+        cdr, write, topics = self.cdr, self.writer.write, self.topics
+        stamp_ns = self.t0_ns + round(k * 1e9 / self.rate_hz)
+        t = (stamp_ns - self.t0_ns) * 1e-9
+        phi = (self.omega * t) % (2.0 * math.pi)
+        reel = reel_from_motor(phi, self.omega, self.eccentric_ratio)
+        stamp = cdr.stamp(stamp_ns)
+        write(topics[REEL_COMMAND.name], stamp_ns, cdr.joints(
+            stamp, ["motor", "reel"], [phi, float(reel.angle)], [self.omega, float(reel.rate)]))
+        sample = self.integrator.push(Command(t, motor_angle=phi, motor_speed=self.omega))
+        if sample is None:
+            return None
+        ld = sample.loads
+        write(topics[TAIL_JOINT_STATES.name], stamp_ns, cdr.joints(
+            stamp, ["aes", "pes"], [float(ld.theta1), float(ld.theta_s)],
+            [float(ld.theta1_rate), float(ld.theta_s_rate)],
+            [float(ld.joint_torque), self.pes_stiffness * float(ld.theta_s)]))
+        write(topics[TAIL_WRENCH.name], stamp_ns, cdr.wrench_msg(
+            stamp, float(ld.force_x), float(ld.force_y), float(ld.moment_z)))
+        m = self.motor.sample(t, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), self.aes_stiffness)
+        write(topics[MOTOR_STATE.name], stamp_ns, cdr.joints(stamp, ["motor"], [m.phase], [m.omega], [m.torque]))
+        write(topics[MOTOR_POWER.name], stamp_ns, cdr.scalar(m.power))
+        write(topics[AES_ENERGY.name], stamp_ns, cdr.scalar(m.energy))
+        stats = self.window.add(t, m.phase, m.a, m.b, m.power, m.omega)
+        if stats is not None:
+            values = stats.to_list()
+            values[POWER_STATS_FIELDS.index("window_start_s")] += self.t0_ns * 1e-9
+            write(topics[MOTOR_POWER_STATS.name], stamp_ns, cdr.stats(values))
+        return stats
+
+
 def write_simulated_bag(params: FishParams, path: Path, *, frequency_hz: float, duration_s: float,
                         aes_stiffness: float, pes_stiffness: float, rate_hz: float = 1000.0,
                         window_cycles: int = 6, namespace: str = "/fish", storage: str = "mcap",
@@ -97,61 +159,21 @@ def write_simulated_bag(params: FishParams, path: Path, *, frequency_hz: float, 
     import yaml
 
     t_wall = time.perf_counter()
-    cdr = _Serializer()
-    ns = namespace.rstrip("/")
-    topics = {t.name: t.resolve(ns) for t in TWIN_TOPICS}
     writer = BagWriter(path, storage=storage, flush_period_s=1e9, custom_data={
         "fish_twin.fish_params": yaml.safe_dump(params_to_mapping(params), sort_keys=False),
         "fish_twin.aes_stiffness": repr(float(aes_stiffness)), "fish_twin.namespace": namespace or "/",
         "fish_twin.source": "fish-twin simulate --bag"})
-    for t in TWIN_TOPICS:
-        if t is not TUNER_OPTIMUM:      # no tuner in a simulated bag
-            writer.add_topic(topics[t.name], t.type_name)
-    omega = 2.0 * math.pi * frequency_hz
     t0_ns = math.floor(time.time() if start_time_s is None else start_time_s) * NS_PER_S
-    n = round(duration_s * rate_hz)
-    integ = TailIntegrator(params, pes_stiffness)
-    motor = MotorFromTail(params)
-    window = PowerWindow(window_cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness)
-    a_ecc = params.transmission.eccentric_ratio
+    graph = _GraphOnBag(params, writer, frequency_hz=frequency_hz, aes_stiffness=aes_stiffness,
+                        pes_stiffness=pes_stiffness, rate_hz=rate_hz, window_cycles=window_cycles,
+                        namespace=namespace, t0_ns=t0_ns)
     done = windows = 0
-
-    def step(k: int) -> PowerStats | None:
-        """Command k of the grid and what the graph publishes for it."""
-        stamp_ns = t0_ns + round(k * 1e9 / rate_hz)
-        t = (stamp_ns - t0_ns) * 1e-9
-        phi = (omega * t) % (2.0 * math.pi)
-        reel = reel_from_motor(phi, omega, a_ecc)
-        stamp = cdr.stamp(stamp_ns)
-        writer.write(topics["reel/command"], stamp_ns, cdr.joints(
-            stamp, ["motor", "reel"], [phi, float(reel.angle)], [omega, float(reel.rate)]))
-        sample = integ.push(Command(t, motor_angle=phi, motor_speed=omega))
-        if sample is None:
-            return None
-        ld = sample.loads
-        writer.write(topics["tail/joint_states"], stamp_ns, cdr.joints(
-            stamp, ["aes", "pes"], [float(ld.theta1), float(ld.theta_s)],
-            [float(ld.theta1_rate), float(ld.theta_s_rate)],
-            [float(ld.joint_torque), pes_stiffness * float(ld.theta_s)]))
-        writer.write(topics["tail/wrench"], stamp_ns, cdr.wrench_msg(
-            stamp, float(ld.force_x), float(ld.force_y), float(ld.moment_z)))
-        m = motor.sample(t, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), aes_stiffness)
-        writer.write(topics["motor/state"], stamp_ns, cdr.joints(stamp, ["motor"], [m.phase], [m.omega], [m.torque]))
-        writer.write(topics["motor/power"], stamp_ns, cdr.scalar(m.power))
-        writer.write(topics["aes/energy"], stamp_ns, cdr.scalar(m.energy))
-        stats = window.add(t, m.phase, m.a, m.b, m.power, m.omega)
-        if stats is not None:
-            values = stats.to_list()
-            values[POWER_STATS_FIELDS.index("window_start_s")] += t0_ns * 1e-9
-            writer.write(topics["motor/power_stats"], stamp_ns, cdr.stats(values))
-        return stats
-
     with deferred_stop() as stop:
         try:
-            for k in range(1, n + 1):
+            for k in range(1, round(duration_s * rate_hz) + 1):
                 if stop.requested:
                     break
-                if step(k) is not None:
+                if graph.step(k) is not None:
                     windows += 1
                 done = k
         finally:

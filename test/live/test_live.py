@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fish_twin.live.command import Command, CommandRejected, DriveTrack
-from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
+from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerStats, PowerWindow
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.params import FishParams
@@ -86,8 +86,11 @@ def test_track_refuses_without_changing_state(params: FishParams) -> None:
 
 
 def test_stats_layout_roundtrip() -> None:
-    values = [float(i) for i in range(len(POWER_STATS_FIELDS))]
+    values = [float(i) for i in range(len(POWER_STATS_FIELDS) - 1)] + [1.0]
     assert PowerStats.from_list(values).to_list() == values
+    assert PowerStats.from_list(values).power_source is PowerSource.MEASURED
+    with pytest.raises(ValueError, match="power_source"):
+        PowerStats.from_list([*values[:-1], 14.0])
     with pytest.raises(ValueError, match="need"):
         PowerStats.from_list(values[:-1])
     with pytest.raises(ValueError, match="NaN"):

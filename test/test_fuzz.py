@@ -48,7 +48,7 @@ def malformed(rng: random.Random, last_good_ns: int) -> tuple[str, JointState]:
     elif kind == "empty":
         msg.name, msg.position, msg.velocity = [], [], []
     elif kind == "mismatched":
-        msg.position = [0.1, 0.2, 0.3][: rng.choice([0, 2, 3])]
+        msg.position = [0.1, 0.2, 0.3][: rng.choice([2, 3])]     # (no positions at all is a velocity-only command)
     elif kind == "unknown":
         msg.name = [rng.choice(["elbow", "Motor", "reel2", ""])]
     elif kind == "duplicate":
@@ -56,7 +56,7 @@ def malformed(rng: random.Random, last_good_ns: int) -> tuple[str, JointState]:
     elif kind == "zero_stamp":
         stamp = 0
     elif kind == "backwards":
-        stamp = last_good_ns - rng.randint(0, 10**9)
+        stamp = last_good_ns - rng.randint(0, 4 * 10**8)        # (more than 0.5 s back is a controller restart)
     elif kind == "jump":
         stamp = last_good_ns + rng.randint(4000, 10**6) * 10**9
     elif kind == "speed":
@@ -123,7 +123,7 @@ def test_graph_survives_malformed_input(params: FishParams, monkeypatch) -> None
                 pace(t0 + i * 1e-3)          # 1 kHz: what a loaded CI machine keeps up with
             ok = twin.spin_until(lambda: sum(refused(twin, "tail_dynamics").get(f"refused_{r}", 0) for r in (
                 "non_finite", "empty", "mismatched_arrays", "unknown_joint", "duplicate_joint", "zero_stamp",
-                "stamp_not_increasing", "stamp_jump", "out_of_range", "no_position")) >= N_BAD, 30)
+                "duplicate", "stamp_out_of_order", "stamp_jump", "out_of_range", "no_data")) >= N_BAD, 30)
             counts = refused(twin, "tail_dynamics")
             assert ok, (sorted(counts.items()), sorted(kinds.items()))
             assert counts["refused_total"] - counts.get("refused_parameter", 0) == N_BAD, (counts, kinds)

@@ -24,6 +24,7 @@ __all__ = [
     "NS_PER_S",
     "RECORDED_ABSOLUTE",
     "REEL_COMMAND",
+    "REEL_COMMAND_INPUT",
     "TAIL_JOINT_STATES",
     "TAIL_WRENCH",
     "TUNER_OPTIMUM",
@@ -48,6 +49,11 @@ class QosKind(str, enum.Enum):
     """Reliable, transient-local, keep-last 1: a late joiner gets the latest value."""
     DIAGNOSTICS = "diagnostics"
     """Reliable, volatile, keep-last 10 (what ``ros2 topic echo /diagnostics`` expects)."""
+    INPUT = "input"
+    """A subscription to a source outside the twin: best effort, volatile, deep keep-last. A
+    best-effort subscription matches reliable and best-effort publishers alike (PX4-style
+    controllers and most drivers publish best effort), and locally it loses nothing while its
+    queue keeps up. Override with ``qos_overrides`` (README) where needed."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,8 @@ _JOINT_STATE = "sensor_msgs/msg/JointState"
 _FLOAT64 = "std_msgs/msg/Float64"
 
 REEL_COMMAND = Topic("reel/command", _JOINT_STATE, QosKind.STREAM)
+REEL_COMMAND_INPUT = Topic(REEL_COMMAND.name, _JOINT_STATE, QosKind.INPUT)
+"""``reel/command`` as tail_dynamics subscribes to it (from our commander or a real controller)."""
 """Joints ``motor`` (φm [rad], ω [rad/s]) and/or ``reel`` (φD [rad], φ̇D [rad/s]); stamp = command time."""
 TAIL_JOINT_STATES = Topic("tail/joint_states", _JOINT_STATE, QosKind.STREAM)
 """Joints ``aes`` (θ1 [rad], θ̇1 [rad/s], τJ1 [N m]) and ``pes`` (θs, θ̇s, κ2 θs)."""
@@ -82,9 +90,9 @@ MOTOR_POWER_STATS = Topic("motor/power_stats", "std_msgs/msg/Float64MultiArray",
 """Per window of whole cycles, laid out as :data:`fish_twin.live.power_window.POWER_STATS_FIELDS`."""
 TUNER_OPTIMUM = Topic("tuner/optimal_aes_stiffness", _FLOAT64, QosKind.LATCHED)
 """The last κ1* [N m]."""
-MOTOR_STATE_MEASURED = Topic("motor/state_measured", _JOINT_STATE, QosKind.STREAM)
+MOTOR_STATE_MEASURED = Topic("motor/state_measured", _JOINT_STATE, QosKind.INPUT)
 """A real fish's measured motor state (joint ``motor``: velocity [rad/s], effort [N m]); input."""
-MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.STREAM)
+MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.INPUT)
 """A real fish's measured motor power [W], unstamped; input."""
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.DIAGNOSTICS)
 """Every node's status."""

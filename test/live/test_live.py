@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fish_twin.live.command import Command, CommandRejected, DriveTrack
+from fish_twin.live.command import Command, CommandRejected, DriveTrack, StreamEvent
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerStats, PowerWindow
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
@@ -51,8 +51,8 @@ def test_live_path_matches_steady_state(params: FishParams, reactive_params: Fis
     last = None
     for cmd in commands(params, mode, 4.0):
         sample = integ.push(cmd)
-        if sample is None:                               # the first motor angle alone has no speed
-            assert mode == "motor_no_speed" and cmd.stamp_s == 0.0
+        if sample is None:                     # a first angle alone fixes neither speed nor branch
+            assert mode in ("motor_no_speed", "reel_no_rate") and cmd.stamp_s == 0.0
             continue
         a, b = power_split(sample.loads.joint_torque, sample.drive, params)
         out = window.add(cmd.stamp_s, integ.track.motor_angle(), float(a), float(b), float(a + k1 * b), OMEGA)
@@ -72,17 +72,39 @@ def test_track_refuses_without_changing_state(params: FishParams) -> None:
     track.push(Command(1.0, motor_angle=0.1, motor_speed=OMEGA))
     track.push(Command(1.001, motor_angle=0.1 + OMEGA * 1e-3, motor_speed=OMEGA))
     before = track.drive_at(1.001)
-    for bad, reason in ((Command(1.0005, motor_angle=0.2, motor_speed=OMEGA), "stamp_not_increasing"),
+    for bad, reason in ((Command(1.0005, motor_angle=0.2, motor_speed=OMEGA), "stamp_out_of_order"),
+                        (Command(1.001, motor_angle=0.2, motor_speed=OMEGA), "duplicate"),
                         (Command(1.002, motor_angle=math.nan, motor_speed=OMEGA), "non_finite"),
                         (Command(1.002, motor_angle=0.3, motor_speed=1e6), "out_of_range"),
                         (Command(1.002, reel_angle=1.5, reel_rate=0.0), "out_of_range"),
-                        (Command(1.002), "no_position")):
+                        (Command(5000.0, motor_angle=0.3, motor_speed=OMEGA), "stamp_jump"),
+                        (Command(1.002), "no_data")):
         with pytest.raises(CommandRejected) as err:
             track.push(bad)
         assert err.value.reason == reason
     assert track.drive_at(1.001) == before
-    track.push(Command(2.0, motor_angle=1.0, motor_speed=OMEGA))        # a gap: the track restarts
-    assert track.restarted and not track.ready
+    assert track.push(Command(2.0, motor_angle=1.0, motor_speed=OMEGA)) is StreamEvent.STARTED   # after a gap
+    assert not track.ready
+
+
+def test_controller_restart_starts_the_stream_again(params: FishParams) -> None:
+    # Stamps that jump back by more than the gap (a restarted controller, its clock from zero) restart
+    # the stream; so do ten commands that follow one another a little before the last stamp.
+    track = DriveTrack(params, max_gap_s=0.5)
+    for k in range(100):
+        track.push(Command(50.0 + k * 1e-3, motor_angle=OMEGA * k * 1e-3, motor_speed=OMEGA))
+    assert track.push(Command(1.0, motor_angle=0.0, motor_speed=OMEGA)) is StreamEvent.STARTED
+    for k in range(1, 100):
+        track.push(Command(1.0 + k * 1e-3, motor_angle=OMEGA * k * 1e-3, motor_speed=OMEGA))
+    events = []
+    for k in range(12):                      # a restart 0.05 s back: out of order, then a stream of its own
+        try:
+            events.append(track.push(Command(1.049 + k * 1e-3, motor_angle=0.0, motor_speed=OMEGA)))
+        except CommandRejected as exc:
+            events.append(exc.reason)
+    assert events[:9] == ["stamp_out_of_order"] * 9
+    assert events[9] is StreamEvent.STARTED and events[10] is StreamEvent.CONTINUED
+    assert track.restarts == 2
 
 
 def test_stats_layout_roundtrip() -> None:

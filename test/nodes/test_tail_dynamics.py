@@ -78,7 +78,7 @@ def test_bad_commands_are_refused_and_state_kept(graph) -> None:
         pub.publish(command(2.0 + k * 1e-3))
     assert spin_until(executor, lambda: len(received) == 10)
     state = node._integrator.state
-    bad = [command(2.0 + 9e-3, speed=float("nan")), command(1.5), command(2.02, phase=float("inf"))]
+    bad = [command(2.0 + 9e-3, speed=float("nan")), command(2.005), command(2.02, phase=float("inf"))]
     empty = command(2.03)
     empty.name, empty.position, empty.velocity = [], [], []
     mismatched = command(2.04)
@@ -89,7 +89,7 @@ def test_bad_commands_are_refused_and_state_kept(graph) -> None:
         pub.publish(msg)
     assert spin_until(executor, lambda: sum(node.diagnostics.refused.values()) == 6)
     assert node._integrator.state == state and len(received) == 10
-    assert set(node.diagnostics.refused) == {"non_finite", "stamp_not_increasing", "empty",
+    assert set(node.diagnostics.refused) == {"non_finite", "stamp_out_of_order", "empty",
                                              "mismatched_arrays", "unknown_joint"}
     pub.publish(command(2.0 + 10e-3))          # the stream continues
     assert spin_until(executor, lambda: len(received) == 11)

@@ -1,9 +1,11 @@
 """From a stream of reel commands to the prescribed drive at any instant (MODEL.md §2).
 
-A command carries the motor joint (φm, ω), the reel joint (φD, φ̇D), or both, stamped with its
-time. Between two consecutive commands the drive is a cubic Hermite interpolation of the motor
-angle (exact for a constant-speed motor) or, for reel-only commands, of the reel angle. Missing
-rates are derived from the stamps. Pure Python: no ROS types; the nodes convert messages.
+A command carries the motor joint (φm and/or ω), the reel joint (φD and/or φ̇D), or both,
+stamped with its time. :class:`DriveTrack` checks each command against the stream (order,
+duplicates, gaps, restarts, ranges) and fuses it into a :class:`~fish_twin.live.drive_estimator.DriveEstimator`;
+the drive over the interval since the previous command is the estimate's smooth polynomial.
+What the twin assumes about the stream is in :mod:`fish_twin.live.drive_estimator`.
+Pure Python: no ROS types; the nodes convert messages.
 """
 
 from __future__ import annotations
@@ -12,18 +14,12 @@ import enum
 import math
 from dataclasses import dataclass
 
+from fish_twin.live.drive_estimator import DriveEstimate, DriveEstimator
 from fish_twin.model.errors import FishTwinError
-from fish_twin.model.kinematics import (
-    Drive,
-    ReelMotion,
-    drive_from_motor,
-    drive_from_reel,
-    motor_angle_from_reel,
-    reel_from_motor_angle,
-)
+from fish_twin.model.kinematics import Drive, drive_from_motor, motor_angle_from_reel, reel_from_motor_angle
 from fish_twin.model.params import FishParams
 
-__all__ = ["Command", "CommandRejected", "DriveJoint", "DriveTrack", "cubic", "hermite"]
+__all__ = ["MAX_ACCELERATION", "Command", "CommandRejected", "DriveTrack", "StreamEvent"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -47,67 +43,34 @@ class Command:
     reel_rate: float | None = None
 
 
-def hermite(t: float, t0: float, t1: float, x0: float, v0: float, x1: float, v1: float
-            ) -> tuple[float, float, float]:
-    """Cubic Hermite through (x0, v0) at t0 and (x1, v1) at t1: value, rate, acceleration at t."""
-    h = t1 - t0
-    s = (t - t0) / h
-    s2, s3 = s * s, s * s * s
-    value = (2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * v0 + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * h * v1
-    rate = ((6 * s2 - 6 * s) * x0 + (-6 * s2 + 6 * s) * x1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
-    acc = ((12 * s - 6) * (x0 - x1) / h + (6 * s - 4) * v0 + (6 * s - 2) * v1) / h
-    return value, rate, acc
+class StreamEvent(str, enum.Enum):
+    """What a command did to the stream (besides being fused)."""
+
+    CONTINUED = "continued"
+    """The next command of the stream: the tail integrates up to it."""
+    STARTED = "started"
+    """The first command of a stream (or after a gap, or a controller restart): the tail starts from rest."""
+    PENDING = "pending"
+    """Kept, but the drive is not known yet (e.g. a first motor angle without a speed)."""
 
 
-def cubic(t: float, ts: tuple[float, ...], xs: tuple[float, ...]) -> tuple[float, float, float]:
-    """The cubic through four points (Newton form): value, rate and acceleration at t."""
-    t0, t1, t2, t3 = ts
-    c0 = xs[0]
-    d01, d12, d23 = (xs[1] - xs[0]) / (t1 - t0), (xs[2] - xs[1]) / (t2 - t1), (xs[3] - xs[2]) / (t3 - t2)
-    d012, d123 = (d12 - d01) / (t2 - t0), (d23 - d12) / (t3 - t1)
-    c1, c2, c3 = d01, d012, (d123 - d012) / (t3 - t0)
-    u0, u1, u2 = t - t0, t - t1, t - t2
-    value = c0 + u0 * (c1 + u1 * (c2 + u2 * c3))
-    rate = c1 + c2 * (u0 + u1) + c3 * (u0 * u1 + u0 * u2 + u1 * u2)
-    acc = 2.0 * c2 + 2.0 * c3 * (u0 + u1 + u2)
-    return value, rate, acc
+MAX_ACCELERATION = 1e5
+"""Largest motor acceleration the drive is given [rad/s²] (0 → 1000 rad/s in 10 ms)."""
 
-
-def _derivative(x: tuple[float, ...], t: tuple[float, ...]) -> float:
-    """Rate at the newest sample from the last two or three (non-uniform backward difference)."""
-    if len(x) == 2:
-        return (x[1] - x[0]) / (t[1] - t[0])
-    h1, h2 = t[1] - t[0], t[2] - t[1]
-    return (x[0] * h2 / (h1 * (h1 + h2)) - x[1] * (h1 + h2) / (h1 * h2)
-            + x[2] * (h1 + 2 * h2) / (h2 * (h1 + h2)))
-
-
-class DriveJoint(str, enum.Enum):
-    """Which joint of a command defines the drive."""
-
-    MOTOR = "motor"
-    """φm and ω (the motor turns the eccentric; M1 gives the reel)."""
-    REEL = "reel"
-    """φD and φ̇D (reel-only streams)."""
-
-
-@dataclass(frozen=True)
-class _Knot:
-    stamp_s: float
-    mode: DriveJoint
-    angle: float         # φm unwrapped (motor) or φD (reel) [rad]
-    rate: float          # ω or φ̇D [rad/s]
-    derived: bool        # the rate was derived from the stamps
+_RESTART_RUN = 10
+"""Consecutive out-of-order (or far-ahead) commands that form a stream of their own: a controller restart."""
 
 
 class DriveTrack:
-    """The drive between the two newest commands of a stream.
+    """The drive of a command stream, estimated from its commands.
 
-    ``push`` validates a command against the stream (stamps strictly increasing, gaps at most
-    ``max_gap_s``, |ω| and |φ̇D| within ``max_rate``, angles within ``max_angle``) and raises
-    :class:`CommandRejected` without changing anything if it is refused. A gap larger than
-    ``max_gap_s`` restarts the track (:attr:`restarted` becomes True: the caller decides what a
-    restart means, e.g. hold); a jump larger than ``max_jump_s`` is refused as a bad stamp.
+    ``push`` validates a command against the stream and raises :class:`CommandRejected` without
+    changing anything if it is refused: non-finite values, |rate| > ``max_rate``, |angle| >
+    ``max_angle``, a reel angle beyond the eccentric's reach, a duplicate (same stamp), a stamp
+    before the last (``stamp_out_of_order``), or one more than ``max_jump_s`` ahead
+    (``stamp_jump``). A gap longer than ``max_gap_s`` starts the stream again; so does a
+    controller restart: stamps that jump back by more than ``max_gap_s``, or
+    ``_RESTART_RUN`` consecutive refused commands that follow one another as a stream.
     """
 
     def __init__(self, params: FishParams, *, max_gap_s: float = 0.5, max_rate: float = 1000.0,
@@ -117,124 +80,181 @@ class DriveTrack:
         self.max_rate = max_rate
         self.max_jump_s = max_jump_s
         self.max_angle = max_angle
-        self._knots: list[_Knot] = []
-        self._raw: list[tuple[float, float]] = []      # (stamp, angle) history for rate estimates
-        self.restarted = False
+        self.a = params.transmission.eccentric_ratio
+        self.estimator = DriveEstimator(self.a)
+        self._last: float | None = None          # stamp of the newest accepted command [s]
+        self._previous: float | None = None      # the one before (start of the current interval)
+        self._pending: Command | None = None      # a first command that did not fix φm and ω
+        self._refused_run: list[float] = []      # stamps of consecutive out-of-order/far-ahead commands
+        self._after: DriveEstimate | None = None    # the estimate at the newest command
+        self.restarts = 0
+        self.duplicates = 0
 
     @property
     def ready(self) -> bool:
         """True once two commands bracket an interval."""
-        return len(self._knots) == 2
+        return self._previous is not None
 
     @property
     def last_stamp(self) -> float | None:
         """Stamp [s] of the newest accepted command, or None."""
-        return self._knots[-1].stamp_s if self._knots else None
+        return self._last
 
     def reset(self) -> None:
-        """Forget the stream; the next input starts afresh."""
-        self._knots.clear()
-        self._raw.clear()
+        """Forget the stream; the next command starts it again (the tail from rest)."""
+        self.estimator.reset()
+        self._last = self._previous = None
+        self._pending = None
+        self._refused_run.clear()
 
-    def push(self, cmd: Command) -> bool:
-        """Accept a command (or raise :class:`CommandRejected` and keep the state).
-
-        Returns False for a first motor command without a speed: it is kept to derive the next
-        command's speed but defines no drive yet.
-        """
+    def _check_values(self, cmd: Command) -> None:
         values = (cmd.stamp_s, cmd.motor_angle, cmd.motor_speed, cmd.reel_angle, cmd.reel_rate)
         if any(v is not None and not math.isfinite(v) for v in values):
             raise CommandRejected("non_finite", "command holds NaN or inf")
-        mode = (DriveJoint.MOTOR if cmd.motor_angle is not None
-                else DriveJoint.REEL if cmd.reel_angle is not None else None)
-        if mode is None:
-            raise CommandRejected("no_position", "command has neither a motor nor a reel position")
-        rate = cmd.motor_speed if mode is DriveJoint.MOTOR else cmd.reel_rate
-        angle = float(cmd.motor_angle if mode is DriveJoint.MOTOR else cmd.reel_angle)  # type: ignore[arg-type]
-        if mode is DriveJoint.REEL and abs(angle) > math.asin(self.params.transmission.eccentric_ratio) + 1e-6:
+        if all(v is None for v in values[1:]):
+            raise CommandRejected("no_data", "command has neither a motor nor a reel position or rate")
+        for rate in (cmd.motor_speed, cmd.reel_rate):
+            if rate is not None and abs(rate) > self.max_rate:
+                raise CommandRejected("out_of_range", f"rate {rate:.4g} rad/s beyond ±{self.max_rate:g}")
+        for angle in (cmd.motor_angle, cmd.reel_angle):
+            if angle is not None and abs(angle) > self.max_angle:
+                raise CommandRejected("out_of_range", f"angle {angle:.4g} rad beyond ±{self.max_angle:g}")
+        reach = math.asin(self.a)
+        if cmd.reel_angle is not None and abs(cmd.reel_angle) > reach + 1e-6:
             raise CommandRejected("out_of_range",
-                                  f"reel angle {angle:.4g} rad beyond the eccentric's reach "
-                                  f"±{math.asin(self.params.transmission.eccentric_ratio):.4g} rad")
-        if rate is not None and abs(rate) > self.max_rate:
-            raise CommandRejected("out_of_range", f"rate {rate:.4g} rad/s beyond ±{self.max_rate:g}")
-        if abs(angle) > self.max_angle:
-            raise CommandRejected("out_of_range", f"angle {angle:.4g} rad beyond ±{self.max_angle:g}")
-        self.restarted = False
-        if not self._knots and self._raw and cmd.stamp_s <= self._raw[-1][0]:
-            raise CommandRejected("stamp_not_increasing",
-                                  f"stamp {cmd.stamp_s:.9f} s is not after the last {self._raw[-1][0]:.9f} s")
-        last = self._knots[-1] if self._knots else None
-        if last is not None:
-            dt = cmd.stamp_s - last.stamp_s
-            if dt <= 0.0:
-                raise CommandRejected("stamp_not_increasing",
-                                      f"stamp {cmd.stamp_s:.9f} s is not after the last {last.stamp_s:.9f} s")
-            if dt > self.max_jump_s:
-                raise CommandRejected("stamp_jump", f"stamp jumps {dt:.4g} s ahead (more than {self.max_jump_s:g} s)")
-            if dt > self.max_gap_s or mode != last.mode:
-                self.reset()
-                self.restarted = True
-                last = None
-        if mode is DriveJoint.MOTOR and last is not None:
-            # Unwrap: pick the branch nearest to what the speeds predict.
-            guess = last.angle + 0.5 * (last.rate + (rate if rate is not None else last.rate)) * (
-                cmd.stamp_s - last.stamp_s)
-            angle = angle + TWO_PI * round((guess - angle) / TWO_PI)
-        if mode is DriveJoint.MOTOR and last is None and self._raw and rate is None:
-            # The motor angle before this one came without a speed: unwrap against it.
-            prev = self._raw[-1][1]
-            angle = angle + TWO_PI * round((prev - angle) / TWO_PI)
-            if angle <= prev:
-                angle += TWO_PI
-        history = [*self._raw[-3:], (cmd.stamp_s, angle)]
-        derived = rate is None
-        if rate is None:
-            if len(history) < 2:
-                if mode is DriveJoint.MOTOR:
-                    self._raw = history
-                    return False
-                rate = 0.0
-            else:
-                rate = _derivative(tuple(a for _, a in history[-3:]), tuple(s for s, _ in history[-3:]))
-            if abs(rate) > self.max_rate:
-                raise CommandRejected("out_of_range", f"derived rate {rate:.4g} rad/s beyond ±{self.max_rate:g}")
-        self._raw = history
-        self._knots = [*self._knots[-1:], _Knot(cmd.stamp_s, mode, angle, float(rate), derived)]
-        return True
+                                  f"reel angle {cmd.reel_angle:.4g} rad beyond the eccentric's reach ±{reach:.4g} rad")
+
+    def _check_order(self, t: float) -> bool:
+        """Whether ``t`` starts the stream again; raises for a command the stream refuses."""
+        last = self._last
+        if last is None:
+            return True
+        dt = t - last
+        if dt > self.max_gap_s and dt <= self.max_jump_s:
+            return True
+        if 0.0 < dt <= self.max_jump_s:
+            self._refused_run.clear()
+            return False
+        if dt == 0.0:
+            self.duplicates += 1
+            raise CommandRejected("duplicate", f"stamp {t:.9f} s repeats the last one")
+        if dt < -self.max_gap_s:
+            return True                                   # stamps jumped back: the controller restarted
+        run = self._refused_run
+        if run and not (0.0 < t - run[-1] <= self.max_gap_s):
+            run.clear()
+        run.append(t)
+        if len(run) >= _RESTART_RUN:
+            return True
+        if dt > 0.0:
+            raise CommandRejected("stamp_jump", f"stamp jumps {dt:.4g} s ahead (more than {self.max_jump_s:g} s)")
+        raise CommandRejected("stamp_out_of_order", f"stamp {t:.9f} s is before the last {last:.9f} s")
+
+    def push(self, cmd: Command) -> StreamEvent:
+        """Accept a command (or raise :class:`CommandRejected` and keep the state)."""
+        self._check_values(cmd)
+        restart = self._check_order(cmd.stamp_s)
+        if restart:
+            if self._last is not None:
+                self.restarts += 1
+            self.reset()
+            return self._start(cmd)
+        if not self.estimator.ready:
+            return self._start(cmd)
+        self.estimator.predict(cmd.stamp_s)
+        self._fuse(cmd)
+        self._after = self.estimator.estimate()
+        self._previous, self._last = self._last, cmd.stamp_s
+        return StreamEvent.CONTINUED
+
+    def _fuse(self, cmd: Command) -> None:
+        est = self.estimator
+        if cmd.motor_angle is not None:
+            est.update_motor_angle(cmd.motor_angle)
+        if cmd.reel_angle is not None:
+            est.update_reel_angle(cmd.reel_angle)
+        if cmd.motor_speed is not None:
+            est.update_motor_speed(cmd.motor_speed)
+        if cmd.reel_rate is not None:
+            est.update_reel_rate(cmd.reel_rate)
+
+    def _start(self, cmd: Command) -> StreamEvent:
+        """Initialise the estimate from one command (or two, when one does not fix φm and ω)."""
+        t = cmd.stamp_s
+        angle, speed = self._initial_motion(cmd)
+        if angle is None or speed is None:
+            self._pending = cmd
+            self._last = t
+            return StreamEvent.PENDING
+        sigma = max(abs(speed), 1.0)
+        self.estimator.start(t, angle, speed, angle_sigma=1e-3,
+                             speed_sigma=1e-6 * sigma if self._speed_given(cmd) else 0.5 * sigma)
+        self._after = self.estimator.estimate()
+        self._last, self._previous, self._pending = t, None, None
+        self._refused_run.clear()
+        return StreamEvent.STARTED
+
+    @staticmethod
+    def _speed_given(cmd: Command) -> bool:
+        return cmd.motor_speed is not None
+
+    def _initial_motion(self, cmd: Command) -> tuple[float | None, float | None]:
+        """φm [rad] and ω [rad/s] of a first command, where it fixes them (else with the pending one)."""
+        a = self.a
+        pending = self._pending
+        gap_ok = pending is not None and 0.0 < cmd.stamp_s - pending.stamp_s <= self.max_gap_s
+        angle = cmd.motor_angle
+        if angle is None and cmd.reel_angle is not None:
+            # The branch of M1's inverse: from the reel rate, else from the advance since the pending angle.
+            rising = cmd.reel_rate if cmd.reel_rate is not None else (
+                cmd.reel_angle - pending.reel_angle if gap_ok and pending is not None
+                and pending.reel_angle is not None else None)
+            if rising is None:
+                return None, None
+            angle = float(motor_angle_from_reel(cmd.reel_angle, rising if rising else 1.0, a))
+        speed = cmd.motor_speed
+        if speed is None and cmd.reel_rate is not None:
+            ratio = float(reel_from_motor_angle(angle if angle is not None else 0.0, a)[1])
+            if abs(ratio) > 0.05 * a:
+                speed = cmd.reel_rate / ratio
+        if speed is None and angle is not None and gap_ok and pending is not None:
+            before = pending.motor_angle
+            if before is None and pending.reel_angle is not None:
+                before = float(motor_angle_from_reel(pending.reel_angle, cmd.reel_angle - pending.reel_angle
+                                                     if cmd.reel_angle is not None else 1.0, a))
+            if before is not None:
+                # Two angles without speeds: the forward advance between them.
+                speed = ((angle - before) % TWO_PI) / (cmd.stamp_s - pending.stamp_s)
+        if angle is None and speed is not None:
+            angle = 0.0                          # speed only: the phase origin is arbitrary
+        return angle, speed
 
     def interval(self) -> tuple[float, float]:
-        """(t0, t1) [s] of the current interval."""
-        return self._knots[0].stamp_s, self._knots[1].stamp_s
+        """(t0, t1) [s] of the current interval: the previous command's stamp and the newest."""
+        assert self._previous is not None and self._last is not None
+        return self._previous, self._last
+
+    def estimate(self) -> DriveEstimate:
+        """The motion estimated at the newest command."""
+        return self.estimator.estimate()
+
+    def motion_at(self, t: float) -> tuple[float, float, float]:
+        """(φm [rad], ω [rad/s], α [rad/s²]) at ``t`` [s]: the newest estimate's polynomial.
+
+        Over the interval since the previous command the drive is the newest estimate
+        extrapolated backwards, so φ, ω and α are mutually consistent (a smooth blend from the
+        previous estimate was tried: it adds acceleration noise and was worse on jittery streams).
+        """
+        assert self._after is not None
+        phi, w, acc = self._after.at(t)
+        # The motion the tail is driven with stays within what a command may ask for.
+        return phi, min(max(w, -self.max_rate), self.max_rate), min(max(acc, -MAX_ACCELERATION), MAX_ACCELERATION)
 
     def drive_at(self, t: float) -> Drive:
-        """The prescribed drive at time ``t`` [s].
-
-        ``t`` lies within the current interval, or the drive is the newest command's if only one is known.
-        """
-        if len(self._knots) == 1:
-            k = self._knots[0]
-            return self._drive(k.mode, k.angle, k.rate, 0.0)
-        k0, k1 = self._knots
-        if k1.derived and k1.mode is DriveJoint.REEL and len(self._raw) == 4:
-            # Rates derived from positions: the cubic through the last four positions gives
-            # consistent value, rate and acceleration (Hermite's acceleration would amplify
-            # the derived rates' error by 4/h).
-            x, v, a = cubic(t, tuple(s for s, _ in self._raw), tuple(x for _, x in self._raw))
-        else:
-            x, v, a = hermite(t, k0.stamp_s, k1.stamp_s, k0.angle, k0.rate, k1.angle, k1.rate)
-        return self._drive(k0.mode, x, v, a)
+        """The prescribed drive at time ``t`` [s] from the estimated motion (M1–M3)."""
+        phi, w, acc = self.motion_at(t)
+        return drive_from_motor(phi, w, self.params, acc)
 
     def motor_angle(self) -> float:
-        """Motor angle φm [rad] at the newest command, in [0, 2π) (derived from the reel if needed)."""
-        k = self._knots[-1]
-        if k.mode is DriveJoint.MOTOR:
-            return k.angle % TWO_PI
-        return float(motor_angle_from_reel(k.angle, k.rate, self.params.transmission.eccentric_ratio)) % TWO_PI
-
-    def _drive(self, mode: DriveJoint, x: float, v: float, a: float) -> Drive:
-        if mode is DriveJoint.MOTOR:
-            return drive_from_motor(x, v, self.params, a)
-        # The eccentric's ratio dφD/dφm from the motor angle that the reel angle implies.
-        ratio = reel_from_motor_angle(motor_angle_from_reel(x, v, self.params.transmission.eccentric_ratio),
-                                      self.params.transmission.eccentric_ratio)[1]
-        return drive_from_reel(ReelMotion(x, v, a, float(ratio)), self.params)
+        """Motor angle φm [rad] at the newest command, in [0, 2π)."""
+        return self.estimator.estimate().angle % TWO_PI

@@ -1,8 +1,10 @@
 """Motor-power statistics over windows of whole motor cycles (MODEL.md §5, live use).
 
 The live graph samples P_m = A + κ1·B at every command. :class:`PowerWindow` integrates the
-samples in time (trapezoids), splitting the sample interval at each motor-phase wrap so that a
-window spans exactly a whole number of cycles; the moments then estimate the same cycle
+samples in time with the cubic through each interval's four neighbouring samples (4th-order
+accurate on the uneven sample times of a jittery stream, where trapezoids scatter a window's
+variance by a few per cent at 100 Hz), splitting the interval at each motor-phase wrap so that
+a window spans exactly a whole number of cycles; the moments then estimate the same cycle
 averages as the offline model. :class:`PowerStats` is the one definition of the layout of
 ``motor/power_stats`` (std_msgs/Float64MultiArray).
 """
@@ -88,22 +90,52 @@ class _Sample:
     omega: float
 
 
+def _basis_integrals(nodes: tuple[float, ...], lo: float, hi: float) -> list[float]:
+    """∫_lo^hi of each Lagrange basis polynomial through ``nodes`` (3 or 4 distinct times) [s]."""
+    out = []
+    for j, tj in enumerate(nodes):
+        roots = [tm - lo for m, tm in enumerate(nodes) if m != j]
+        denom = 1.0
+        for m, tm in enumerate(nodes):
+            if m != j:
+                denom *= tj - tm
+        u = hi - lo
+        if len(roots) == 3:
+            r1, r2, r3 = roots
+            e1, e2, e3 = r1 + r2 + r3, r1 * r2 + r1 * r3 + r2 * r3, r1 * r2 * r3
+            value = u**4 / 4.0 - e1 * u**3 / 3.0 + e2 * u**2 / 2.0 - e3 * u
+        else:
+            r1, r2 = roots
+            value = u**3 / 3.0 - (r1 + r2) * u**2 / 2.0 + r1 * r2 * u
+        out.append(value / denom)
+    return out
+
+
+def _integrands(s: _Sample) -> tuple[float, ...]:
+    return (s.p, s.p * s.p, s.a, s.a * s.a, s.b, s.b * s.b, s.a * s.b, s.omega)
+
+
 class PowerWindow:
     """Accumulate (t, φm, A, B, P, ω) samples; emit :class:`PowerStats` every ``cycles`` cycles.
 
     Windows start at the first motor-phase wrap (φm passing 2π → 0) after a reset and follow
-    one another without gaps. The motor must turn forward (ω > 0).
+    one another without gaps. The motor must turn forward (ω > 0). An interval is integrated
+    when the sample after it arrives (its cubic needs it), so a window is emitted one sample
+    after its last wrap. A gap between samples longer than ``max_gap_s`` [s] drops the open
+    window (it would not hold data over whole cycles); the next window starts at the next wrap.
     """
 
     def __init__(self, cycles: int, *, aes_stiffness: float, pes_stiffness: float,
-                 power_source: PowerSource = PowerSource.MODEL) -> None:
+                 power_source: PowerSource = PowerSource.MODEL, max_gap_s: float = 0.5) -> None:
         if cycles < 1:
             raise ValueError("cycles must be >= 1")
+        self.max_gap_s = max_gap_s
+        self.gaps = 0
         self.cycles = cycles
         self.aes_stiffness = aes_stiffness
         self.pes_stiffness = pes_stiffness
         self.power_source = power_source
-        self._last: _Sample | None = None
+        self._recent: list[_Sample] = []       # the last four samples, oldest first
         self._open = False
         self._clear()
 
@@ -120,19 +152,17 @@ class PowerWindow:
             self.aes_stiffness = aes_stiffness
         if pes_stiffness is not None:
             self.pes_stiffness = pes_stiffness
-        self._last = None
+        self._recent.clear()
         self._open = False
         self._clear()
 
-    def _accumulate(self, s0: _Sample, s1: _Sample) -> None:
-        h = 0.5 * (s1.t - s0.t)
-        pairs = ((s0.p, s1.p), (s0.p * s0.p, s1.p * s1.p), (s0.a, s1.a), (s0.a * s0.a, s1.a * s1.a),
-                 (s0.b, s1.b), (s0.b * s0.b, s1.b * s1.b), (s0.a * s0.b, s1.a * s1.b), (s0.omega, s1.omega))
-        for i, (x0, x1) in enumerate(pairs):
-            self._sums[i] += h * (x0 + x1)
-        self._duration += s1.t - s0.t
-        self._pmin = min(self._pmin, s0.p, s1.p)
-        self._pmax = max(self._pmax, s0.p, s1.p)
+    def _accumulate(self, nodes: list[_Sample], lo: float, hi: float) -> None:
+        """Add ∫_lo^hi of the cubic (or quadratic) through ``nodes`` of every integrand."""
+        weights = _basis_integrals(tuple(s.t for s in nodes), lo, hi)
+        values = [_integrands(s) for s in nodes]
+        for i in range(8):
+            self._sums[i] += sum(w * v[i] for w, v in zip(weights, values, strict=True))
+        self._duration += hi - lo
 
     def _emit(self) -> PowerStats:
         d = self._duration
@@ -148,25 +178,34 @@ class PowerWindow:
         """Add a sample (t [s], φm in [0, 2π) [rad], A [W], B [rad²/s], P [W], ω [rad/s]).
 
         Returns the statistics of a window when this sample completes one, else None.
+        A sample not after the previous one is ignored.
         """
-        new = _Sample(t, phase, a, b, p, omega)
-        last, self._last = self._last, new
-        if last is None or new.t <= last.t:
+        recent = self._recent
+        if recent and t <= recent[-1].t:
             return None
-        wrapped = new.phase < last.phase - math.pi
-        if not wrapped:
+        if recent and t - recent[-1].t > self.max_gap_s:
+            self.gaps += 1
+            self.reset()
+        recent.append(_Sample(t, phase, a, b, p, omega))
+        if len(recent) > 4:
+            del recent[0]
+        if len(recent) < 3:
+            return None
+        # The interval before the newest sample's predecessor: [s1, s2], with its neighbours.
+        s1, s2 = recent[-3], recent[-2]
+        nodes = recent[-4:] if len(recent) == 4 else recent[-3:]
+        if self._open:
+            self._pmin, self._pmax = min(self._pmin, s1.p, s2.p), max(self._pmax, s1.p, s2.p)
+        if not s2.phase < s1.phase - math.pi:
             if self._open:
-                self._accumulate(last, new)
+                self._accumulate(nodes, s1.t, s2.t)
             return None
         # Split the interval where the unwrapped phase crosses 2π.
-        span = new.phase + 2.0 * math.pi - last.phase
-        f = (2.0 * math.pi - last.phase) / span if span > 0 else 1.0
-        cross = _Sample(last.t + f * (new.t - last.t), 0.0, *(
-            x0 + f * (x1 - x0) for x0, x1 in ((last.a, new.a), (last.b, new.b), (last.p, new.p),
-                                             (last.omega, new.omega))))
+        span = s2.phase + 2.0 * math.pi - s1.phase
+        cross = s1.t + ((2.0 * math.pi - s1.phase) / span if span > 0 else 1.0) * (s2.t - s1.t)
         out = None
         if self._open:
-            self._accumulate(last, cross)
+            self._accumulate(nodes, s1.t, cross)
             self._done += 1
             if self._done >= self.cycles:
                 out = self._emit()
@@ -174,6 +213,7 @@ class PowerWindow:
         else:
             self._open = True
         if self._done == 0:
-            self._start = cross.t
-        self._accumulate(cross, new)
+            self._start = cross
+        self._accumulate(nodes, cross, s2.t)
+        self._pmin, self._pmax = min(self._pmin, s2.p), max(self._pmax, s2.p)
         return out

@@ -1,8 +1,12 @@
 """Message-by-message tail integration for the live twin (the per-step API of MODEL.md §3).
 
 :class:`TailIntegrator` consumes reel commands one at a time and integrates the free row M7
-from the previous command's stamp to the new one with fixed RK4 substeps, through the same
-right-hand side as the batch integrator. The tail starts from rest (PES unbent, fin still).
+from the previous command's stamp to the new one with RK4 substeps, through the same
+right-hand side as the batch integrator, on the drive estimated from the stream
+(:class:`~fish_twin.live.command.DriveTrack`). Substeps keep ω_n h ≤ FIN_STEP_LIMIT and the
+fin drag's damping rate × h ≤ ``_DRAG_STEP`` (quadratic drag is stiff at high relative speed),
+so the state stays finite for any stream the track accepts. The tail starts from rest (PES
+unbent, fin still).
 """
 
 from __future__ import annotations
@@ -10,14 +14,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fish_twin.live.command import Command, DriveTrack
+from fish_twin.live.command import Command, DriveTrack, StreamEvent
 from fish_twin.model.kinematics import Drive
 from fish_twin.model.params import FishParams
 from fish_twin.model.tail import (
-    FinDrive,
     TailConstants,
     TailLoads,
     TailState,
+    fin_drag_rate,
     fin_drive,
     max_fin_step,
     rk4_step,
@@ -25,6 +29,12 @@ from fish_twin.model.tail import (
 )
 
 __all__ = ["TailIntegrator", "TailSample"]
+
+_MIN_STEP_S = 1e-7
+"""Smallest substep tried before the integration is declared failed [s]."""
+
+_DRAG_STEP = 0.5
+"""Largest substep as (fin drag damping rate) × h: RK4's stability limit is ≈ 2.8."""
 
 
 @dataclass(frozen=True)
@@ -43,10 +53,14 @@ class TailIntegrator:
 
     Parameters
     ----------
-    params : fish parameters
-    pes_stiffness : κ2 [N m]
-    max_step_s : largest RK4 substep [s]; 0 picks ω_n h ≤ 0.25
-    max_gap_s : a longer gap between commands restarts the tail from rest
+    params : FishParams
+        The fish.
+    pes_stiffness : float
+        κ2 [N m].
+    max_step_s : float
+        Largest RK4 substep [s]; 0 picks ω_n h ≤ FIN_STEP_LIMIT.
+    max_gap_s : float
+        A longer gap between commands restarts the tail from rest [s].
     """
 
     def __init__(self, params: FishParams, pes_stiffness: float, *, max_step_s: float = 0.0,
@@ -58,11 +72,6 @@ class TailIntegrator:
         self.track = DriveTrack(params, max_gap_s=max_gap_s)
         self.state = TailState(0.0, 0.0)
         self.substeps = 0
-        self._end: FinDrive | None = None
-        self._end_stamp: float | None = None
-
-    def _rest(self, drive: Drive) -> TailState:
-        return TailState(float(drive.q1), 0.0)
 
     def reset(self) -> None:
         """Forget the stream; the next command restarts the tail from rest."""
@@ -75,35 +84,14 @@ class TailIntegrator:
         stream cannot accept. None when the command defines no drive yet (a first motor angle
         without a speed).
         """
-        fresh = self.track.last_stamp is None
-        if not self.track.push(cmd):
+        event = self.track.push(cmd)
+        if event is StreamEvent.PENDING:
             return None
-        restarted = fresh or self.track.restarted
-        if restarted:
-            drive = self.track.drive_at(cmd.stamp_s)
-            state = self._rest(drive)
-            self._end = None
+        drive = self.track.drive_at(cmd.stamp_s)
+        if event is StreamEvent.STARTED:
+            state = TailState(float(drive.q1), 0.0)
         else:
-            t0, t1 = self.track.interval()
-            n = max(1, math.ceil((t1 - t0) / self.max_step_s - 1e-9))
-            h = (t1 - t0) / n
-            state = self.state
-            try:
-                # The drive at t0 was the previous step's end drive (cached), else computed.
-                start = self._end if self._end_stamp == t0 and self._end is not None else fin_drive(
-                    self.track.drive_at(t0))
-                for k in range(n):
-                    t = t0 + k * h
-                    mid = fin_drive(self.track.drive_at(t + 0.5 * h))
-                    drive = self.track.drive_at(t1 if k == n - 1 else t + h)
-                    end = fin_drive(drive)
-                    state = rk4_step(self.tc, self.pes_stiffness, state, h, start, mid, end)
-                    start = end
-                self._end, self._end_stamp = end, t1
-            except (ValueError, OverflowError, ZeroDivisionError) as exc:   # math on a diverged state
-                self.track.reset()
-                raise FloatingPointError(f"tail integration failed ({exc}); restarting from rest") from None
-            self.substeps = n
+            state = self._integrate(*self.track.interval())
         q2, v2 = float(state.q2), float(state.q2_rate)
         if not (math.isfinite(q2) and math.isfinite(v2)):
             # Integrator health guard: never publish a diverged state; restart from rest.
@@ -111,4 +99,40 @@ class TailIntegrator:
             raise FloatingPointError(f"tail state diverged (q2 = {q2}, q2_rate = {v2}); restarting from rest")
         self.state = TailState(q2, v2)
         return TailSample(cmd.stamp_s, drive, self.state,
-                          tail_loads(self.tc, self.pes_stiffness, drive, q2, v2), restarted)
+                          tail_loads(self.tc, self.pes_stiffness, drive, q2, v2), event is StreamEvent.STARTED)
+
+    def _integrate(self, t0: float, t1: float) -> TailState:
+        """RK4 from t0 to t1 [s] on the newest drive estimate, substeps sized as the module says."""
+        state = self.state
+        track, tc, k2 = self.track, self.tc, self.pes_stiffness
+        t = t0
+        start = fin_drive(track.drive_at(t0))
+        substeps = 0
+        shrink = 1.0
+        try:
+            while t1 - t > 1e-12:
+                drag = fin_drag_rate(tc, start, float(state.q2), float(state.q2_rate))
+                h_max = shrink * (min(self.max_step_s, _DRAG_STEP / drag) if drag > 0.0 else self.max_step_s)
+                n = max(1, math.ceil((t1 - t) / h_max - 1e-9))
+                h = (t1 - t) / n
+                end_t = t1 if n == 1 else t + h
+                mid = fin_drive(track.drive_at(t + 0.5 * h))
+                end = fin_drive(track.drive_at(end_t))
+                trial = rk4_step(tc, k2, state, h, start, mid, end)
+                q2, v2 = float(trial.q2), float(trial.q2_rate)
+                # The drag stiffens within the step when the drive is violent: if the end state is
+                # too stiff for this step (or not finite), redo it smaller.
+                if not (math.isfinite(q2) and math.isfinite(v2)) or (
+                        h > _MIN_STEP_S and fin_drag_rate(tc, end, q2, v2) * h > 4.0 * _DRAG_STEP):
+                    if h <= _MIN_STEP_S:
+                        raise ValueError(f"no stable step down to {_MIN_STEP_S:g} s")
+                    shrink *= 0.25
+                    continue
+                state, start, t = trial, end, end_t
+                shrink = min(1.0, 2.0 * shrink)
+                substeps += 1
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:   # math on a diverged state
+            self.track.reset()
+            raise FloatingPointError(f"tail integration failed ({exc}); restarting from rest") from None
+        self.substeps = substeps
+        return state

@@ -26,8 +26,8 @@ from fish_twin.model.elementwise import cos, signed_square, sin
 from fish_twin.model.kinematics import ArrayLike, Drive
 from fish_twin.model.params import FishParams, Hydrodynamics
 
-__all__ = ["FIN_STEP_LIMIT", "FinDrive", "TailConstants", "TailLoads", "TailState", "fin_acceleration", "fin_drive",
-           "max_fin_step", "rk4_step", "tail_loads"]
+__all__ = ["FIN_STEP_LIMIT", "FinDrive", "TailConstants", "TailLoads", "TailState", "fin_acceleration", "fin_drag_rate",
+           "fin_drive", "max_fin_step", "rk4_step", "tail_loads"]
 
 FIN_STEP_LIMIT = 0.25
 """Largest RK4 step h as ω_n h, ω_n = sqrt(κ2/(I2 + M2 l_c2²)) the fin's natural frequency [rad/s].
@@ -156,6 +156,20 @@ def _fin_normal_drag(tc: TailConstants, k: _FinKinematics) -> tuple[ArrayLike, A
         moment = moment + s_k * f_nk
         power = power + f_nk * v_nk
     return normal, moment, power
+
+
+def fin_drag_rate(tc: TailConstants, fd: FinDrive, q2: float, q2_rate: float) -> float:
+    """The fin drag's damping rate |∂q̈2/∂q̇2| [1/s] at one state (scalar).
+
+    Quadratic drag (M6, §9) damps the fin at a rate that grows with the fin's speed through the
+    water: 2 Σ_k ½ρ c_d,2 S_y,2 w_k s_k² |v_n,k| / (I2 + M2 l_c2²). An explicit step h must keep
+    this rate × h of order one, or RK4 goes unstable at high relative speed.
+    """
+    k = _fin_kinematics(fd, q2, q2_rate)
+    rate = 0.0
+    for s_k, w_k in zip(tc.strip_points, tc.strip_weights, strict=True):
+        rate += 2.0 * tc.fin_normal_drag * w_k * s_k * s_k * abs(float(k.v_n0 + s_k * k.theta2_rate))
+    return rate / tc.fin_inertia_o2
 
 
 def _theta2_acc(tc: TailConstants, pes_stiffness: ArrayLike, fd: FinDrive, q2: ArrayLike,

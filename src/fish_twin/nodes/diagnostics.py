@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -12,7 +13,10 @@ from rclpy.node import Node
 from fish_twin.interfaces import DIAGNOSTICS
 from fish_twin.nodes.qos import qos_profile
 
-__all__ = ["ERROR", "OK", "WARN", "Diagnostics", "Report"]
+__all__ = ["ERROR", "OK", "QOS_ERROR_S", "WARN", "Diagnostics", "Report"]
+
+QOS_ERROR_S = 10.0
+"""How long an incompatible-QoS event keeps a node's status at ERROR [s] (rmw reports no end)."""
 
 OK, WARN, ERROR = 0, 1, 2
 """diagnostic_msgs/DiagnosticStatus levels as ints (the message field takes a byte)."""
@@ -33,6 +37,7 @@ class Diagnostics:
         self._node = node
         self._report = report
         self.refused: Counter[str] = Counter()
+        self.qos_incompatible: dict[str, tuple[str, int, float]] = {}   # "topic (role)" → (policy, count, time)
         self._reported_refusals = 0
         self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS.name, qos_profile(DIAGNOSTICS))
         self._timer = node.create_timer(1.0 / rate_hz, self.publish)
@@ -42,12 +47,26 @@ class Diagnostics:
         self.refused[reason] += 1
         self._node.get_logger().warning(f"refused ({reason}): {detail}", throttle_duration_sec=1.0)
 
+    def incompatible_qos(self, topic: str, role: str, policy: str, total: int) -> None:
+        """Record an incompatible-QoS event (ERROR for ``QOS_ERROR_S``) and report it at once."""
+        key = f"{topic} ({role})"
+        self.qos_incompatible[key] = (policy, total, time.monotonic())
+        self._node.get_logger().error(f"incompatible QoS on {key}: {policy} — no data flows between them")
+        self.publish()
+
     def publish(self) -> None:
         """Publish the node's status now (the timer calls this at ``rate_hz``)."""
         now = self._node.get_clock().now()
         if now.nanoseconds == 0:
             return
         level, message, values = self._report()
+        recent = [(k, p) for k, (p, _, seen) in self.qos_incompatible.items()
+                  if time.monotonic() - seen < QOS_ERROR_S]
+        if recent:
+            level = ERROR
+            message = "incompatible QoS on " + ", ".join(f"{k}: {p}" for k, p in recent) + f"; {message}"
+        for k, (p, n, _) in self.qos_incompatible.items():
+            values = {**values, f"qos_incompatible {k}": f"{p} x{n}"}
         total = sum(self.refused.values())
         if total > self._reported_refusals:      # WARN while refusals keep coming
             level = max(level, WARN)

@@ -15,8 +15,9 @@ __all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
 COMMAND_JOINTS = ("motor", "reel")
 
 
-def joint_map(msg: JointState, allowed: tuple[str, ...]) -> dict[str, tuple[float, float | None, float | None]]:
-    """name → (position, velocity or None, effort or None); raises CommandRejected on bad arrays."""
+def joint_map(msg: JointState, allowed: tuple[str, ...]
+              ) -> dict[str, tuple[float | None, float | None, float | None]]:
+    """name → (position, velocity, effort), each None when the array is empty; raises CommandRejected on bad arrays."""
     names = list(msg.name)
     n = len(names)
     if n == 0:
@@ -27,13 +28,14 @@ def joint_map(msg: JointState, allowed: tuple[str, ...]) -> dict[str, tuple[floa
     if unknown:
         raise CommandRejected("unknown_joint", f"unknown joint(s) {unknown} (expected {', '.join(allowed)})")
     pos, vel, eff = list(msg.position), list(msg.velocity), list(msg.effort)
-    if len(pos) != n or len(vel) not in (0, n) or len(eff) not in (0, n):
+    if len(pos) not in (0, n) or len(vel) not in (0, n) or len(eff) not in (0, n):
         raise CommandRejected("mismatched_arrays",
                               f"{n} names but {len(pos)} positions, {len(vel)} velocities, {len(eff)} efforts")
     values = [*pos, *vel, *eff]
     if not all(math.isfinite(v) for v in values):
         raise CommandRejected("non_finite", "JointState holds NaN or inf")
-    return {name: (pos[i], vel[i] if vel else None, eff[i] if eff else None) for i, name in enumerate(names)}
+    return {name: (pos[i] if pos else None, vel[i] if vel else None, eff[i] if eff else None)
+            for i, name in enumerate(names)}
 
 
 def command_from_joint_state(msg: Any, origin: StampOrigin) -> Command:

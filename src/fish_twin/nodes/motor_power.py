@@ -133,8 +133,8 @@ class MotorPower(TwinNode):
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
             return
-        if rate1 is None or tau is None:
-            self.diagnostics.refuse("bad_tail_state", "tail/joint_states without aes velocity and effort")
+        if theta1 is None or rate1 is None or tau is None:
+            self.diagnostics.refuse("bad_tail_state", "tail/joint_states without aes position, velocity and effort")
             return
         t = self._origin.seconds(msg.header.stamp)
         if self.stream.last_stamp is not None and t <= self.stream.last_stamp:

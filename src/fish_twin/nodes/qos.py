@@ -15,6 +15,9 @@ def qos_profile(topic: Topic) -> QoSProfile:
         return latched_qos()
     if topic.qos is QosKind.DIAGNOSTICS:
         return reliable_qos(10)
+    if topic.qos is QosKind.INPUT:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
     return reliable_qos()
 
 

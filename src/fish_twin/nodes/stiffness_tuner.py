@@ -65,6 +65,8 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("motor_power_node", "motor_power", "node whose aes_stiffness ~/apply sets (relative names "
                   "resolve in this node's namespace)"),
         ParamSpec("apply_timeout_s", 5.0, "how long ~/apply waits for the parameter service", "s", 0.1, 60.0),
+        ParamSpec("stats_timeout_s", 5.0, "live statistics older than this plus their window's duration are "
+                  "stale: ~/tune refuses them", "s", 0.1, 3600.0),
     )
 
 
@@ -83,6 +85,7 @@ class StiffnessTuner(TwinNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("stiffness_tuner", specs, **kwargs)
         self.stats: PowerStats | None = None
+        self._stats_received_ns: int | None = None
         self.result: TuneResult | None = None
         self._bounds_cache: dict[tuple[float, float], tuple[float, float]] = {}
         self._pub = self.publisher(Float64, TUNER_OPTIMUM)
@@ -100,11 +103,22 @@ class StiffnessTuner(TwinNode):
         """Keep the newest ``motor/power_stats`` window (refused if malformed)."""
         try:
             self.stats = PowerStats.from_list(list(msg.data))
+            self._stats_received_ns = self.get_clock().now().nanoseconds
         except ValueError as exc:
             self.diagnostics.refuse("bad_stats", str(exc))
 
+    def _stats_age_s(self) -> float | None:
+        if self._stats_received_ns is None:
+            return None
+        return (self.get_clock().now().nanoseconds - self._stats_received_ns) * 1e-9
+
     def _live(self) -> TuneResult:
         s = self.stats
+        age = self._stats_age_s()
+        if s is not None and age is not None and age > self.param("stats_timeout_s") + s.window_duration_s:
+            raise FishTwinError(f"the newest motor/power_stats arrived {age:.1f} s ago (stale: more than "
+                                f"stats_timeout_s {self.param('stats_timeout_s'):g} s + its window's "
+                                f"{s.window_duration_s:.3g} s); is the command stream still flowing?")
         if s is None:
             raise FishTwinError("no motor/power_stats received yet (is motor_power running and has a "
                                 "whole window of cycles passed?)")

@@ -16,7 +16,7 @@ from typing import Any
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from fish_twin.interfaces import REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH
+from fish_twin.interfaces import REEL_COMMAND_INPUT, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
 from fish_twin.live.command import CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
@@ -27,6 +27,10 @@ from fish_twin.nodes.run import run_node
 from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.telemetry.stream import StreamMonitor
 from fish_twin.nodes.twin_node import TwinNode
+
+ABSORBABLE_JITTER = 0.3
+"""Stamp jitter (rms) as a fraction of the command period beyond which stamps reorder and the
+drive estimate degrades: reported WARN."""
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -50,11 +54,12 @@ class TailDynamics(TwinNode):
         self._integrator = self._make_integrator()
         self._origin = StampOrigin()
         self.stream = StreamMonitor()
-        self.subscribe(JointState, REEL_COMMAND, self.on_command)
+        self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command)
         self.accepted = 0
         self.diverged = 0
         self.holding = False
         self._last_receive_ns: int | None = None
+        self._offset_s = 0.0                   # receive time − stamp, averaged [s]
         self.create_timer(0.05, self._check_timeout)
         self.add_post_set_parameters_callback(lambda _: self._rebuild())
 
@@ -91,6 +96,7 @@ class TailDynamics(TwinNode):
             self.diagnostics.refuse("diverged", str(exc))
             return
         self._last_receive_ns = self.get_clock().now().nanoseconds
+        self._offset_s += 0.01 * ((self._last_receive_ns - stamp_ns(msg.header.stamp)) * 1e-9 - self._offset_s)
         if sample is None:                     # a first motor angle without speed: nothing to show yet
             return
         if sample.restarted:
@@ -122,12 +128,21 @@ class TailDynamics(TwinNode):
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""
+        track = self._integrator.track
+        jitter = track.estimator.jitter_s
         values = {"commands_accepted": self.accepted, "commands_missing": self.stream.missing,
-                  "command_rate_hz": self.stream.rate_hz, "holding": self.holding,
+                  "command_rate_hz": self.stream.rate_hz, "stamp_jitter_s": jitter,
+                  "drive_angle_sigma_rad": track.estimator.angle_sigma if track.estimator.ready else 0.0,
+                  "stamp_offset_s": self._offset_s, "stream_restarts": track.restarts,
+                  "duplicates": track.duplicates, "holding": self.holding,
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}
         if self.diverged:
             return ERROR, "integrator diverged (NaN guard restarted the tail)", values
+        period = self.stream.period_s
+        if period > 0 and jitter > ABSORBABLE_JITTER * period:
+            return WARN, (f"command stamps jitter by {1e3 * jitter:.3g} ms rms, over {ABSORBABLE_JITTER:g} of the "
+                          f"{1e3 * period:.3g} ms period: the drive estimate may lag or reorder commands"), values
         if self.holding:
             return WARN, "hold: command stream stopped", values
         if self._last_receive_ns is None:

@@ -15,9 +15,11 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import QoSProfile, qos_policy_name_from_kind
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from fish_twin.interfaces import Topic
 from fish_twin.model.params import FishParams, load_params
@@ -76,7 +78,7 @@ def _failed_response(args: tuple[Any, ...], exc: Exception) -> Any:
 
 
 def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                                 qos: QoSProfile, max_batch: int = 50, raw: bool = False) -> Any:
+                                 qos: QoSProfile, max_batch: int = 50, raw: bool = False, **kwargs: Any) -> Any:
     """A guarded subscription whose callback also takes every message already queued behind the first.
 
     Each executor wake-up costs far more than handling a message here (~0.5 ms on a busy
@@ -102,7 +104,9 @@ def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback
             guarded_callback(taken[0])
 
     # Node's own create_subscription: on_message guards each message itself.
-    holder.append(Node.create_subscription(node, msg_type, topic, on_message, qos, raw=raw))
+    if isinstance(node, TwinNode):
+        kwargs.setdefault("event_callbacks", node._subscription_events(topic))
+    holder.append(Node.create_subscription(node, msg_type, topic, on_message, qos, raw=raw, **kwargs))
     return holder[0]
 
 
@@ -146,12 +150,36 @@ class TwinNode(Node):
         return self.get_parameter(name).value
 
     def publisher(self, msg_type: Any, topic: Topic) -> Any:
-        """A publisher on a topic of the table, with the table's QoS."""
-        return self.create_publisher(msg_type, topic.name, qos_profile(topic))
+        """A publisher on a topic of the table, with the table's QoS, overridable by ``qos_overrides``."""
+        return self.create_publisher(msg_type, topic.name, qos_profile(topic),
+                                     qos_overriding_options=QoSOverridingOptions.with_default_policies())
 
     def subscribe(self, msg_type: Any, topic: Topic, callback: Callable[[Any], None]) -> Any:
-        """A draining, guarded subscription to a topic of the table (:func:`create_draining_subscription`)."""
-        return create_draining_subscription(self, msg_type, topic.name, callback, qos_profile(topic))
+        """A draining, guarded subscription to a topic of the table (:func:`create_draining_subscription`).
+
+        The table's QoS applies, overridable by ``qos_overrides``.
+        """
+        return create_draining_subscription(
+            self, msg_type, topic.name, callback, qos_profile(topic),
+            qos_overriding_options=QoSOverridingOptions.with_default_policies(),
+            event_callbacks=self._subscription_events(topic.name))
+
+    def _subscription_events(self, topic: str) -> SubscriptionEventCallbacks:
+        def incompatible(event: Any) -> None:
+            self.diagnostics.incompatible_qos(self.resolve_topic_name(topic), "subscription",
+                                              qos_policy_name_from_kind(event.last_policy_kind), event.total_count)
+        return SubscriptionEventCallbacks(incompatible_qos=guarded(self, incompatible))
+
+    def _publisher_events(self, topic: str) -> PublisherEventCallbacks:
+        def incompatible(event: Any) -> None:
+            self.diagnostics.incompatible_qos(self.resolve_topic_name(topic), "publisher",
+                                              qos_policy_name_from_kind(event.last_policy_kind), event.total_count)
+        return PublisherEventCallbacks(incompatible_qos=guarded(self, incompatible))
+
+    def create_publisher(self, msg_type: Any, topic: str, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
+        """A publisher whose incompatible-QoS events are ERRORs in ``/diagnostics``."""
+        kwargs.setdefault("event_callbacks", self._publisher_events(topic))
+        return super().create_publisher(msg_type, topic, *args, **kwargs)
 
     def create_timer(self, timer_period_sec: float, callback: Any, *args: Any, **kwargs: Any) -> Any:
         """A timer whose callback cannot take the node down (see :func:`guarded`)."""
@@ -159,7 +187,11 @@ class TwinNode(Node):
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None], *args: Any,  # type: ignore[override]
                             **kwargs: Any) -> Any:
-        """A subscription whose callback cannot take the node down (see :func:`guarded`)."""
+        """A subscription whose callback cannot take the node down (see :func:`guarded`).
+
+        Its incompatible-QoS events are ERRORs in ``/diagnostics``.
+        """
+        kwargs.setdefault("event_callbacks", self._subscription_events(topic))
         return super().create_subscription(msg_type, topic, guarded(self, callback), *args, **kwargs)
 
     def create_service(self, srv_type: Any, srv_name: str, callback: Callable[..., Any], *args: Any,

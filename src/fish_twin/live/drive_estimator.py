@@ -1,0 +1,218 @@
+"""The motor's motion (φm, ω, α) estimated from a real command stream (MODEL.md §2).
+
+What the twin assumes about a command stream:
+
+- The drive is a smooth motor motion φm(t): constant speed, or speed that changes over many
+  command periods (ramps, steps smoothed by the motor's own inertia). The reel follows by M1.
+- Each command is a *noisy sample* of that motion at its stamp: the stamp may jitter around the
+  instant the values belong to (a controller stamping at publish time, a bridge from a
+  microcontroller), by up to a good fraction of the command period. Values (angles, rates) are
+  accurate; their timing is not.
+- Any subset of the joint fields may come: motor angle and/or speed, reel angle and/or rate.
+
+The estimator is an extended Kalman filter of x = (φm unwrapped [rad], ω [rad/s], α [rad/s²])
+with a constant-acceleration model driven by white jerk (spectral density ``jerk_density``
+[rad²/s⁵]). Angle measurements carry the stamp jitter as noise: R = σ_v² + (σ_t · rate)², where
+the jitter σ_t [s] is learnt from the innovations (covariance matching), so a clean stream is
+followed exactly and a jittery one is smoothed. Runs of large innovations (a real change of
+speed the model did not predict) inflate the covariance so the filter re-acquires. The drive
+between two commands is the posterior's polynomial, so φ, ω and α are mutually consistent:
+raw stamps are never differentiated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fish_twin.model.kinematics import reel_from_motor_angle
+
+__all__ = ["DriveEstimate", "DriveEstimator"]
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class DriveEstimate:
+    """The motor's estimated motion at ``stamp_s`` [s]: φm unwrapped [rad], ω [rad/s], α [rad/s²]."""
+
+    stamp_s: float
+    angle: float
+    speed: float
+    acceleration: float
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """(φm, ω, α) at time ``t`` [s] on the estimate's constant-acceleration polynomial."""
+        d = t - self.stamp_s
+        return (self.angle + d * (self.speed + 0.5 * d * self.acceleration),
+                self.speed + d * self.acceleration, self.acceleration)
+
+
+class DriveEstimator:
+    """Extended Kalman filter of (φm, ω, α) from command samples (see the module docstring).
+
+    Parameters
+    ----------
+    eccentric_ratio : float
+        a = d1/d2 of M1 (for reel measurements).
+    jerk_density : float
+        Process noise: white jerk spectral density [rad²/s⁵]. Larger follows speed changes
+        faster; smaller smooths more.
+    value_noise : float
+        Noise floor of an angle value [rad] (and of a rate value, relative to |ω|).
+    """
+
+    _OUTLIER = 16.0          # normalised innovation squared of a 4σ outlier
+    _RUN = 3                 # consecutive same-signed outliers that mean a real change (covariance inflated)
+
+    def __init__(self, eccentric_ratio: float, *, jerk_density: float = 1.0, value_noise: float = 1e-7) -> None:
+        self.a = eccentric_ratio
+        self.q = jerk_density
+        self.value_noise = value_noise
+        self.x: list[float] | None = None
+        self.p = [[0.0] * 3 for _ in range(3)]
+        self.t = 0.0
+        self.jitter_var = 1e-10           # σ_t² [s²], learnt
+        self.rate_var = 1e-10             # relative rate noise σ_r² (rate values), learnt
+        self._runs: dict[str, tuple[float, int]] = {}
+        self._period = 1e-3               # typical time between updates [s], learnt
+        self.inflations = 0
+
+    @property
+    def ready(self) -> bool:
+        """True once the state is initialised (after the first command that fixes φm and ω)."""
+        return self.x is not None
+
+    @property
+    def jitter_s(self) -> float:
+        """The learnt stamp jitter σ_t [s] (rms)."""
+        return math.sqrt(self.jitter_var)
+
+    @property
+    def angle_sigma(self) -> float:
+        """Posterior standard deviation of φm [rad]."""
+        return math.sqrt(max(self.p[0][0], 0.0))
+
+    def estimate(self) -> DriveEstimate:
+        """The posterior at the last update."""
+        assert self.x is not None
+        return DriveEstimate(self.t, self.x[0], self.x[1], self.x[2])
+
+    def reset(self) -> None:
+        """Forget the stream (the learnt jitter is kept: it belongs to the source)."""
+        self.x = None
+        self._runs.clear()
+
+    def start(self, t: float, angle: float, speed: float, *, angle_sigma: float, speed_sigma: float) -> None:
+        """Initialise at ``t`` [s] with φm [rad] and ω [rad/s] and their uncertainties; α = 0 ± 100 rad/s²."""
+        self.x = [angle, speed, 0.0]
+        self.t = t
+        self.p = [[angle_sigma**2, 0.0, 0.0], [0.0, speed_sigma**2, 0.0], [0.0, 0.0, 1e4]]
+        self._runs.clear()
+
+    def predict(self, t: float) -> None:
+        """Advance the state and covariance to ``t`` [s] (t ≥ the last update)."""
+        assert self.x is not None
+        h = t - self.t
+        if h <= 0.0:
+            return
+        self._period += 0.05 * (min(h, 1.0) - self._period)
+        phi, w, acc = self.x
+        self.x = [phi + h * (w + 0.5 * h * acc), w + h * acc, acc]
+        p = self.p
+        # F P Fᵀ with F = [[1, h, h²/2], [0, 1, h], [0, 0, 1]], written out.
+        h2 = 0.5 * h * h
+        r0 = [p[0][j] + h * p[1][j] + h2 * p[2][j] for j in range(3)]
+        r1 = [p[1][j] + h * p[2][j] for j in range(3)]
+        r2 = p[2]
+        fp = (r0, r1, r2)
+        q = self.q
+        qm = ((h**5 / 20.0, h**4 / 8.0, h**3 / 6.0), (h**4 / 8.0, h**3 / 3.0, h * h / 2.0),
+              (h**3 / 6.0, h * h / 2.0, h))
+        self.p = [[fp[i][0] + h * fp[i][1] + h2 * fp[i][2] + q * qm[i][0],
+                   fp[i][1] + h * fp[i][2] + q * qm[i][1],
+                   fp[i][2] + q * qm[i][2]] for i in range(3)]
+        self.t = t
+
+    def _update(self, innovation: float, hrow: tuple[float, float, float], noise: float,
+                channel: str, rate: float) -> None:
+        """One scalar measurement update with Jacobian row ``hrow`` and noise variance ``noise``.
+
+        ``channel`` is "angle" or "rate" (whose noise is learnt), ``rate`` [rad/s] the
+        measurement's own rate of change (angles) or scale (rates).
+        """
+        assert self.x is not None
+        p = self.p
+        ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
+        hph = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2]
+        s = hph + noise
+        outlier = innovation * innovation > self._OUTLIER * s
+        run_sign, run = self._runs.get(channel, (0.0, 0))
+        sign = math.copysign(1.0, innovation)
+        run = run + 1 if outlier and sign == run_sign else (1 if outlier else 0)
+        self._runs[channel] = (sign, run)
+        if run >= self._RUN:
+            # A run of same-signed outliers is a change the model did not predict (a speed step):
+            # make the state that uncertain, then take the measurement in full.
+            self._inflate(channel, innovation, hrow)
+            self._runs[channel] = (0.0, 0)
+            self.inflations += 1
+            p = self.p
+            ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
+            s = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2] + noise
+        else:
+            # Learn the measurement noise (covariance matching on innovations clipped at 4σ).
+            excess = max(min(innovation * innovation, self._OUTLIER * s) - hph, 0.0)
+            if rate > 1e-9 and channel == "angle":
+                self.jitter_var = max(self.jitter_var + 0.01 * (excess / (rate * rate) - self.jitter_var), 1e-14)
+            elif rate > 1e-9 and channel == "rate":
+                self.rate_var = max(self.rate_var + 0.01 * (excess / (rate * rate) - self.rate_var), 1e-14)
+            if outlier:
+                # A lone outlier (a late stamp): limit its pull to 4σ (Huber).
+                innovation = math.copysign(4.0 * math.sqrt(s), innovation)
+        k = [v / s for v in ph]
+        self.x = [self.x[i] + k[i] * innovation for i in range(3)]
+        self.p = [[p[i][j] - k[i] * ph[j] for j in range(3)] for i in range(3)]
+
+    def _inflate(self, channel: str, innovation: float, hrow: tuple[float, float, float]) -> None:
+        """Widen the covariance so that ``innovation`` is plausible (after a run of outliers)."""
+        p = self.p
+        if channel == "angle":
+            gain = abs(hrow[0]) if abs(hrow[0]) > 1e-3 else 1e-3
+            dphi = innovation / gain
+            p[0][0] += dphi * dphi
+            p[1][1] += (dphi / (self._RUN * self._period)) ** 2
+        else:
+            gain = abs(hrow[1]) if abs(hrow[1]) > 1e-3 else 1e-3
+            p[1][1] += (innovation / gain) ** 2
+        p[2][2] += 1e4
+
+    def update_motor_angle(self, angle: float) -> None:
+        """Fuse a motor angle [rad] (any branch: unwrapped against the prediction)."""
+        assert self.x is not None
+        z = angle + TWO_PI * round((self.x[0] - angle) / TWO_PI)
+        w = abs(self.x[1])
+        self._update(z - self.x[0], (1.0, 0.0, 0.0), self.value_noise**2 + self.jitter_var * w * w, "angle", w)
+
+    def update_motor_speed(self, speed: float) -> None:
+        """Fuse a motor speed ω [rad/s]."""
+        assert self.x is not None
+        scale = max(abs(speed), 1e-3)
+        self._update(speed - self.x[1], (0.0, 1.0, 0.0), self.rate_var * scale * scale, "rate", scale)
+
+    def update_reel_angle(self, reel_angle: float) -> None:
+        """Fuse a reel angle φD [rad] (M1: φD = asin(a sin φm))."""
+        assert self.x is not None
+        predicted, d1, _ = reel_from_motor_angle(self.x[0], self.a)
+        rate = abs(float(d1) * self.x[1])
+        self._update(reel_angle - float(predicted), (float(d1), 0.0, 0.0),
+                     self.value_noise**2 + self.jitter_var * rate * rate, "angle", rate)
+
+    def update_reel_rate(self, reel_rate: float) -> None:
+        """Fuse a reel rate φ̇D [rad/s] (= ω dφD/dφm)."""
+        assert self.x is not None
+        _, d1, d2 = reel_from_motor_angle(self.x[0], self.a)
+        d1, d2 = float(d1), float(d2)
+        scale = max(abs(self.x[1]) * self.a, 1e-3)
+        self._update(reel_rate - d1 * self.x[1], (d2 * self.x[1], d1, 0.0), self.rate_var * scale * scale,
+                     "rate", scale)

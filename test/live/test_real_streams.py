@@ -1,0 +1,199 @@
+"""Real command streams through the live path give the offline steady state.
+
+A controller's commands are noisy samples of a smooth drive: stamps jitter around the tick the
+values belong to, messages drop, repeat and burst, rates vary, fields vary. Each stream goes
+through what the nodes run (DriveTrack + TailIntegrator → MotorFromTail → PowerWindow) and
+its windows of whole cycles must give the offline steady state at 6 Hz, 0.8 mm PES, 0.4 mm
+AES: mean and variance of P_m within 2 %, κ1* within 1 % (issue 11's tolerances).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+from fish_twin.live.command import Command, CommandRejected
+from fish_twin.live.motor_from_tail import MotorFromTail
+from fish_twin.live.power_window import PowerStats, PowerWindow
+from fish_twin.live.tail_integrator import TailIntegrator
+from fish_twin.model.kinematics import reel_from_motor
+from fish_twin.model.params import FishParams
+from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
+
+F_HZ = 6.0
+T0 = 1234.5          # stamps are epoch-like, far from zero
+
+
+def tick_stream(params: FishParams, rate_hz: float, seconds: float, *, fields: str = "both",
+                stamp_error: Callable[[np.random.Generator], float] = lambda rng: 0.0, seed: int = 1,
+                frequency: Callable[[float], float] = lambda t: F_HZ) -> Iterator[Command]:
+    """Commands on the controller's tick schedule (values exact at the tick), stamped with an error."""
+    rng = np.random.default_rng(seed)
+    a, phi = params.transmission.eccentric_ratio, 0.0
+    for k in range(int(rate_hz * seconds)):
+        t = k / rate_hz
+        w = 2 * math.pi * frequency(t)
+        if k:
+            phi += 0.5 * (w + 2 * math.pi * frequency(t - 1 / rate_hz)) / rate_hz
+        stamp = T0 + t + stamp_error(rng)
+        angle = phi % (2 * math.pi)
+        reel = reel_from_motor(angle, w, a)
+        yield {"both": Command(stamp, motor_angle=angle, motor_speed=w),
+               "angle": Command(stamp, motor_angle=angle),
+               "speed": Command(stamp, motor_speed=w),
+               "reel": Command(stamp, reel_angle=float(reel.angle), reel_rate=float(reel.rate)),
+               "reel_angle": Command(stamp, reel_angle=float(reel.angle))}[fields]
+
+
+def uniform(half_width_s: float) -> Callable[[np.random.Generator], float]:
+    return lambda rng: half_width_s * (2 * rng.random() - 1)
+
+
+def live_windows(params: FishParams, stream: Iterator[Command], skip_s: float) -> tuple[list[PowerStats], int]:
+    """The windows of whole cycles the nodes would publish, after ``skip_s`` [s]; and the refusals."""
+    k2 = float(pes_stiffness(params, 0.8e-3))
+    k1 = float(aes_stiffness(params, 0.4e-3))
+    integ, motor = TailIntegrator(params, k2), MotorFromTail(params)
+    window = PowerWindow(6, aes_stiffness=k1, pes_stiffness=k2)
+    out, refused = [], 0
+    for cmd in stream:
+        try:
+            sample = integ.push(cmd)
+        except CommandRejected:
+            refused += 1
+            continue
+        if sample is None:
+            continue
+        ld = sample.loads
+        m = motor.sample(cmd.stamp_s, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), k1)
+        stats = window.add(cmd.stamp_s, m.phase, m.a, m.b, m.power, m.omega)
+        if stats is not None and stats.window_start_s >= T0 + skip_s:
+            out.append(stats)
+    return out, refused
+
+
+def pooled(windows: list[PowerStats]) -> PowerStats:
+    """The windows' moments averaged (what a longer window would give)."""
+    def mean(field: str) -> float:
+        return float(np.mean([getattr(w, field) for w in windows]))
+    p, a = mean("power_mean"), mean("a_mean")
+    return dataclasses.replace(
+        windows[-1], power_mean=p, a_mean=a, frequency_hz=mean("frequency_hz"), b_var=mean("b_var"),
+        power_var=float(np.mean([w.power_var + w.power_mean**2 for w in windows])) - p * p,
+        ab_cov=mean("ab_cov"))
+
+
+def assert_matches_offline(params: FishParams, windows: list[PowerStats], *, tol: float = 0.02,
+                           kappa_tol: float = 0.01) -> None:
+    assert len(windows) >= 2
+    k2 = float(pes_stiffness(params, 0.8e-3))
+    k1 = float(aes_stiffness(params, 0.4e-3))
+    a, b = periodic_steady_state(params, F_HZ, k2).power_split()
+    quad = VarianceQuadratic.from_samples(a[0], b[0])
+    for w in windows:
+        assert w.frequency_hz == pytest.approx(F_HZ, rel=tol)
+        assert w.power_mean == pytest.approx(float((a[0] + k1 * b[0]).mean()), rel=tol)
+        assert w.power_var == pytest.approx(float(quad.variance(k1)), rel=tol)
+        assert -w.ab_cov / w.b_var == pytest.approx(float(quad.unconstrained_optimum), rel=kappa_tol)
+
+
+@pytest.mark.parametrize(("rate_hz", "half_width_s", "fields"), [
+    (1000.0, 0.3e-3, "both"), (100.0, 3e-3, "both"), (1000.0, 0.3e-3, "angle"), (100.0, 3e-3, "angle"),
+    (1000.0, 0.3e-3, "reel"), (1000.0, 0.3e-3, "reel_angle"), (1000.0, 0.3e-3, "speed"), (200.0, 1e-3, "both")])
+def test_jittered_stamps_give_the_steady_state(params: FishParams, rate_hz: float, half_width_s: float,
+                                               fields: str) -> None:
+    # Uniform stamp jitter of ±0.3 ms at 1 kHz (±30 % of the period), ±3 ms at 100 Hz. At 100 Hz
+    # a 6 Hz cycle holds ~16 power samples at uneven times, whose higher harmonics no quadrature
+    # resolves: one 6-cycle window's variance scatters by ±2 % (test_uneven_sampling_scatter), so
+    # there the run's windows are pooled (a longer window_cycles does the same live).
+    windows, refused = live_windows(params, tick_stream(params, rate_hz, 8.0, fields=fields,
+                                                        stamp_error=uniform(half_width_s)), skip_s=2.0)
+    assert refused == 0
+    assert_matches_offline(params, windows if rate_hz >= 1000 else [pooled(windows)] * 2)
+
+
+def test_publish_time_stamps_with_load_spikes(params: FishParams) -> None:
+    # Stamped at publish time under load: mostly 0.05-0.3 ms late, 2 % of them up to 5 ms late
+    # (then out of order and refused; the stream goes on).
+    def late(rng: np.random.Generator) -> float:
+        return float(rng.exponential(1.5e-4) + (rng.uniform(0, 5e-3) if rng.random() < 0.02 else 0.0))
+    windows, refused = live_windows(params, tick_stream(params, 1000.0, 8.0, stamp_error=late), skip_s=2.0)
+    assert 0 < refused < 800
+    assert_matches_offline(params, windows)
+
+
+@pytest.mark.parametrize("rate_hz", [50.0, 100.0, 1000.0])
+def test_clean_streams_at_any_rate(params: FishParams, rate_hz: float) -> None:
+    # At 50 Hz a 6 Hz cycle has only 8 samples, so the trapezoidal windows themselves are ~2 % off.
+    windows, _ = live_windows(params, tick_stream(params, rate_hz, 10.0), skip_s=2.0)
+    tol = 0.03 if rate_hz < 100 else 1e-4
+    assert_matches_offline(params, windows, tol=tol, kappa_tol=tol)
+
+
+def test_drops_duplicates_and_a_frequency_step(params: FishParams) -> None:
+    # 5 % dropped, 1 % sent twice, ±0.3 ms jitter, and a 4 → 6 Hz step at t = 4 s: the windows
+    # that start a second after the step (the tail's own transient) give the 6 Hz steady state.
+    rng = np.random.default_rng(7)
+
+    def degraded() -> Iterator[Command]:
+        for cmd in tick_stream(params, 1000.0, 12.0, stamp_error=uniform(0.3e-3),
+                               frequency=lambda t: 4.0 if t < 4.0 else 6.0):
+            u = rng.random()
+            if u < 0.05:
+                continue
+            yield cmd
+            if u > 0.99:
+                yield cmd
+    windows, refused = live_windows(params, degraded(), skip_s=5.0)
+    assert 0 < refused < 200                          # the duplicates
+    assert_matches_offline(params, windows)
+
+
+def test_a_frequency_ramp_is_followed(params: FishParams) -> None:
+    # 4 → 6 Hz over 2 s (constant acceleration: inside the estimator's model), position only.
+    windows, _ = live_windows(params, tick_stream(params, 1000.0, 10.0, fields="angle",
+                                                  stamp_error=uniform(0.3e-3),
+                                                  frequency=lambda t: float(np.clip(4.0 + (t - 2.0), 4.0, 6.0))),
+                              skip_s=5.0)
+    assert_matches_offline(params, windows)
+
+
+def test_unsynchronised_clock_and_controller_restart(params: FishParams) -> None:
+    # Stamps 7 s behind (another clock) change nothing; a controller restart (stamps jump back
+    # to its own zero) restarts the tail from rest, and the windows after it are right again.
+    def restarted() -> Iterator[Command]:
+        for cmd in tick_stream(params, 1000.0, 5.0, stamp_error=uniform(0.3e-3)):
+            yield Command(cmd.stamp_s - 7.0, cmd.motor_angle, cmd.motor_speed)
+        for cmd in tick_stream(params, 1000.0, 6.0, stamp_error=uniform(0.3e-3), seed=2):
+            yield Command(cmd.stamp_s - T0 + 100.0, cmd.motor_angle, cmd.motor_speed)
+    k2 = float(pes_stiffness(params, 0.8e-3))
+    integ = TailIntegrator(params, k2)
+    started = [s.stamp_s for c in restarted() if (s := integ.push(c)) is not None and s.restarted]
+    assert len(started) == 2 and integ.track.restarts == 1
+    windows, _ = live_windows(params, (c for c in restarted() if c.stamp_s < 1000.0 and c.stamp_s > 102.0),
+                              skip_s=-T0 + 103.0)
+    assert_matches_offline(params, windows)
+
+
+def test_uneven_sampling_scatter(params: FishParams) -> None:
+    # The limit above is the sampling, not the drive estimate: power samples exact at uneven times
+    # (values taken at the jittered stamps) scatter one window's variance just as much, while the
+    # cubic windows are exact on an even 100 Hz grid.
+    w = 2 * math.pi * F_HZ
+
+    def consistent(half_width_s: float) -> Iterator[Command]:
+        rng = np.random.default_rng(1)
+        for k in range(1000):
+            t = k / 100.0 + half_width_s * (2 * rng.random() - 1)
+            yield Command(T0 + t, motor_angle=(w * t) % (2 * math.pi), motor_speed=w)
+    even, _ = live_windows(params, consistent(0.0), skip_s=2.0)
+    uneven, _ = live_windows(params, consistent(3e-3), skip_s=2.0)
+    spread = [u.power_var / even[0].power_var - 1 for u in uneven]
+    assert max(abs(e.power_var / even[0].power_var - 1) for e in even) < 1e-6
+    assert 0.005 < max(abs(s) for s in spread) < 0.04
+    assert abs(pooled(uneven).power_var / even[0].power_var - 1) < 0.01

@@ -27,7 +27,7 @@ def ros_context(domain: int | None = None) -> Iterator[tuple[Context, SingleThre
     """An rclpy context in its own domain with localhost-only discovery; always shut down."""
     domain = private_domain() if domain is None else domain
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                            "FASTDDS_DEFAULT_PROFILES_FILE")}
+                                            "FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")}
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     use_fast_discovery(os.environ)

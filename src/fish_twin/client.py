@@ -25,6 +25,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.utilities import try_shutdown
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -84,7 +85,7 @@ class TwinClient:
         """Destroy the client's node and shut its private context down."""
         self._executor.shutdown()
         self.node.destroy_node()
-        rclpy.try_shutdown(context=self._context)
+        try_shutdown(context=self._context)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         stamp = stamp_ns(msg.header.stamp) * 1e-9

@@ -13,7 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from fish_twin.runtime.discovery import DISCOVERY_PROFILE, LOCALHOST_PROFILE, describe_discovery, use_fast_discovery
+from fish_twin.runtime.discovery import (
+    DISCOVERY_PROFILE,
+    LOCALHOST_PROFILE,
+    LOCALHOST_PROFILE_V2,
+    describe_discovery,
+    use_fast_discovery,
+)
 from fish_twin.runtime.launcher import ros_env
 
 NS = {"d": "http://www.eprosima.com"}
@@ -48,7 +54,8 @@ def test_children_get_isolation_and_the_localhost_profile(monkeypatch) -> None:
     env = ros_env(42, isolate=True)
     assert env["ROS_DOMAIN_ID"] == "42"
     # The profile confines discovery to 127.0.0.1; rmw must not replace its transports.
-    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE)
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE)          # Fast DDS 3 (Kilted)
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE_V2)      # Fast DDS 2 (Jazzy)
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert describe_discovery(env).startswith("localhost only")
 
@@ -58,7 +65,7 @@ def test_without_isolation_only_the_announcements_change(monkeypatch) -> None:
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     env = ros_env(None, isolate=False)
-    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(DISCOVERY_PROFILE)
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DISCOVERY_PROFILE)
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
@@ -119,3 +126,14 @@ def test_an_isolated_node_listens_only_on_loopback(monkeypatch) -> None:
             proc.wait()
     assert sockets, "the node holds no UDP socket"
     assert {ip for ip, _ in sockets} == {"127.0.0.1"}, sockets     # rmw's own LOCALHOST binds 0.0.0.0
+
+
+def test_the_two_profile_dialects_say_the_same() -> None:
+    # One profile, two spellings: Fast DDS 2.x rejects a whole file for an element it does not know.
+    def elements(path) -> list[tuple[str, str]]:
+        root = ET.parse(path).getroot()
+        return [(e.tag.split("}")[-1].replace("heartbeatPeriod", "heartbeat_period"), (e.text or "").strip())
+                for e in root.iter()]
+    assert elements(LOCALHOST_PROFILE) == elements(LOCALHOST_PROFILE_V2)
+    assert "heartbeatPeriod" in LOCALHOST_PROFILE_V2.read_text()
+    assert "heartbeatPeriod" not in LOCALHOST_PROFILE.read_text()

@@ -17,7 +17,6 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
@@ -104,7 +103,7 @@ class MotorPower(TwinNode):
         self.latency = LatencyHistogram()          # command stamp → motor/power, whole run
         self.latency_recent = LatencyHistogram()   # the same, since the last diagnostics report
 
-    def _on_parameters_set(self, params: list[Parameter[Any]]) -> None:
+    def _on_parameters_set(self, params: list[Any]) -> None:
         names = [p.name for p in params]
         if "aes_thickness_mm" in names:
             self.installed = float(aes_stiffness(self.fish, self.param("aes_thickness_mm") * 1e-3))

@@ -14,7 +14,6 @@ from typing import Any
 
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -127,7 +126,7 @@ class ReelCommander(TwinNode):
             self._t_ref_ns = t_ns
         return float(self._phase0 + self._omega * (t_ns - self._t_ref_ns) * 1e-9)
 
-    def _on_parameters_set(self, params: list[Parameter[Any]]) -> None:
+    def _on_parameters_set(self, params: list[Any]) -> None:
         with self._lock:
             self._apply_parameters({p.name for p in params})
 

@@ -10,6 +10,7 @@ from typing import Any
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.utilities import ok, try_shutdown
 
 from fish_twin.runtime.stop_signals import record_stop_signals
 
@@ -34,7 +35,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         try:
             node = factory()
         except Exception as exc:
-            if stop.requested or not rclpy.ok():
+            if stop.requested or not ok():
                 return 0
             print(f"[fish_twin] cannot start: {exc}", file=sys.stderr, flush=True)
             return 2
@@ -48,9 +49,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         # The context is shut down from rclpy's signal thread, so a callback in flight can see an
         # rclpy error just before the signal is recorded: give it a moment before calling it a failure.
         deadline = time.monotonic() + 0.5
-        while not stop.requested and rclpy.ok() and time.monotonic() < deadline:
+        while not stop.requested and ok() and time.monotonic() < deadline:
             time.sleep(0.01)
-        if not stop.requested and rclpy.ok():
+        if not stop.requested and ok():
             print(f"[fish_twin] stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             code = 1
     finally:
@@ -58,7 +59,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         if node is not None:
             steps += [getattr(node, "on_shutdown", lambda: None), lambda: executor.remove_node(node),
                       node.destroy_node]
-        steps += [executor.shutdown, rclpy.try_shutdown]
+        steps += [executor.shutdown, try_shutdown]
         for step in steps:
             try:
                 step()

@@ -16,8 +16,8 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_policy_name_from_kind
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
@@ -145,6 +145,14 @@ class TwinNode(Node):
         self.add_pre_set_parameters_callback(self._count_refusals)
         self.add_on_set_parameters_callback(self._validate_parameters)
 
+    def get_logger(self) -> RcutilsLogger:
+        """The node's logger (typed here: Jazzy's rclpy leaves it untyped)."""
+        return super().get_logger()  # type: ignore[no-untyped-call,no-any-return,unused-ignore]
+
+    def destroy_node(self) -> None:
+        """Destroy the node (typed here: Jazzy's rclpy leaves it untyped)."""
+        super().destroy_node()  # type: ignore[no-untyped-call,unused-ignore]
+
     def param(self, name: str) -> Any:
         """The current value of parameter ``name``."""
         return self.get_parameter(name).value
@@ -199,7 +207,7 @@ class TwinNode(Node):
         """A service whose callback cannot take the node down: an exception answers failure."""
         return super().create_service(srv_type, srv_name, guarded(self, callback), *args, **kwargs)
 
-    def _reason(self, param: Parameter[Any]) -> str | None:
+    def _reason(self, param: Any) -> str | None:
         spec = self._specs.get(param.name)
         if spec is None:
             return None
@@ -207,7 +215,7 @@ class TwinNode(Node):
             return f"{param.name} is read-only"
         return spec.check(param.value) or self.validate_parameter(param.name, param.value)
 
-    def _count_refusals(self, params: list[Parameter[Any]]) -> list[Parameter[Any]]:
+    def _count_refusals(self, params: list[Any]) -> list[Any]:
         # Runs before rclpy's own descriptor checks, so every refusal is logged and counted once.
         for param in params:
             reason = self._reason(param)
@@ -215,7 +223,7 @@ class TwinNode(Node):
                 self.diagnostics.refuse("parameter", reason)
         return params
 
-    def _validate_parameters(self, params: list[Parameter[Any]]) -> SetParametersResult:
+    def _validate_parameters(self, params: list[Any]) -> SetParametersResult:
         for param in params:
             reason = self._reason(param)
             if reason is not None:

@@ -1,6 +1,9 @@
 """Fast DDS discovery settings shared by the launcher, :class:`TwinClient` and the tests.
 
-Fast DDS reads ``FASTDDS_DEFAULT_PROFILES_FILE`` when a participant is created. Both of our
+Fast DDS 3 (Kilted) reads ``FASTDDS_DEFAULT_PROFILES_FILE`` when a participant is created,
+Fast DDS 2 (Jazzy) reads ``FASTRTPS_DEFAULT_PROFILES_FILE``: both are set, each to the profile in
+its own XML dialect (2.x rejects a whole file for one element it does not know:
+``fastrtps_localhost.xml`` differs from ``fastdds_localhost.xml`` only in ``heartbeatPeriod``). Both of our
 profiles announce a new participant every 20 ms at start and every 0.2 s after (defaults:
 5 × 100 ms, then 3 s), so a restarted node is matched in < 0.5 s instead of up to ~3 s.
 
@@ -22,10 +25,12 @@ from __future__ import annotations
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["DISCOVERY_PROFILE", "LOCALHOST_PROFILE", "describe_discovery", "use_fast_discovery"]
+__all__ = ["DISCOVERY_PROFILE", "LOCALHOST_PROFILE", "LOCALHOST_PROFILE_V2", "describe_discovery", "use_fast_discovery"]
 
 DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
 LOCALHOST_PROFILE = Path(__file__).with_name("fastdds_localhost.xml")
+LOCALHOST_PROFILE_V2 = Path(__file__).with_name("fastrtps_localhost.xml")
+"""The same profile for Fast DDS 2.x (ROS 2 Jazzy)."""
 _VARIABLES = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 _RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
@@ -38,17 +43,17 @@ def use_fast_discovery(env: MutableMapping[str, str]) -> None:
     """
     if any(env.get(name) for name in _VARIABLES):
         return
-    if env.get(_RANGE) == "LOCALHOST":
-        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE)
+    localhost = env.get(_RANGE) == "LOCALHOST"
+    if localhost:
         env[_RANGE] = "SYSTEM_DEFAULT"
-    else:
-        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(DISCOVERY_PROFILE)
+    env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE if localhost else DISCOVERY_PROFILE)  # 3.x
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE_V2 if localhost else DISCOVERY_PROFILE)  # 2.x
 
 
 def describe_discovery(env: MutableMapping[str, str]) -> str:
     """One line for logs: which discovery range is in force and who enforces it."""
     profile = next((env[name] for name in _VARIABLES if env.get(name)), None)
-    if profile == str(LOCALHOST_PROFILE):
+    if profile in (str(LOCALHOST_PROFILE), str(LOCALHOST_PROFILE_V2)):
         return "localhost only (fish_twin profile: shared memory + UDP on 127.0.0.1, no multicast)"
     range_ = env.get(_RANGE) or "(default)"
     return f"{range_}" + (f" (profile {profile})" if profile else "")

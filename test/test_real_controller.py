@@ -1,0 +1,204 @@
+"""Beside the controllers that exist: the graph driven by plain-rclpy publishers the way real ones publish.
+
+- Stamped with the wall clock at publish time (angles on the controller's tick schedule), best
+  effort, under CPU load: the live statistics are the offline steady state, a reliable
+  subscriber on the twin's output gets every message, and /diagnostics reports rate and jitter.
+- A degraded stream (5 % dropped, 1 % repeated, bursts of 20 late commands, a 4 → 6 Hz step).
+- An incompatible QoS pair is an ERROR in /diagnostics within 2 s; a stale tune is refused.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from fish_twin.client import TwinClient, TwinError
+from fish_twin.interfaces import set_stamp
+from fish_twin.live.power_window import PowerStats
+from fish_twin.model.params import FishParams
+from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
+from fish_twin.nodes.qos import latched_qos, reliable_qos
+
+from .graph_process import alive, running_graph
+from .ros_helpers import pace, private_domain, ros_context, spin_until
+
+pytestmark = pytest.mark.timeout(200)
+
+
+@pytest.fixture
+def domain(monkeypatch) -> int:
+    d = private_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return d
+
+
+def graph_args(params: FishParams) -> list[str]:
+    k2 = float(pes_stiffness(params, 0.8e-3))
+    return ["--no-commander", "--param", f"tail_dynamics:pes_stiffness:={k2}", "--param",
+            f"motor_power:pes_stiffness:={k2}", "--param", "motor_power:aes_thickness_mm:=0.4",
+            "--param", "stiffness_tuner:stats_timeout_s:=1.0"]
+
+
+def offline(params: FishParams, f_hz: float) -> tuple[float, float, float]:
+    """(mean P_m [W], var P_m [W²], κ1* unclipped [N m]) at 0.8 mm PES, 0.4 mm AES."""
+    k2, k1 = float(pes_stiffness(params, 0.8e-3)), float(aes_stiffness(params, 0.4e-3))
+    a, b = periodic_steady_state(params, f_hz, k2).power_split()
+    quad = VarianceQuadratic.from_samples(a[0], b[0])
+    return float((a[0] + k1 * b[0]).mean()), float(quad.variance(k1)), float(quad.unconstrained_optimum)
+
+
+def assert_windows_match(params: FishParams, windows: list[PowerStats], f_hz: float) -> None:
+    mean, var, kappa = offline(params, f_hz)
+    assert len(windows) >= 2
+    for w in windows:
+        assert w.power_mean == pytest.approx(mean, rel=0.02), w
+        assert w.power_var == pytest.approx(var, rel=0.02), w
+        assert -w.ab_cov / w.b_var == pytest.approx(kappa, rel=0.01), w
+
+
+class Peer:
+    """A plain-rclpy controller node spun in a background thread: a command publisher, a reliable
+    subscriber on tail/joint_states, all power statistics windows."""
+
+    def __init__(self, context, qos) -> None:
+        self.node = Node("controller", context=context)
+        self.pub = self.node.create_publisher(JointState, "/fish/reel/command", qos)
+        self.tail_states = 0
+        self.windows: list[PowerStats] = []
+        self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos())
+        self.node.create_subscription(Float64MultiArray, "/fish/motor/power_stats", self._on_stats,
+                                      latched_qos(depth=100))
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+
+    def _on_tail(self, _: JointState) -> None:
+        self.tail_states += 1
+
+    def _on_stats(self, msg: Float64MultiArray) -> None:
+        self.windows.append(PowerStats.from_list(list(msg.data)))
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def send(self, phi: float, omega: float, stamp_ns: int | None = None) -> None:
+        msg = JointState(name=["motor"], position=[phi % (2 * math.pi)], velocity=[omega])
+        if stamp_ns is None:
+            msg.header.stamp = self.node.get_clock().now().to_msg()      # stamped at publish time
+        else:
+            set_stamp(msg.header.stamp, stamp_ns)
+        self.pub.publish(msg)
+
+
+def cpu_load() -> subprocess.Popen[bytes]:
+    """One busy process (a core of the 2-core machine), ended by PID by the caller."""
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: int) -> None:
+    rate, f_hz, seconds = 500.0, 6.0, 9.0
+    omega = 2 * math.pi * f_hz
+    burner = cpu_load()
+    try:
+        with running_graph(domain, *graph_args(params)) as graph, TwinClient() as twin, \
+                ros_context(domain) as (context, _, _):
+            assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
+            peer = Peer(context, qos_profile_sensor_data)          # best effort, as PX4-style controllers
+            assert spin_until(peer.executor, lambda: peer.pub.get_subscription_count() > 0, 30)
+            peer.start()
+            t0 = time.monotonic()
+            for k in range(int(rate * seconds)):
+                pace(t0 + k / rate)
+                peer.send(omega * k / rate, omega)
+            assert twin.spin_until(lambda: len(peer.windows) >= 7, 30)
+            twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
+            values = twin.node_status("tail_dynamics")[-1][2]
+            assert int(values["integrator_restarts_nan"]) == 0
+            assert 0 < float(values["stamp_jitter_s"]) < 1e-3
+            assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.1)
+            # Every state tail_dynamics published reached the reliable subscriber here.
+            assert twin.spin_until(lambda: peer.tail_states == int(
+                twin.node_status("tail_dynamics")[-1][2]["commands_accepted"]), 10), (
+                peer.tail_states, twin.node_status("tail_dynamics")[-1][2])
+            assert int(values["commands_accepted"]) > 0.95 * rate * seconds
+            assert_windows_match(params, peer.windows[2:], f_hz)
+            peer.executor.shutdown()
+            assert all(alive(p[-1]) for p in graph.pids.values())
+    finally:
+        os.kill(burner.pid, signal.SIGKILL)
+        burner.wait()
+
+
+def test_degraded_stream_incompatible_qos_and_stale_tune(params: FishParams, domain: int) -> None:
+    # Tick-schedule stamps with ±0.3 ms jitter, reliable; 5 % dropped, 1 % sent twice, every 1.5 s
+    # a burst of 20 commands held back and sent at once; 4 Hz, then 6 Hz from t = 4 s.
+    rng = random.Random(11)
+    rate = 1000.0
+    with running_graph(domain, *graph_args(params)) as graph, TwinClient() as twin, \
+            ros_context(domain) as (context, _, _):
+        assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
+        peer = Peer(context, reliable_qos())
+        assert spin_until(peer.executor, lambda: peer.pub.get_subscription_count() > 0, 30)
+        peer.start()
+        origin = time.time_ns()
+        t0 = time.monotonic()
+        phi, held = 0.0, []
+        for k in range(10_000):
+            t = k / rate
+            omega = 2 * math.pi * (4.0 if t < 4.0 else 6.0)
+            phi += omega / rate
+            stamp = origin + round((t + rng.uniform(-3e-4, 3e-4)) * 1e9)
+            u = rng.random()
+            if u < 0.05:
+                continue
+            if k % 1500 < 20:
+                held.append((phi, omega, stamp))
+                continue
+            for args in held:
+                peer.send(*args)
+            held.clear()
+            pace(t0 + t)
+            peer.send(phi, omega, stamp)
+            if u > 0.99:
+                peer.send(phi, omega, stamp)
+        step_end = origin * 1e-9 + 5.0
+        assert twin.spin_until(lambda: len([w for w in peer.windows if w.window_start_s > step_end]) >= 3, 20)
+        assert_windows_match(params, [w for w in peer.windows if w.window_start_s > step_end], 6.0)
+        twin.spin_until(lambda: False, 2.5)
+        status = twin.node_status("tail_dynamics")[-1][2]
+        assert int(status["duplicates"]) > 0 and int(status["integrator_restarts_nan"]) == 0
+
+        # An incompatible pair: a transient-local reader of the volatile tail/joint_states.
+        t_bad = time.monotonic()
+        peer.node.create_subscription(JointState, "/fish/tail/joint_states", lambda _: None, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+        def qos_error() -> bool:
+            for _stamp, level, values in twin.node_status("tail_dynamics"):
+                if level == 2 and any(k.startswith("qos_incompatible /fish/tail/joint_states (publisher)")
+                                      and v.startswith("DURABILITY") for k, v in values.items()):
+                    return True
+            return False
+        assert twin.spin_until(qos_error, 10)
+        assert time.monotonic() - t_bad < 2.0          # the ERROR is published at once, on the event
+
+        # The stream has stopped: the newest statistics are soon stale and tune says so.
+        twin.spin_until(lambda: False, 2.5)
+        with pytest.raises(TwinError, match="stale"):
+            twin.tune()
+        peer.executor.shutdown()

@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo test lint typecheck dockerlint bench bench-model bench-graph bench-bags bench-faults bench-calibrate clean
+.PHONY: install demo test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate clean
 
 install: $(STAMP)
 
@@ -60,11 +60,15 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-graph bench-bags bench-faults bench-calibrate
+bench: bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate
 
 bench-model: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_model.py --json bench/results/model.json
+
+bench-streams: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_streams.py --json bench/results/streams.json
 
 bench-graph: install
 	@mkdir -p bench/results

@@ -17,10 +17,24 @@
   ros__parameters:
     max_step_s: 0.0            # s, 0 = automatic
     command_timeout_s: 0.5     # s
+    # QoS of a topic an outside node connects to, through ROS 2's standard qos_overrides
+    # (read once at start; the topic's fully qualified name, so with the namespace). Every table
+    # topic offers reliability, durability, history and depth. reel/command is subscribed best
+    # effort by default, which matches reliable and best-effort publishers alike:
+    # qos_overrides:
+    #   /fish/reel/command:
+    #     subscription:
+    #       reliability: reliable     # only reliable publishers then match
+    #       depth: 5000
 
 /**/motor_power:
   ros__parameters:
-    window_cycles: 6           # whole cycles per motor/power_stats window
+    window_cycles: 6           # whole cycles per motor/power_stats window (more cycles = less scatter
+                               # on low-rate, jittery streams: ±2 % of the variance at 100 Hz ± 3 ms)
+    # qos_overrides:           # e.g. a reliable source of measured power (default best effort)
+    #   /fish/motor/power_measured:
+    #     subscription:
+    #       reliability: reliable
 
 /**/stiffness_tuner:
   ros__parameters:
@@ -29,3 +43,4 @@
     objective: variance        # variance | peak-to-peak
     motor_power_node: motor_power
     apply_timeout_s: 5.0       # s
+    stats_timeout_s: 5.0       # s: ~/tune refuses statistics older than this plus their window

@@ -88,18 +88,24 @@ def pooled(windows: list[PowerStats]) -> PowerStats:
         ab_cov=mean("ab_cov"))
 
 
-def assert_matches_offline(params: FishParams, windows: list[PowerStats], *, tol: float = 0.02,
-                           kappa_tol: float = 0.01) -> None:
-    assert len(windows) >= 2
+def offline_figures(params: FishParams) -> tuple[float, float, float]:
+    """(mean P_m [W], var P_m [W²], κ1* unclipped [N m]) of the steady state at 6 Hz, 0.8 mm PES, 0.4 mm AES."""
     k2 = float(pes_stiffness(params, 0.8e-3))
     k1 = float(aes_stiffness(params, 0.4e-3))
     a, b = periodic_steady_state(params, F_HZ, k2).power_split()
     quad = VarianceQuadratic.from_samples(a[0], b[0])
+    return float((a[0] + k1 * b[0]).mean()), float(quad.variance(k1)), float(quad.unconstrained_optimum)
+
+
+def assert_matches_offline(params: FishParams, windows: list[PowerStats], *, tol: float = 0.02,
+                           kappa_tol: float = 0.01) -> None:
+    assert len(windows) >= 2
+    mean, var, kappa = offline_figures(params)
     for w in windows:
         assert w.frequency_hz == pytest.approx(F_HZ, rel=tol)
-        assert w.power_mean == pytest.approx(float((a[0] + k1 * b[0]).mean()), rel=tol)
-        assert w.power_var == pytest.approx(float(quad.variance(k1)), rel=tol)
-        assert -w.ab_cov / w.b_var == pytest.approx(float(quad.unconstrained_optimum), rel=kappa_tol)
+        assert w.power_mean == pytest.approx(mean, rel=tol)
+        assert w.power_var == pytest.approx(var, rel=tol)
+        assert -w.ab_cov / w.b_var == pytest.approx(kappa, rel=kappa_tol)
 
 
 @pytest.mark.parametrize(("rate_hz", "half_width_s", "fields"), [
@@ -194,6 +200,7 @@ def test_uneven_sampling_scatter(params: FishParams) -> None:
     even, _ = live_windows(params, consistent(0.0), skip_s=2.0)
     uneven, _ = live_windows(params, consistent(3e-3), skip_s=2.0)
     spread = [u.power_var / even[0].power_var - 1 for u in uneven]
-    assert max(abs(e.power_var / even[0].power_var - 1) for e in even) < 1e-6
+    _, var, _ = offline_figures(params)
+    assert max(abs(e.power_var / var - 1) for e in even) < 1e-4      # trapezoids: -3.3e-3
     assert 0.005 < max(abs(s) for s in spread) < 0.04
     assert abs(pooled(uneven).power_var / even[0].power_var - 1) < 0.01

@@ -8,6 +8,7 @@ import math
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from fish_twin.live.command import Command
@@ -104,3 +105,18 @@ def test_parameters_are_validated(graph) -> None:
     assert node.get_parameter("pes_stiffness").value > 0
     good = node.set_parameters([Parameter("pes_stiffness", value=2.57)])[0]
     assert good.successful and node._integrator.pes_stiffness == 2.57
+
+
+def test_command_qos_matches_best_effort_and_obeys_qos_overrides() -> None:
+    # By default the command subscription is best effort (it matches best-effort and reliable
+    # publishers); the standard qos_overrides parameters set it, as for every table topic.
+    for overrides, expected in (([], ReliabilityPolicy.BEST_EFFORT),
+                                ([Parameter("qos_overrides./reel/command.subscription.reliability",
+                                            value="reliable")], ReliabilityPolicy.RELIABLE)):
+        with ros_context() as (context, executor, _):
+            node = TailDynamics(context=context, parameter_overrides=overrides)
+            executor.add_node(node)
+            infos = node.get_subscriptions_info_by_topic("/reel/command")
+            assert len(infos) == 1 and infos[0].qos_profile.reliability == expected
+            published = node.get_publishers_info_by_topic("/tail/joint_states")
+            assert published[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE

@@ -23,6 +23,7 @@ from fish_twin.model.analysis import tune
 from fish_twin.model.params import FishParams
 from fish_twin.model.stiffness import pes_stiffness
 from fish_twin.paths import REPO_ROOT
+from fish_twin.runtime.discovery import use_fast_discovery
 from fish_twin.runtime.launcher import ros_env
 
 from ..graph_process import running_graph
@@ -74,6 +75,11 @@ def test_a_controller_on_the_other_distribution_drives_the_twin(params: FishPara
                        "--param", "motor_power:aes_thickness_mm:=0.4") as graph:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
         env = clean_env(ros_env(domain, isolate=True))
+        # The controller's own Fast DDS generation reads its own profile variable and dialect.
+        for variable in ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+            env.pop(variable, None)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        use_fast_discovery(env, generation=2 if other == "jazzy" else 3)
         done = subprocess.run([str(python), str(CONTROLLER), "8"], env=env, capture_output=True, text=True,
                               timeout=120)
         assert done.returncode == 0, (done.stdout, done.stderr[-3000:])

@@ -18,6 +18,7 @@ from fish_twin.runtime.discovery import (
     LOCALHOST_PROFILE,
     LOCALHOST_PROFILE_V2,
     describe_discovery,
+    fast_dds_generation,
     use_fast_discovery,
 )
 from fish_twin.runtime.launcher import ros_env
@@ -54,8 +55,10 @@ def test_children_get_isolation_and_the_localhost_profile(monkeypatch) -> None:
     env = ros_env(42, isolate=True)
     assert env["ROS_DOMAIN_ID"] == "42"
     # The profile confines discovery to 127.0.0.1; rmw must not replace its transports.
-    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE)          # Fast DDS 3 (Kilted)
-    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE_V2)      # Fast DDS 2 (Jazzy)
+    if fast_dds_generation() >= 3:                                                 # Kilted
+        assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE)
+    else:                                                                          # Jazzy
+        assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LOCALHOST_PROFILE_V2)
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert describe_discovery(env).startswith("localhost only")
 
@@ -65,7 +68,8 @@ def test_without_isolation_only_the_announcements_change(monkeypatch) -> None:
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     env = ros_env(None, isolate=False)
-    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DISCOVERY_PROFILE)
+    variable = "FASTDDS_DEFAULT_PROFILES_FILE" if fast_dds_generation() >= 3 else "FASTRTPS_DEFAULT_PROFILES_FILE"
+    assert env[variable] == str(DISCOVERY_PROFILE)
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
@@ -137,3 +141,19 @@ def test_the_two_profile_dialects_say_the_same() -> None:
     assert elements(LOCALHOST_PROFILE) == elements(LOCALHOST_PROFILE_V2)
     assert "heartbeatPeriod" in LOCALHOST_PROFILE_V2.read_text()
     assert "heartbeatPeriod" not in LOCALHOST_PROFILE.read_text()
+
+
+@pytest.mark.parametrize(("generation", "variable", "profile"), [
+    (3, "FASTDDS_DEFAULT_PROFILES_FILE", LOCALHOST_PROFILE),
+    (2, "FASTRTPS_DEFAULT_PROFILES_FILE", LOCALHOST_PROFILE_V2)])
+def test_each_fast_dds_generation_gets_only_its_own_variable(generation: int, variable: str, profile) -> None:
+    # Kilted's rmw also honours FASTRTPS_DEFAULT_PROFILES_FILE and rejects the 2.x dialect: one variable only.
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    use_fast_discovery(env, generation=generation)
+    assert env == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT", variable: str(profile)}
+
+
+def test_the_fast_dds_generation_follows_the_distribution(monkeypatch) -> None:
+    for distro, generation in (("jazzy", 2), ("humble", 2), ("kilted", 3), ("lyrical", 3)):
+        monkeypatch.setenv("ROS_DISTRO", distro)
+        assert fast_dds_generation() == generation

@@ -1,9 +1,11 @@
 """Fast DDS discovery settings shared by the launcher, :class:`TwinClient` and the tests.
 
 Fast DDS 3 (Kilted) reads ``FASTDDS_DEFAULT_PROFILES_FILE`` when a participant is created,
-Fast DDS 2 (Jazzy) reads ``FASTRTPS_DEFAULT_PROFILES_FILE``: both are set, each to the profile in
-its own XML dialect (2.x rejects a whole file for one element it does not know:
-``fastrtps_localhost.xml`` differs from ``fastdds_localhost.xml`` only in ``heartbeatPeriod``). Both of our
+Fast DDS 2 (Jazzy) reads ``FASTRTPS_DEFAULT_PROFILES_FILE`` (and Kilted's rmw still honours that
+one too, with a deprecation warning). Each XML dialect rejects a whole file for one element it
+does not know (``fastrtps_localhost.xml`` differs from ``fastdds_localhost.xml`` only in
+``heartbeatPeriod``), so only the variable of this process's Fast DDS generation is set, to the
+profile in its dialect (:func:`fast_dds_generation`; pass ``generation`` for another process). Both of our
 profiles announce a new participant every 20 ms at start and every 0.2 s after (defaults:
 5 × 100 ms, then 3 s), so a restarted node is matched in < 0.5 s instead of up to ~3 s.
 
@@ -22,10 +24,13 @@ name) is never replaced; then LOCALHOST stays rmw's.
 
 from __future__ import annotations
 
+import importlib.metadata
+import os
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["DISCOVERY_PROFILE", "LOCALHOST_PROFILE", "LOCALHOST_PROFILE_V2", "describe_discovery", "use_fast_discovery"]
+__all__ = ["DISCOVERY_PROFILE", "LOCALHOST_PROFILE", "LOCALHOST_PROFILE_V2", "describe_discovery",
+           "fast_dds_generation", "use_fast_discovery"]
 
 DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
 LOCALHOST_PROFILE = Path(__file__).with_name("fastdds_localhost.xml")
@@ -35,19 +40,39 @@ _VARIABLES = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 _RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
 
-def use_fast_discovery(env: MutableMapping[str, str]) -> None:
+def fast_dds_generation() -> int:
+    """The major version of this process's Fast DDS: 2 (ROS 2 Jazzy and older) or 3 (Kilted, Lyrical).
+
+    A sourced installation says so in ``ROS_DISTRO``; the PyPI wheels by their Fast DDS package.
+    """
+    distro = os.environ.get("ROS_DISTRO", "")
+    if distro:
+        return 2 if distro in ("humble", "iron", "jazzy") else 3
+    for dist, generation in (("ros-fastdds", 3), ("ros-fastrtps", 2)):
+        try:
+            importlib.metadata.version(dist)
+            return generation
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return 3
+
+
+def use_fast_discovery(env: MutableMapping[str, str], generation: int | None = None) -> None:
     """Point ``env`` at our profile unless a profile file is already set.
 
     With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` the localhost profile is chosen and the range
     becomes ``SYSTEM_DEFAULT`` (the profile, not rmw, keeps everything on 127.0.0.1).
+    ``generation`` is the Fast DDS major version of the process that gets ``env`` (default: this one's).
     """
     if any(env.get(name) for name in _VARIABLES):
         return
     localhost = env.get(_RANGE) == "LOCALHOST"
     if localhost:
         env[_RANGE] = "SYSTEM_DEFAULT"
-    env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE if localhost else DISCOVERY_PROFILE)  # 3.x
-    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE_V2 if localhost else DISCOVERY_PROFILE)  # 2.x
+    if (generation or fast_dds_generation()) >= 3:
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE if localhost else DISCOVERY_PROFILE)
+    else:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOCALHOST_PROFILE_V2 if localhost else DISCOVERY_PROFILE)
 
 
 def describe_discovery(env: MutableMapping[str, str]) -> str:

@@ -119,19 +119,20 @@ class DriveEstimator:
         self._period += 0.05 * (min(h, 1.0) - self._period)
         phi, w, acc = self.x
         self.x = [phi + h * (w + 0.5 * h * acc), w + h * acc, acc]
-        p = self.p
-        # F P Fᵀ with F = [[1, h, h²/2], [0, 1, h], [0, 0, 1]], written out.
+        # F P Fᵀ + Q with F = [[1, h, h²/2], [0, 1, h], [0, 0, 1]] and white-jerk Q, written out (P symmetric).
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self.p
         h2 = 0.5 * h * h
-        r0 = [p[0][j] + h * p[1][j] + h2 * p[2][j] for j in range(3)]
-        r1 = [p[1][j] + h * p[2][j] for j in range(3)]
-        r2 = p[2]
-        fp = (r0, r1, r2)
         q = self.q
-        qm = ((h**5 / 20.0, h**4 / 8.0, h**3 / 6.0), (h**4 / 8.0, h**3 / 3.0, h * h / 2.0),
-              (h**3 / 6.0, h * h / 2.0, h))
-        self.p = [[fp[i][0] + h * fp[i][1] + h2 * fp[i][2] + q * qm[i][0],
-                   fp[i][1] + h * fp[i][2] + q * qm[i][1],
-                   fp[i][2] + q * qm[i][2]] for i in range(3)]
+        hh = h * h
+        f00 = p00 + 2.0 * h * p01 + 2.0 * h2 * p02 + hh * p11 + 2.0 * h * h2 * p12 + h2 * h2 * p22
+        f01 = p01 + h * p11 + h2 * p12 + h * (p02 + h * p12 + h2 * p22)
+        f02 = p02 + h * p12 + h2 * p22
+        f11 = p11 + 2.0 * h * p12 + hh * p22
+        f12 = p12 + h * p22
+        q00, q01, q02 = q * hh * hh * h / 20.0, q * hh * hh / 8.0, q * hh * h / 6.0
+        q11, q12, q22 = q * hh * h / 3.0, q * hh / 2.0, q * h
+        self.p = [[f00 + q00, f01 + q01, f02 + q02], [f01 + q01, f11 + q11, f12 + q12],
+                  [f02 + q02, f12 + q12, p22 + q22]]
         self.t = t
 
     def _update(self, innovation: float, hrow: tuple[float, float, float], noise: float,
@@ -146,6 +147,12 @@ class DriveEstimator:
         ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
         hph = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2]
         s = hph + noise
+        if not s > 0.0 or not math.isfinite(s):
+            # Rounding made the covariance indefinite (very precise measurements): re-seed it.
+            self.p = p = [[max(abs(p[i][i]), 1e-12) if i == j else 0.0 for j in range(3)] for i in range(3)]
+            ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
+            hph = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2]
+            s = hph + max(noise, 1e-18)
         outlier = innovation * innovation > self._OUTLIER * s
         run_sign, run = self._runs.get(channel, (0.0, 0))
         sign = math.copysign(1.0, innovation)
@@ -170,9 +177,14 @@ class DriveEstimator:
             if outlier:
                 # A lone outlier (a late stamp): limit its pull to 4σ (Huber).
                 innovation = math.copysign(4.0 * math.sqrt(s), innovation)
-        k = [v / s for v in ph]
-        self.x = [self.x[i] + k[i] * innovation for i in range(3)]
-        self.p = [[p[i][j] - k[i] * ph[j] for j in range(3)] for i in range(3)]
+        h0, h1, h2 = ph
+        k0, k1, k2 = h0 / s, h1 / s, h2 / s
+        x = self.x
+        self.x = [x[0] + k0 * innovation, x[1] + k1 * innovation, x[2] + k2 * innovation]
+        # P − K (HP) (symmetric: K (HP) = ph phᵀ / s), with a positive diagonal against rounding.
+        n01, n02, n12 = p[0][1] - k0 * h1, p[0][2] - k0 * h2, p[1][2] - k1 * h2
+        self.p = [[max(p[0][0] - k0 * h0, 1e-30), n01, n02], [n01, max(p[1][1] - k1 * h1, 1e-30), n12],
+                  [n02, n12, max(p[2][2] - k2 * h2, 1e-30)]]
 
     def _inflate(self, channel: str, innovation: float, hrow: tuple[float, float, float]) -> None:
         """Widen the covariance so that ``innovation`` is plausible (after a run of outliers)."""

@@ -88,31 +88,35 @@ class _Sample:
     b: float
     p: float
     omega: float
+    values: tuple[float, ...]      # the integrands: P, P², A, A², B, B², AB, ω
 
 
-def _basis_integrals(nodes: tuple[float, ...], lo: float, hi: float) -> list[float]:
-    """∫_lo^hi of each Lagrange basis polynomial through ``nodes`` (3 or 4 distinct times) [s]."""
-    out = []
-    for j, tj in enumerate(nodes):
-        roots = [tm - lo for m, tm in enumerate(nodes) if m != j]
-        denom = 1.0
-        for m, tm in enumerate(nodes):
-            if m != j:
-                denom *= tj - tm
-        u = hi - lo
-        if len(roots) == 3:
-            r1, r2, r3 = roots
-            e1, e2, e3 = r1 + r2 + r3, r1 * r2 + r1 * r3 + r2 * r3, r1 * r2 * r3
-            value = u**4 / 4.0 - e1 * u**3 / 3.0 + e2 * u**2 / 2.0 - e3 * u
-        else:
-            r1, r2 = roots
-            value = u**3 / 3.0 - (r1 + r2) * u**2 / 2.0 + r1 * r2 * u
-        out.append(value / denom)
-    return out
+def _basis_integrals(nodes: tuple[float, ...], lo: float, hi: float) -> tuple[float, ...]:
+    """∫_lo^hi of each Lagrange basis polynomial through ``nodes`` (3 or 4 distinct times) [s].
 
+    With the roots r of a basis polynomial taken from ``lo``, ∫_0^u Π(x − r) dx in closed form.
+    """
+    u = hi - lo
+    u2 = u * u
+    if len(nodes) == 4:
+        t0, t1, t2, t3 = nodes
+        a0, a1, a2, a3 = t0 - lo, t1 - lo, t2 - lo, t3 - lo
+        c4, c3, c2 = u2 * u2 / 4.0, u2 * u / 3.0, u2 / 2.0
 
-def _integrands(s: _Sample) -> tuple[float, ...]:
-    return (s.p, s.p * s.p, s.a, s.a * s.a, s.b, s.b * s.b, s.a * s.b, s.omega)
+        def cubic(r1: float, r2: float, r3: float) -> float:
+            return c4 - (r1 + r2 + r3) * c3 + (r1 * r2 + r1 * r3 + r2 * r3) * c2 - r1 * r2 * r3 * u
+        return (cubic(a1, a2, a3) / ((t0 - t1) * (t0 - t2) * (t0 - t3)),
+                cubic(a0, a2, a3) / ((t1 - t0) * (t1 - t2) * (t1 - t3)),
+                cubic(a0, a1, a3) / ((t2 - t0) * (t2 - t1) * (t2 - t3)),
+                cubic(a0, a1, a2) / ((t3 - t0) * (t3 - t1) * (t3 - t2)))
+    t0, t1, t2 = nodes
+    a0, a1, a2 = t0 - lo, t1 - lo, t2 - lo
+    c3, c2 = u2 * u / 3.0, u2 / 2.0
+
+    def quadratic(r1: float, r2: float) -> float:
+        return c3 - (r1 + r2) * c2 + r1 * r2 * u
+    return (quadratic(a1, a2) / ((t0 - t1) * (t0 - t2)), quadratic(a0, a2) / ((t1 - t0) * (t1 - t2)),
+            quadratic(a0, a1) / ((t2 - t0) * (t2 - t1)))
 
 
 class PowerWindow:
@@ -159,9 +163,15 @@ class PowerWindow:
     def _accumulate(self, nodes: list[_Sample], lo: float, hi: float) -> None:
         """Add ∫_lo^hi of the cubic (or quadratic) through ``nodes`` of every integrand."""
         weights = _basis_integrals(tuple(s.t for s in nodes), lo, hi)
-        values = [_integrands(s) for s in nodes]
-        for i in range(8):
-            self._sums[i] += sum(w * v[i] for w, v in zip(weights, values, strict=True))
+        sums = self._sums
+        if len(nodes) == 4:
+            w0, w1, w2, w3 = weights
+            v0, v1, v2, v3 = (s.values for s in nodes)
+            for i in range(8):
+                sums[i] += w0 * v0[i] + w1 * v1[i] + w2 * v2[i] + w3 * v3[i]
+        else:
+            for i in range(8):
+                sums[i] += sum(w * s.values[i] for w, s in zip(weights, nodes, strict=True))
         self._duration += hi - lo
 
     def _emit(self) -> PowerStats:
@@ -186,7 +196,7 @@ class PowerWindow:
         if recent and t - recent[-1].t > self.max_gap_s:
             self.gaps += 1
             self.reset()
-        recent.append(_Sample(t, phase, a, b, p, omega))
+        recent.append(_Sample(t, phase, a, b, p, omega, (p, p * p, a, a * a, b, b * b, a * b, omega)))
         if len(recent) > 4:
             del recent[0]
         if len(recent) < 3:

@@ -18,6 +18,7 @@ from fish_twin.live.command import Command, DriveTrack, StreamEvent
 from fish_twin.model.kinematics import Drive
 from fish_twin.model.params import FishParams
 from fish_twin.model.tail import (
+    FinDrive,
     TailConstants,
     TailLoads,
     TailState,
@@ -72,10 +73,12 @@ class TailIntegrator:
         self.track = DriveTrack(params, max_gap_s=max_gap_s)
         self.state = TailState(0.0, 0.0)
         self.substeps = 0
+        self._end: FinDrive | None = None      # the drive at the newest command (start of the next step)
 
     def reset(self) -> None:
         """Forget the stream; the next command restarts the tail from rest."""
         self.track.reset()
+        self._end = None
 
     def push(self, cmd: Command) -> TailSample | None:
         """Advance the tail to ``cmd``'s stamp.
@@ -87,11 +90,12 @@ class TailIntegrator:
         event = self.track.push(cmd)
         if event is StreamEvent.PENDING:
             return None
-        drive = self.track.drive_at(cmd.stamp_s)
         if event is StreamEvent.STARTED:
+            drive = self.track.drive_at(cmd.stamp_s)
             state = TailState(float(drive.q1), 0.0)
+            self._end = fin_drive(drive)
         else:
-            state = self._integrate(*self.track.interval())
+            state, drive = self._integrate(*self.track.interval())
         q2, v2 = float(state.q2), float(state.q2_rate)
         if not (math.isfinite(q2) and math.isfinite(v2)):
             # Integrator health guard: never publish a diverged state; restart from rest.
@@ -101,29 +105,38 @@ class TailIntegrator:
         return TailSample(cmd.stamp_s, drive, self.state,
                           tail_loads(self.tc, self.pes_stiffness, drive, q2, v2), event is StreamEvent.STARTED)
 
-    def _integrate(self, t0: float, t1: float) -> TailState:
-        """RK4 from t0 to t1 [s] on the newest drive estimate, substeps sized as the module says."""
+    def _integrate(self, t0: float, t1: float) -> tuple[TailState, Drive]:
+        """RK4 from t0 to t1 [s] on the newest drive estimate; the state and the drive at t1.
+
+        The drive at t0 is the previous interval's end (so the drive is continuous where the
+        estimate moved with the new command); substeps are sized as the module says.
+        """
         state = self.state
         track, tc, k2 = self.track, self.tc, self.pes_stiffness
         t = t0
-        start = fin_drive(track.drive_at(t0))
+        start = self._end if self._end is not None else fin_drive(track.drive_at(t0))
         substeps = 0
         shrink = 1.0
+        drive = track.drive_at(t1)
         try:
             while t1 - t > 1e-12:
-                drag = fin_drag_rate(tc, start, float(state.q2), float(state.q2_rate))
+                v_start = float(state.q2_rate)
+                drag = fin_drag_rate(tc, start, float(state.q2), v_start)
                 h_max = shrink * (min(self.max_step_s, _DRAG_STEP / drag) if drag > 0.0 else self.max_step_s)
                 n = max(1, math.ceil((t1 - t) / h_max - 1e-9))
                 h = (t1 - t) / n
                 end_t = t1 if n == 1 else t + h
                 mid = fin_drive(track.drive_at(t + 0.5 * h))
-                end = fin_drive(track.drive_at(end_t))
+                end_drive = drive if n == 1 else track.drive_at(end_t)
+                end = fin_drive(end_drive)
                 trial = rk4_step(tc, k2, state, h, start, mid, end)
                 q2, v2 = float(trial.q2), float(trial.q2_rate)
                 # The drag stiffens within the step when the drive is violent: if the end state is
-                # too stiff for this step (or not finite), redo it smaller.
+                # too stiff for this step (or not finite), redo it smaller. Checked only near the
+                # limit or after a jump of the fin's speed (in normal running neither happens).
+                suspicious = drag * h > 0.2 * _DRAG_STEP or abs(v2) > 4.0 * abs(v_start) + 10.0
                 if not (math.isfinite(q2) and math.isfinite(v2)) or (
-                        h > _MIN_STEP_S and fin_drag_rate(tc, end, q2, v2) * h > 4.0 * _DRAG_STEP):
+                        suspicious and h > _MIN_STEP_S and fin_drag_rate(tc, end, q2, v2) * h > 4.0 * _DRAG_STEP):
                     if h <= _MIN_STEP_S:
                         raise ValueError(f"no stable step down to {_MIN_STEP_S:g} s")
                     shrink *= 0.25
@@ -133,6 +146,8 @@ class TailIntegrator:
                 substeps += 1
         except (ValueError, OverflowError, ZeroDivisionError) as exc:   # math on a diverged state
             self.track.reset()
+            self._end = None
             raise FloatingPointError(f"tail integration failed ({exc}); restarting from rest") from None
+        self._end = start
         self.substeps = substeps
-        return state
+        return state, drive

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from fish_twin.cli.bag_commands import add_bag_commands
 from fish_twin.cli.calibrate import add_calibration_commands
+from fish_twin.cli.design_commands import add_design_commands
 from fish_twin.cli.model_commands import add_model_commands
 from fish_twin.model.errors import FishTwinError
 
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_model_commands(sub)
     add_bag_commands(sub)
     add_calibration_commands(sub)
+    add_design_commands(sub)
     return parser
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -12,6 +13,7 @@ import numpy as np
 
 from fish_twin.bag.analyze import BagAnalysis
 from fish_twin.model.analysis import StiffnessMap
+from fish_twin.model.design import DesignObjective, DesignPoint
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import Trajectory
 
@@ -133,3 +135,29 @@ def plot_bag(analysis: BagAnalysis, out: Path, params: FishParams | None = None)
     fig.savefig(out / "angles.png", dpi=110)
     plt.close(fig)
     return ["power.png", "variance.png", "angles.png"]
+
+
+def plot_pareto(points: Sequence[DesignPoint], front: Sequence[DesignPoint], best: DesignPoint,
+                objective: DesignObjective, path: Path) -> None:
+    """pareto.png: every feasible stock pair's mean power against its variance (or peak power).
+
+    Coloured by forward thrust; the Pareto front joined, the best pair marked.
+    """
+    def second(p: DesignPoint) -> float:
+        return p.peak_power if objective is DesignObjective.PEAK_POWER else p.variance
+    feasible = [p for p in points if p.feasible]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    sc = ax.scatter([second(p) for p in feasible], [p.mean_power for p in feasible],
+                    c=[-p.mean_thrust for p in feasible], cmap="viridis", s=14)
+    fig.colorbar(sc, ax=ax, label="mean forward thrust [N]")
+    ordered = sorted(front, key=second)
+    ax.plot([second(p) for p in ordered], [p.mean_power for p in ordered], "k.-", lw=1, label="Pareto front")
+    ax.plot([second(best)], [best.mean_power], "r*", ms=14,
+            label=f"best: AES {best.aes_thickness * 1e3:.1f} mm, PES {best.pes_thickness * 1e3:.1f} mm")
+    ax.set_xlabel("mission peak power [W]" if objective is DesignObjective.PEAK_POWER
+                  else "mission-weighted var P_m [W²]")
+    ax.set_ylabel("mission mean power [W]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -12,6 +12,17 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
 
 
+@pytest.fixture
+def domain(monkeypatch: pytest.MonkeyPatch) -> int:
+    """A private ROS domain for a graph test, set in this process's environment (the client's too)."""
+    from .ros_helpers import private_domain
+
+    d = private_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return d
+
+
 @pytest.fixture(scope="session")
 def params() -> FishParams:
     return load_params(CONFIG / "fish.yaml")

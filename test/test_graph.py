@@ -17,17 +17,8 @@ from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.qos import reliable_qos
 
 from .graph_process import alive, running_graph
-from .ros_helpers import private_domain
 
 pytestmark = pytest.mark.timeout(180)
-
-
-@pytest.fixture
-def domain(monkeypatch) -> int:
-    d = private_domain()
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return d
 
 
 def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -> None:

@@ -34,17 +34,9 @@ from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stif
 from fish_twin.nodes.qos import latched_qos, reliable_qos
 
 from .graph_process import alive, running_graph
-from .ros_helpers import pace, private_domain, ros_context, spin_until
+from .ros_helpers import pace, ros_context, spin_until
 
 pytestmark = pytest.mark.timeout(200)
-
-
-@pytest.fixture
-def domain(monkeypatch) -> int:
-    d = private_domain()
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return d
 
 
 def graph_args(params: FishParams) -> list[str]:

@@ -204,3 +204,27 @@ def test_uneven_sampling_scatter(params: FishParams) -> None:
     assert max(abs(e.power_var / var - 1) for e in even) < 1e-4      # trapezoids: -3.3e-3
     assert 0.005 < max(abs(s) for s in spread) < 0.04
     assert abs(pooled(uneven).power_var / even[0].power_var - 1) < 0.01
+
+
+@pytest.mark.parametrize("stall_s", [0.02, 0.06])
+def test_a_stalled_publisher_sending_its_backlog(params: FishParams, stall_s: float) -> None:
+    # Stamped at publish time: every 1.3 s the controller's loop stalls, then sends the ticks it
+    # owes back to back (their stamps all ~the stall's end, their angles and speed on schedule).
+    # The rates still agree with the estimate, so the angles' offsets are late stamps, not a
+    # change of speed: the windows stay the steady state's.
+    period = 1e-3
+
+    def stamped(rng: np.random.Generator) -> Iterator[Command]:
+        stall_start, owed_until = -1.0, -1.0
+        for cmd in tick_stream(params, 1000.0, 10.0):
+            t = cmd.stamp_s - T0
+            if t % 1.3 < period and t > 1.0:
+                stall_start, owed_until = t, t + stall_s
+            if t < owed_until:       # sent in the burst after the stall, 2 µs apart
+                stamp = T0 + owed_until + 2e-3 * (t - stall_start)
+            else:
+                stamp = cmd.stamp_s + float(rng.exponential(5e-5))
+            yield Command(stamp, cmd.motor_angle, cmd.motor_speed)
+    windows, refused = live_windows(params, stamped(np.random.default_rng(5)), skip_s=2.0)
+    assert refused < 50
+    assert_matches_offline(params, windows)

@@ -15,7 +15,10 @@ with a constant-acceleration model driven by white jerk (spectral density ``jerk
 [rad²/s⁵]). Angle measurements carry the stamp jitter as noise: R = σ_v² + (σ_t · rate)², where
 the jitter σ_t [s] is learnt from the innovations (covariance matching), so a clean stream is
 followed exactly and a jittery one is smoothed. Runs of large innovations (a real change of
-speed the model did not predict) inflate the covariance so the filter re-acquires. The drive
+speed the model did not predict) inflate the covariance so the filter re-acquires, unless the
+stream's own rates still agree with the estimate: then the angles are off because their stamps
+are late (a stalled publisher sending its backlog at once): the first are clipped, the rest of
+the run skipped. The drive
 between two commands is the posterior's polynomial, so φ, ω and α are mutually consistent:
 raw stamps are never differentiated.
 """
@@ -75,8 +78,11 @@ class DriveEstimator:
         self.jitter_var = 1e-10           # σ_t² [s²], learnt
         self.rate_var = 1e-10             # relative rate noise σ_r² (rate values), learnt
         self._runs: dict[str, tuple[float, int]] = {}
+        self._rate_seen = -math.inf            # time of the last rate measurement [s]
+        self._rate_consistent = False          # whether it agreed with the estimate
         self._period = 1e-3               # typical time between updates [s], learnt
         self.inflations = 0
+        self.late_stamps = 0               # angle measurements skipped as late stamps
 
     @property
     def ready(self) -> bool:
@@ -154,10 +160,18 @@ class DriveEstimator:
             hph = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2]
             s = hph + max(noise, 1e-18)
         outlier = innovation * innovation > self._OUTLIER * s
+        if channel == "rate":
+            self._rate_seen, self._rate_consistent = self.t, not outlier
         run_sign, run = self._runs.get(channel, (0.0, 0))
         sign = math.copysign(1.0, innovation)
         run = run + 1 if outlier and sign == run_sign else (1 if outlier else 0)
         self._runs[channel] = (sign, run)
+        # Angles off while the stream's own rates agree with the estimate: late stamps (a stalled
+        # publisher sending its backlog), not a change of speed. Those are only clipped.
+        timing = channel == "angle" and self._rate_consistent and self.t - self._rate_seen < 0.1
+        if run >= self._RUN and timing:
+            self.late_stamps += 1          # a run of late stamps: the angle says nothing about φm(t)
+            return
         if run >= self._RUN:
             # A run of same-signed outliers is a change the model did not predict (a speed step):
             # make the state that uncertain, then take the measurement in full.

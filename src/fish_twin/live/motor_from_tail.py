@@ -1,9 +1,10 @@
 """Motor torque and power from the tail's joint state alone (what motor_power computes, M1–M12).
 
 The reel follows from the AES joint: φD = β/g = 2θ1/g and φ̇D = 2θ̇1/g (M2); the motor angle
-from inverting M1 (branch by the sign of φ̇D), ω from its advance since the previous state, and
-the drive (φ̈D, dφD/dφm) from M1 at that angle and speed. Used by the motor_power node and by
-``fish-twin simulate --bag`` so that both give the same numbers.
+from inverting M1 (branch by the sign of φ̇D), ω = φ̇D / (dφD/dφm) where that is well
+conditioned (held through the reel's turnarounds), and the drive (φ̈D, dφD/dφm) from M1 at
+that angle and speed. Nothing is differentiated over stamps, which may be microseconds apart.
+Used by the motor_power node and by ``fish-twin simulate --bag`` so that both give the same numbers.
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ __all__ = ["MotorFromTail", "MotorSample"]
 
 MAX_GAP_S = 0.5
 """A longer gap between tail states: the speed is not re-estimated across it."""
+
+_WELL_CONDITIONED = 0.3
+"""|dφD/dφm| above this fraction of its largest value (a) gives ω from the reel rate."""
 
 
 @dataclass(frozen=True)
@@ -48,13 +52,17 @@ class MotorFromTail:
         self._last = None
 
     def _speed(self, t: float, phase: float, reel_rate: float) -> float:
-        if self._last is None or t - self._last[0] > MAX_GAP_S:
-            ratio = float(reel_from_motor_angle(phase, self.params.transmission.eccentric_ratio)[1])
-            if abs(ratio) > 1e-3:
-                self._omega = reel_rate / ratio
-            return self._omega
-        t0, p0 = self._last
-        self._omega = ((phase - p0) % (2.0 * math.pi)) / (t - t0)
+        """ω [rad/s] from the tail's own rate: φ̇D / (dφD/dφm) (M1), never from stamp differences.
+
+        Near the reel's turnaround dφD/dφm → 0 and the quotient is ill-conditioned: there the last
+        good ω is kept (the motor's speed is smooth), or, with none yet, the phase advance is used.
+        """
+        ratio = float(reel_from_motor_angle(phase, self.params.transmission.eccentric_ratio)[1])
+        if abs(ratio) > _WELL_CONDITIONED * self.params.transmission.eccentric_ratio:
+            self._omega = reel_rate / ratio
+        elif self._last is not None and 0.0 < t - self._last[0] <= MAX_GAP_S and self._omega == 0.0:
+            t0, p0 = self._last
+            self._omega = ((phase - p0) % (2.0 * math.pi)) / (t - t0)
         return self._omega
 
     def sample(self, t: float, theta1: float, theta1_rate: float, joint_torque: float, aes_stiffness: float,

@@ -91,6 +91,12 @@ class _Sample:
     values: tuple[float, ...]      # the integrands: P, P², A, A², B, B², AB, ω
 
 
+_HOLE_SPACINGS = 8.0
+"""A hole in the samples: more than this many typical spacings ..."""
+_HOLE_CYCLE = 1.0 / 32.0
+"""... and more than this fraction of a motor cycle."""
+
+
 def _basis_integrals(nodes: tuple[float, ...], lo: float, hi: float) -> tuple[float, ...]:
     """∫_lo^hi of each Lagrange basis polynomial through ``nodes`` (3 or 4 distinct times) [s].
 
@@ -125,8 +131,10 @@ class PowerWindow:
     Windows start at the first motor-phase wrap (φm passing 2π → 0) after a reset and follow
     one another without gaps. The motor must turn forward (ω > 0). An interval is integrated
     when the sample after it arrives (its cubic needs it), so a window is emitted one sample
-    after its last wrap. A gap between samples longer than ``max_gap_s`` [s] drops the open
-    window (it would not hold data over whole cycles); the next window starts at the next wrap.
+    after its last wrap. A gap between samples longer than ``max_gap_s`` [s], or a hole of more
+    than ``_HOLE_SPACINGS`` typical spacings and ``_HOLE_CYCLE`` of a cycle (a stalled source),
+    drops the open window: its integrals would not rest on data over the whole cycles. The next
+    window starts at the next wrap.
     """
 
     def __init__(self, cycles: int, *, aes_stiffness: float, pes_stiffness: float,
@@ -135,6 +143,7 @@ class PowerWindow:
             raise ValueError("cycles must be >= 1")
         self.max_gap_s = max_gap_s
         self.gaps = 0
+        self._spacing = math.inf               # typical time between samples [s], learnt
         self.cycles = cycles
         self.aes_stiffness = aes_stiffness
         self.pes_stiffness = pes_stiffness
@@ -193,9 +202,17 @@ class PowerWindow:
         recent = self._recent
         if recent and t <= recent[-1].t:
             return None
-        if recent and t - recent[-1].t > self.max_gap_s:
-            self.gaps += 1
-            self.reset()
+        if recent:
+            dt = t - recent[-1].t
+            hole = dt > _HOLE_SPACINGS * self._spacing and dt * abs(omega) > _HOLE_CYCLE * 2.0 * math.pi
+            if dt > self.max_gap_s or hole:
+                self.gaps += 1
+                self.reset()
+                recent = self._recent
+            elif math.isinf(self._spacing):
+                self._spacing = dt
+            else:
+                self._spacing += 0.05 * (dt - self._spacing)
         recent.append(_Sample(t, phase, a, b, p, omega, (p, p * p, a, a * a, b, b * b, a * b, omega)))
         if len(recent) > 4:
             del recent[0]

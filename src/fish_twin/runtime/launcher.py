@@ -25,6 +25,7 @@ from typing import IO
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
+from fish_twin.runtime.shm_clean import clean_zombie_shm
 
 __all__ = ["Launcher", "main"]
 
@@ -79,7 +80,8 @@ class Launcher:
         self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})")
 
     def start_all(self) -> None:
-        """Start every node."""
+        """Start every node (after removing shared-memory files of killed processes)."""
+        clean_zombie_shm()
         for child in self.children:
             self.start(child)
 
@@ -104,6 +106,12 @@ class Launcher:
                 self._say(f"[run_twin] {child.entry.name} exited with code {proc.returncode}")
                 if self.respawn:
                     child.restarts += 1
+                    if proc.returncode is not None and proc.returncode < 0:
+                        # Killed by a signal: its Fast DDS shared-memory files stay behind, and the
+                        # replacement could fail to open its port. Remove what no living process holds.
+                        cleaned = clean_zombie_shm()
+                        if cleaned:
+                            self._say(f"[run_twin] removed {cleaned} shared-memory files of dead processes")
                     self.start(child)
                 else:
                     code = proc.returncode or 1

@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -72,6 +73,7 @@ class Peer:
         self.pub = self.node.create_publisher(JointState, "/fish/reel/command", qos)
         self.tail_states = 0
         self.windows: list[PowerStats] = []
+        self.sent_stamps_ns: list[int] = []
         self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos())
         self.node.create_subscription(Float64MultiArray, "/fish/motor/power_stats", self._on_stats,
                                       latched_qos(depth=100))
@@ -94,6 +96,7 @@ class Peer:
             msg.header.stamp = self.node.get_clock().now().to_msg()      # stamped at publish time
         else:
             set_stamp(msg.header.stamp, stamp_ns)
+        self.sent_stamps_ns.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         self.pub.publish(msg)
 
 
@@ -121,7 +124,17 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
             values = twin.node_status("tail_dynamics")[-1][2]
             assert int(values["integrator_restarts_nan"]) == 0
-            assert 0 < float(values["stamp_jitter_s"]) < 1e-3
+            # The reported jitter is what the publisher did: the spread of its stamps about their
+            # regression on the tick index, robustly (MAD), since the loop's stalls under load are
+            # late stamps the estimator skips, not jitter.
+            stamps = np.asarray(peer.sent_stamps_ns, dtype=float) * 1e-9
+            ticks = np.arange(stamps.size)
+            residual = stamps - np.polyval(np.polyfit(ticks, stamps, 1), ticks)
+            actual = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+            reported = float(values["stamp_jitter_s"])
+            print(f"stamp jitter: reported {reported:.3g} s, publisher's (MAD) {actual:.3g} s, "
+                  f"rms {float(np.std(residual)):.3g} s")
+            assert actual / 4 < reported < 4 * actual, (reported, actual)
             assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.1)
             # Every state tail_dynamics published reached the reliable subscriber here.
             assert twin.spin_until(lambda: peer.tail_states == int(

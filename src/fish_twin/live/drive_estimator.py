@@ -17,8 +17,8 @@ the jitter σ_t [s] is learnt from the innovations (covariance matching), so a c
 followed exactly and a jittery one is smoothed. Runs of large innovations (a real change of
 speed the model did not predict) inflate the covariance so the filter re-acquires, unless the
 stream's own rates still agree with the estimate: then the angles are off because their stamps
-are late (a stalled publisher sending its backlog at once): the first are clipped, the rest of
-the run skipped. The drive
+are late: clipped (and learnt as jitter), or skipped beyond 10σ (a stalled publisher sending
+its backlog at once). The drive
 between two commands is the posterior's polynomial, so φ, ω and α are mutually consistent:
 raw stamps are never differentiated.
 """
@@ -67,6 +67,7 @@ class DriveEstimator:
 
     _OUTLIER = 16.0          # normalised innovation squared of a 4σ outlier
     _RUN = 3                 # consecutive same-signed outliers that mean a real change (covariance inflated)
+    _FAR = 100.0             # 10σ: an angle this far off while the rates agree is a late stamp, skipped
 
     def __init__(self, eccentric_ratio: float, *, jerk_density: float = 1.0, value_noise: float = 1e-7) -> None:
         self.a = eccentric_ratio
@@ -169,10 +170,10 @@ class DriveEstimator:
         # Angles off while the stream's own rates agree with the estimate: late stamps (a stalled
         # publisher sending its backlog), not a change of speed. Those are only clipped.
         timing = channel == "angle" and self._rate_consistent and self.t - self._rate_seen < 0.1
-        if run >= self._RUN and timing:
-            self.late_stamps += 1          # a run of late stamps: the angle says nothing about φm(t)
+        if run >= self._RUN and timing and innovation * innovation > self._FAR * s:
+            self.late_stamps += 1          # a stalled source's backlog: the angle says nothing about φm(t)
             return
-        if run >= self._RUN:
+        if run >= self._RUN and not timing:
             # A run of same-signed outliers is a change the model did not predict (a speed step):
             # make the state that uncertain, then take the measurement in full.
             self._inflate(channel, innovation, hrow)

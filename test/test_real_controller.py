@@ -124,18 +124,16 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
             values = twin.node_status("tail_dynamics")[-1][2]
             assert int(values["integrator_restarts_nan"]) == 0
-            # The reported jitter is what the publisher did: the spread of its stamps about their
-            # regression on the tick index. The estimator learns it from clipped innovations and
-            # skips a stalled loop's far-off stamps, so it lies between the robust spread (MAD) and
-            # the rms (seen: 19 µs between 9.5 µs and 151 µs; 100 µs between 12 µs and more, in CI).
-            stamps = np.asarray(peer.sent_stamps_ns, dtype=float) * 1e-9
-            ticks = np.arange(stamps.size)
-            residual = stamps - np.polyval(np.polyfit(ticks, stamps, 1), ticks)
-            robust = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
-            rms = float(np.std(residual))
+            # The reported jitter is what the publisher did: the robust spread of its last 512
+            # stamp steps (1.4826 MAD / √2), the same statistic on the stamps it sent (a message
+            # lost on the way moves the window by one, so agreement to 25 %).
+            steps = np.diff(np.asarray(peer.sent_stamps_ns, dtype=float) * 1e-9)[-512:]
+            robust = 1.4826 * float(np.median(np.abs(steps - np.median(steps)))) / math.sqrt(2.0)
             reported = float(values["stamp_jitter_s"])
-            print(f"stamp jitter: reported {reported:.3g} s, publisher's MAD {robust:.3g} s, rms {rms:.3g} s")
-            assert robust / 2 < reported < 2 * rms, (reported, robust, rms)
+            print(f"stamp jitter: reported {reported:.3g} s, publisher's {robust:.3g} s, "
+                  f"the drive estimator's noise {float(values['stamp_noise_model_s']):.3g} s")
+            assert reported == pytest.approx(robust, rel=0.25), (reported, robust)
+            assert float(values["stamp_noise_model_s"]) > 0.0
             assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.1)
             # Every state tail_dynamics published reached the reliable subscriber here.
             assert twin.spin_until(lambda: peer.tail_states == int(

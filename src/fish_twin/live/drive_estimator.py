@@ -13,7 +13,8 @@ What the twin assumes about a command stream:
 The estimator is an extended Kalman filter of x = (φm unwrapped [rad], ω [rad/s], α [rad/s²])
 with a constant-acceleration model driven by white jerk (spectral density ``jerk_density``
 [rad²/s⁵]). Angle measurements carry the stamp jitter as noise: R = σ_v² + (σ_t · rate)², where
-the jitter σ_t [s] is learnt from the innovations (covariance matching), so a clean stream is
+the jitter σ_t [s] is learnt from the innovations (covariance matching, averaged over the last
+500 messages), so a clean stream is
 followed exactly and a jittery one is smoothed. Runs of large innovations (a real change of
 speed the model did not predict) inflate the covariance so the filter re-acquires, unless the
 stream's own rates still agree with the estimate: then the angles are off because their stamps
@@ -67,6 +68,7 @@ class DriveEstimator:
 
     _OUTLIER = 16.0          # normalised innovation squared of a 4σ outlier
     _RUN = 3                 # consecutive same-signed outliers that mean a real change (covariance inflated)
+    _MEMORY = 500            # messages the learnt noise averages over (1 s at 500 Hz)
     _FAR = 100.0             # 10σ: an angle this far off while the rates agree is a late stamp, skipped
 
     def __init__(self, eccentric_ratio: float, *, jerk_density: float = 1.0, value_noise: float = 1e-7) -> None:
@@ -78,6 +80,7 @@ class DriveEstimator:
         self.t = 0.0
         self.jitter_var = 1e-10           # σ_t² [s²], learnt
         self.rate_var = 1e-10             # relative rate noise σ_r² (rate values), learnt
+        self._learnt = {"angle": 0, "rate": 0}  # innovations averaged into each noise so far
         self._runs: dict[str, tuple[float, int]] = {}
         self._rate_seen = -math.inf            # time of the last rate measurement [s]
         self._rate_consistent = False          # whether it agreed with the estimate
@@ -184,11 +187,16 @@ class DriveEstimator:
             s = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2] + noise
         else:
             # Learn the measurement noise (covariance matching on innovations clipped at 4σ).
+            # An exponential mean whose memory grows from 100 messages to _MEMORY (a clipped
+            # innovation can raise the noise only so far, so a short memory first lets it climb).
             excess = max(min(innovation * innovation, self._OUTLIER * s) - hph, 0.0)
-            if rate > 1e-9 and channel == "angle":
-                self.jitter_var = max(self.jitter_var + 0.01 * (excess / (rate * rate) - self.jitter_var), 1e-14)
-            elif rate > 1e-9 and channel == "rate":
-                self.rate_var = max(self.rate_var + 0.01 * (excess / (rate * rate) - self.rate_var), 1e-14)
+            if rate > 1e-9:
+                n = self._learnt[channel] = self._learnt[channel] + 1
+                gain = 1.0 / min(n + 100, self._MEMORY)
+                if channel == "angle":
+                    self.jitter_var = max(self.jitter_var + gain * (excess / (rate * rate) - self.jitter_var), 1e-14)
+                else:
+                    self.rate_var = max(self.rate_var + gain * (excess / (rate * rate) - self.rate_var), 1e-14)
             if outlier:
                 # A lone outlier (a late stamp): limit its pull to 4σ (Huber).
                 innovation = math.copysign(4.0 * math.sqrt(s), innovation)

@@ -129,9 +129,10 @@ class TailDynamics(TwinNode):
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""
         track = self._integrator.track
-        jitter = track.estimator.jitter_s
+        jitter = self.stream.jitter_s
         values = {"commands_accepted": self.accepted, "commands_missing": self.stream.missing,
                   "command_rate_hz": self.stream.rate_hz, "stamp_jitter_s": jitter,
+                  "stamp_noise_model_s": track.estimator.jitter_s,
                   "drive_angle_sigma_rad": track.estimator.angle_sigma if track.estimator.ready else 0.0,
                   "stamp_offset_s": self._offset_s, "stream_restarts": track.restarts,
                   "duplicates": track.duplicates, "holding": self.holding,

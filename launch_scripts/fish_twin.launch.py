@@ -34,15 +34,21 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("no_commander", default_value="false",
                               description="true: follow an external reel/command publisher"),
         DeclareLaunchArgument("record", default_value="", description="bag directory to record into"),
+        DeclareLaunchArgument("schedule", default_value="false",
+                              description="true: variable-stiffness AES (stiffness_scheduler, motor_power follows)"),
     ]
     nodes = []
     for entry in NODES:
         overrides: dict[str, object] = {"params_file": fish_params}
         if entry.name == "reel_commander":
             overrides["frequency_hz"] = LaunchConfiguration("frequency_hz")
+        if entry.name == "motor_power":
+            overrides["follow_aes_stiffness_command"] = LaunchConfiguration("schedule")
         condition = None
         if entry.role is NodeRole.COMMANDER:
             condition = UnlessCondition(LaunchConfiguration("no_commander"))
+        elif entry.role is NodeRole.SCHEDULER:
+            condition = IfCondition(LaunchConfiguration("schedule"))
         elif entry.role is NodeRole.RECORDER:
             overrides["output_dir"] = LaunchConfiguration("record")
             condition = IfCondition(PythonExpression(["'", LaunchConfiguration("record"), "' != ''"]))
@@ -55,6 +61,7 @@ def generate_launch_description() -> LaunchDescription:
     env: dict[str, str] = dict(os.environ)
     use_fast_discovery(env)
     profile = [SetEnvironmentVariable(name, env[name])
-               for name in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+               for name in ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                            "ROS_AUTOMATIC_DISCOVERY_RANGE")
                if name in env and env[name] != os.environ.get(name)]
     return LaunchDescription([*args, *profile, *nodes])

@@ -27,6 +27,7 @@ __all__ = [
     "REEL_COMMAND_INPUT",
     "TAIL_JOINT_STATES",
     "TAIL_WRENCH",
+    "TUNER_AES_COMMAND",
     "TUNER_OPTIMUM",
     "TWIN_TOPICS",
     "QosKind",
@@ -90,6 +91,9 @@ MOTOR_POWER_STATS = Topic("motor/power_stats", "std_msgs/msg/Float64MultiArray",
 """Per window of whole cycles, laid out as :data:`fish_twin.live.power_window.POWER_STATS_FIELDS`."""
 TUNER_OPTIMUM = Topic("tuner/optimal_aes_stiffness", _FLOAT64, QosKind.LATCHED)
 """The last κ1* [N m]."""
+TUNER_AES_COMMAND = Topic("tuner/aes_stiffness_command", _FLOAT64, QosKind.LATCHED)
+"""The κ1 setpoint [N m] of a variable-stiffness AES (stiffness_scheduler; motor_power follows it
+when ``follow_aes_stiffness_command`` is true)."""
 MOTOR_STATE_MEASURED = Topic("motor/state_measured", _JOINT_STATE, QosKind.INPUT)
 """A real fish's measured motor state (joint ``motor``: velocity [rad/s], effort [N m]); input."""
 MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.INPUT)
@@ -98,7 +102,7 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKi
 """Every node's status."""
 
 TWIN_TOPICS: tuple[Topic, ...] = (REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH, MOTOR_STATE, MOTOR_POWER,
-                                  AES_ENERGY, MOTOR_POWER_STATS, TUNER_OPTIMUM)
+                                  AES_ENERGY, MOTOR_POWER_STATS, TUNER_OPTIMUM, TUNER_AES_COMMAND)
 """Every topic the twin publishes (relative names), recorded by default."""
 
 RECORDED_ABSOLUTE: tuple[Topic, ...] = (DIAGNOSTICS,)

@@ -2,8 +2,9 @@
 
 Commands: ``simulate`` (metrics of one condition, optional plot), ``tune`` (optimal AES),
 ``map`` (f × PES thickness maps, CSV + PNG), ``max-frequency`` (M20), ``analyze`` and ``bag``
-(recorded bags), ``compare`` and ``calibrate`` (against published targets and bags). Every command takes
-``--params FILE`` and the model options; thicknesses in mm or stiffnesses in N m.
+(recorded bags), ``compare`` and ``calibrate`` (against published targets and bags), ``design`` and
+``schedule`` (spines for a mission, κ1*(f) tables), ``profile`` (a variable-stiffness AES over a
+mission profile). Every command takes ``--params FILE`` and the model options; thicknesses in mm or stiffnesses in N m.
 Exit codes: 0 success, 2 bad input (arguments, parameter file, no steady state).
 """
 
@@ -17,6 +18,7 @@ from fish_twin.cli.bag_commands import add_bag_commands
 from fish_twin.cli.calibrate import add_calibration_commands
 from fish_twin.cli.design_commands import add_design_commands
 from fish_twin.cli.model_commands import add_model_commands
+from fish_twin.cli.profile_command import add_profile_command
 from fish_twin.model.errors import FishTwinError
 
 __all__ = ["build_parser", "main"]
@@ -31,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bag_commands(sub)
     add_calibration_commands(sub)
     add_design_commands(sub)
+    add_profile_command(sub)
     return parser
 
 

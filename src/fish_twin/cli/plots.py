@@ -12,8 +12,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from fish_twin.bag.analyze import BagAnalysis
+from fish_twin.live.profile_run import ProfileRun
 from fish_twin.model.analysis import StiffnessMap
 from fish_twin.model.design import DesignObjective, DesignPoint
+from fish_twin.model.mission_profile import FrequencyProfile
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import Trajectory
 
@@ -158,6 +160,25 @@ def plot_pareto(points: Sequence[DesignPoint], front: Sequence[DesignPoint], bes
                   else "mission-weighted var P_m [W²]")
     ax.set_ylabel("mission mean power [W]")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_profile(run: ProfileRun, profile: FrequencyProfile, fixed_stiffness: float, path: Path) -> None:
+    """profile.png: f(t), the AES setpoint κ1(t) beside the best fixed κ1, and P_m(t) of both."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axes[0].plot(run.t, [profile.frequency_at(float(t)) for t in run.t], "k-", lw=1)
+    axes[0].set_ylabel("f [Hz]")
+    axes[1].plot(run.t, run.aes_stiffness, "C0-", lw=1, label="variable AES setpoint")
+    axes[1].axhline(fixed_stiffness, color="C1", lw=1, label=f"best fixed AES {fixed_stiffness:.3g} N m")
+    axes[1].set_ylabel("κ1 [N m]")
+    axes[1].legend(fontsize=8)
+    axes[2].plot(run.t, run.fixed_power(fixed_stiffness), "C1-", lw=0.5, label="best fixed AES")
+    axes[2].plot(run.t, run.power, "C0-", lw=0.5, label="variable AES")
+    axes[2].set_ylabel("P_m [W]")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

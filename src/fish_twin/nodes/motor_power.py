@@ -7,7 +7,10 @@ whole motor cycles, ``motor/power_stats`` (Float64MultiArray, transient-local) l
 :data:`fish_twin.live.power_window.POWER_STATS_FIELDS`.
 
 The installed AES is set by ``aes_stiffness`` [N m] or ``aes_thickness_mm``; the last one set
-wins. A change drops the open statistics window (its P_m would mix two stiffnesses).
+wins. A change drops the open statistics window (its P_m would mix two stiffnesses). With
+``follow_aes_stiffness_command`` true the AES is a variable-stiffness one: each setpoint on
+``tuner/aes_stiffness_command`` (Float64 [N m], from stiffness_scheduler) is installed from the
+next tail state on, and the windows go on (their P_m is that of the varying AES).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from fish_twin.interfaces import (
     MOTOR_STATE,
     MOTOR_STATE_MEASURED,
     TAIL_JOINT_STATES,
+    TUNER_AES_COMMAND,
     stamp_ns,
 )
 from fish_twin.live.command import CommandRejected
@@ -61,6 +65,8 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("power_source", PowerSource.MODEL.label, "motor/power_stats from the twin's P_m, or from the "
                   "measured motor power (motor/power_measured, or effort x velocity of motor/state_measured)",
                   choices=tuple(s.label for s in PowerSource)),
+        ParamSpec("follow_aes_stiffness_command", False, "install every κ1 setpoint of "
+                  "tuner/aes_stiffness_command (a variable-stiffness AES)", read_only=True),
     )
 
 
@@ -94,6 +100,9 @@ class MotorPower(TwinNode):
         self._measured = self._make_measured()
         self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state)
         self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power)
+        self.setpoints = 0
+        if self.param("follow_aes_stiffness_command"):
+            self.subscribe(Float64, TUNER_AES_COMMAND, self.on_aes_command)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
         self.windows = 0
@@ -166,6 +175,15 @@ class MotorPower(TwinNode):
         elif stats is not None:
             self._emit(stats)
 
+    def on_aes_command(self, msg: Float64) -> None:
+        """A κ1 setpoint [N m] of the variable-stiffness AES: installed without a window reset."""
+        kappa = float(msg.data)
+        if not (math.isfinite(kappa) and 0.0 <= kappa <= 100.0):
+            self.diagnostics.refuse("bad_aes_command", f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
+            return
+        self.installed = self._window.aes_stiffness = kappa
+        self.setpoints += 1
+
     def _make_measured(self) -> MeasuredPower:
         return MeasuredPower(self.param("window_cycles"), aes_stiffness=self.installed,
                              pes_stiffness=self.param("pes_stiffness"))
@@ -208,7 +226,8 @@ class MotorPower(TwinNode):
         """The node's status for ``/diagnostics``: (level, message, values)."""
         limits = self.fish.motor
         values: dict[str, Any] = {
-            "aes_stiffness": self.installed, "samples": self.samples, "windows": self.windows,
+            "aes_stiffness": self.installed, "aes_setpoints": self.setpoints, "samples": self.samples,
+            "windows": self.windows,
             "tail_states_missing": self.stream.missing, "tail_state_rate_hz": self.stream.rate_hz,
             "peak_torque": self.peak_torque, "torque_max": limits.torque_max,
             "peak_power": self.peak_power if self.samples else 0.0, "power_allowable": limits.power_allowable,

@@ -8,6 +8,7 @@ the old value.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,6 +29,8 @@ class ParamSpec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    validate: Callable[[Any], str | None] | None = None
+    """A further check of a value: the reason it is refused, or None."""
 
     def descriptor(self) -> ParameterDescriptor:
         """The rclpy descriptor: type, range, read-only, unit and choices in the description."""
@@ -66,7 +69,9 @@ class ParamSpec:
             return None
         if isinstance(self.default, str) and self.choices and value not in self.choices:
             return f"{self.name} = {value!r}: must be one of {', '.join(self.choices)}"
-        return None
+        if isinstance(self.default, str) and not isinstance(value, str):
+            return f"{self.name} must be a string"
+        return self.validate(value) if self.validate is not None else None
 
     def _unit(self) -> str:
         return f" {self.unit}" if self.unit else ""

@@ -3,6 +3,9 @@
 Joints ``motor`` (φm in [0, 2π) [rad], ω [rad/s]) and ``reel`` (φD [rad], φ̇D [rad/s]) from M1.
 ``clock_mode: sim`` also publishes ``/clock`` at ``real_time_factor`` so that a graph running
 with ``use_sim_time`` goes faster than real time. A frequency change keeps φm continuous.
+A ``frequency_profile`` (``t:f`` pairs, :class:`~fish_twin.model.mission_profile.FrequencyProfile`)
+replaces ``frequency_hz``: from the first command (or from when it is set) the frequency ramps
+and steps through its knots and then holds, φm the exact integral of 2π f(t).
 """
 
 from __future__ import annotations
@@ -19,14 +22,29 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from fish_twin.interfaces import REEL_COMMAND, set_stamp
+from fish_twin.model.design import MissionError
 from fish_twin.model.kinematics import reel_from_motor
+from fish_twin.model.mission_profile import FrequencyProfile
 from fish_twin.nodes.diagnostics import OK
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.twin_node import TwinNode, guarded
 
+
+def _profile_error(text: str) -> str | None:
+    if not text.strip():
+        return None
+    try:
+        FrequencyProfile.parse(text)
+    except MissionError as exc:
+        return f"frequency_profile refused: {exc}"
+    return None
+
+
 SPECS = (
     ParamSpec("frequency_hz", 6.0, "tail-beat (motor) frequency f; 0 stops the motor", "Hz", 0.0, 20.0),
+    ParamSpec("frequency_profile", "", "mission profile 't:f,t:f,...' (s, Hz; ramps between knots, a repeated "
+              "time is a step, the last frequency holds); empty = frequency_hz", validate=_profile_error),
     ParamSpec("rate_hz", 1000.0, "command rate", "Hz", 1.0, 5000.0),
     ParamSpec("clock_mode", "wall", "time source: wall clock, or simulated time published on /clock",
               choices=("wall", "sim"), read_only=True),
@@ -63,6 +81,7 @@ class ReelCommander(TwinNode):
         self._burst = self.param("burst")
         self._phase0 = self.param("start_phase")
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
+        self._profile = self._parse_profile(self.param("frequency_profile"))
         self._sim_ns = 0
         self._sim_origin_ns = 0
         self._next_clock_ns = 0
@@ -120,22 +139,40 @@ class ReelCommander(TwinNode):
     def _now_ns(self) -> int:
         return self._sim_ns if self._sim else self._wall.now().nanoseconds
 
+    def _parse_profile(self, text: str) -> FrequencyProfile | None:
+        if not text.strip():
+            return None
+        try:
+            return FrequencyProfile.parse(text)
+        except MissionError as exc:       # a bad start value: refused, the constant frequency stays
+            self.diagnostics.refuse("bad_parameter", f"frequency_profile refused: {exc}")
+            return None
+
     def motor_angle(self, t_ns: int) -> float:
         """φm(t) [rad], continuous across frequency changes (times in integer ns: no rounding)."""
         if self._t_ref_ns is None:
             self._t_ref_ns = t_ns
+        if self._profile is not None:
+            return float(self._phase0 + self._profile.phase_at((t_ns - self._t_ref_ns) * 1e-9))
         return float(self._phase0 + self._omega * (t_ns - self._t_ref_ns) * 1e-9)
+
+    def motor_speed(self, t_ns: int) -> float:
+        """ω(t) [rad/s] (the profile's 2π f(t), else the constant frequency's)."""
+        if self._profile is not None and self._t_ref_ns is not None:
+            return 2.0 * math.pi * self._profile.frequency_at((t_ns - self._t_ref_ns) * 1e-9)
+        return float(self._omega)
 
     def _on_parameters_set(self, params: list[Any]) -> None:
         with self._lock:
             self._apply_parameters({p.name for p in params})
 
     def _apply_parameters(self, names: set[str]) -> None:
-        if "frequency_hz" in names:
+        if names & {"frequency_hz", "frequency_profile"}:
             t = self._last_ns if self._last_ns is not None else self._now_ns()
             self._phase0 = self.motor_angle(t) % (2.0 * math.pi)
-            self._t_ref_ns = t
+            self._t_ref_ns = t if self._last_ns is not None else None
             self._omega = 2.0 * math.pi * self.param("frequency_hz")
+            self._profile = self._parse_profile(self.param("frequency_profile"))
         if "burst" in names:
             self._burst = self.param("burst")
         if names & {"rate_hz", "real_time_factor"}:
@@ -179,14 +216,15 @@ class ReelCommander(TwinNode):
     def _publish(self, t_ns: int) -> None:
         self._last_ns = t_ns
         phi = self.motor_angle(t_ns) % (2.0 * math.pi)
-        reel = reel_from_motor(phi, self._omega, self.fish.transmission.eccentric_ratio)
+        omega = self.motor_speed(t_ns)
+        reel = reel_from_motor(phi, omega, self.fish.transmission.eccentric_ratio)
         msg = JointState()
         set_stamp(msg.header.stamp, t_ns)
         joints = self.param("joints")
         if joints in ("both", "motor"):
             msg.name.append("motor")
             msg.position.append(phi)
-            msg.velocity.append(self._omega)
+            msg.velocity.append(omega)
         if joints in ("both", "reel"):
             msg.name.append("reel")
             msg.position.append(float(reel.angle))
@@ -197,9 +235,11 @@ class ReelCommander(TwinNode):
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""
-        return OK, f"commanding {self.param('frequency_hz'):g} Hz", {
-            "frequency_hz": self.param("frequency_hz"), "rate_hz": self.param("rate_hz"),
-            "clock_mode": self.param("clock_mode"), "commands_sent": self.sent}
+        frequency = self.motor_speed(self._last_ns or 0) / (2.0 * math.pi)
+        return OK, f"commanding {frequency:g} Hz" + (" (profile)" if self._profile else ""), {
+            "frequency_hz": frequency, "rate_hz": self.param("rate_hz"),
+            "clock_mode": self.param("clock_mode"), "commands_sent": self.sent,
+            "profile_origin_ns": self._t_ref_ns if self._profile is not None and self._t_ref_ns is not None else 0}
 
 
 def main(args: Sequence[str] | None = None) -> int:

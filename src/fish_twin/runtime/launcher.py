@@ -184,6 +184,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="ROS parameter file (default config/twin.params.yaml)")
     ap.add_argument("--fish-params", type=Path, default=None,
                     help="physical parameter file (default config/fish.yaml)")
+    ap.add_argument("--profile", default=None, metavar="T:F,...",
+                    help="reel_commander frequency_profile: Hz against seconds, e.g. 0:2,4:2,6:8 (ramps; "
+                         "a repeated time is a step)")
+    ap.add_argument("--schedule", action="store_true",
+                    help="variable-stiffness AES: run stiffness_scheduler and let motor_power follow it")
     ap.add_argument("--sim", action="store_true", help="simulated time: the commander publishes /clock")
     ap.add_argument("--real-time-factor", type=float, default=None, metavar="X", help="with --sim")
     ap.add_argument("--no-commander", action="store_true",
@@ -213,6 +218,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     overrides = list(args.param)
     if args.frequency is not None:
         overrides.append(f"reel_commander:frequency_hz:={float(args.frequency)}")
+    if args.profile is not None:
+        overrides.append(f"reel_commander:frequency_profile:='{args.profile}'")
+    if args.schedule:
+        overrides.append("motor_power:follow_aes_stiffness_command:=true")
     if args.sim:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:
@@ -223,7 +232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         overrides.append(f"bag_recorder:output_dir:={args.record.resolve()}")
     entries = [e for e in NODES if not (args.no_commander and e.role is NodeRole.COMMANDER)
-               and (e.role is not NodeRole.RECORDER or args.record is not None)]
+               and (e.role is not NodeRole.RECORDER or args.record is not None)
+               and (e.role is not NodeRole.SCHEDULER or args.schedule)]
     children = [Child(e, node_argv(e, namespace=args.namespace, params_file=args.params_file,
                                    fish_params=args.fish_params, sim=args.sim, overrides=overrides))
                 for e in entries]

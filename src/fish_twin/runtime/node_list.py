@@ -17,6 +17,8 @@ class NodeRole(str, enum.Enum):
     """Left out beside a real controller (``--no-commander``)."""
     RECORDER = "recorder"
     """Only to record (``--record``)."""
+    SCHEDULER = "scheduler"
+    """Only for a variable-stiffness AES (``--schedule``; motor_power then follows its setpoints)."""
 
 
 @dataclass(frozen=True)
@@ -35,4 +37,6 @@ NODES: tuple[NodeEntry, ...] = (
     NodeEntry("tail_dynamics", "fish_twin.nodes.tail_dynamics", "fish-twin-tail-dynamics", NodeRole.CORE),
     NodeEntry("motor_power", "fish_twin.nodes.motor_power", "fish-twin-motor-power", NodeRole.CORE),
     NodeEntry("stiffness_tuner", "fish_twin.nodes.stiffness_tuner", "fish-twin-stiffness-tuner", NodeRole.CORE),
+    NodeEntry("stiffness_scheduler", "fish_twin.nodes.stiffness_scheduler", "fish-twin-stiffness-scheduler",
+              NodeRole.SCHEDULER),
 )

@@ -1,0 +1,93 @@
+"""A mission profile through the live layer: the variable AES against the best fixed one.
+
+Physics checked: at a constant frequency the live windows give tune's κ1* and the schedule
+settles on it; a fixed AES stores and returns its energy (the profile's energy does not depend
+on κ1); over a 2-8 Hz profile the time-domain best fixed κ1 is the steady-state mission
+optimum of the profile's dwell times, and following κ1*(f) lowers the variance below it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fish_twin.live.profile_run import ProfileRun, best_fixed_stiffness, run_profile
+from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
+from fish_twin.model.analysis import tune
+from fish_twin.model.design import _pes_batch, mission_quadratic
+from fish_twin.model.mission_profile import FrequencyProfile
+from fish_twin.model.params import FishParams
+
+MISSION = FrequencyProfile.parse("0:2,3:2,5:8,8:8,8:4,11:4,11:6,14:6,16:2,19:2")
+GRID = [1.0 + 0.25 * k for k in range(37)]
+
+
+def scheduler(params: FishParams, settings: ScheduleSettings | None = None) -> StiffnessScheduler:
+    table, minimum = model_table(params, params.pes_stiffness, GRID)
+    return StiffnessScheduler(table, settings or ScheduleSettings(), minimum=minimum)
+
+
+@pytest.fixture(scope="module")
+def mission_run(params: FishParams) -> ProfileRun:
+    return run_profile(params, MISSION, pes_stiffness=params.pes_stiffness, scheduler=scheduler(params))
+
+
+def test_a_constant_frequency_gives_tunes_optimum(params: FishParams) -> None:
+    run = run_profile(params, FrequencyProfile.parse("6"), pes_stiffness=params.pes_stiffness,
+                      scheduler=scheduler(params), duration_s=6.0)
+    settled = [w for w in run.windows if w.window_start_s >= 2.0]
+    expected = tune(params, 6.0, params.pes_stiffness).aes_stiffness_optimal
+    assert best_fixed_stiffness(settled) == pytest.approx(expected, rel=0.02)
+    assert run.aes_stiffness[-1] == pytest.approx(expected, rel=0.03)      # within the hysteresis band
+    fixed = run.fixed_metrics(best_fixed_stiffness(settled), start_s=2.0, end_s=6.0)
+    assert run.scheduled_metrics(start_s=2.0, end_s=6.0).power_var_w2 == pytest.approx(fixed.power_var_w2, rel=0.01)
+
+
+def test_a_fixed_aes_returns_what_it_stores(mission_run: ProfileRun) -> None:
+    # ∫κ1 B dt is the change of the AES energy ½κ1β² (M9): nothing over a long profile.
+    rigid = mission_run.fixed_metrics(0.0, start_s=2.0, end_s=19.0).energy_j
+    for kappa in (1.0, 5.0):
+        assert mission_run.fixed_metrics(kappa, start_s=2.0, end_s=19.0).energy_j == pytest.approx(rigid, rel=2e-4)
+
+
+def test_the_best_fixed_aes_is_the_missions_steady_state_optimum(params: FishParams,
+                                                                  mission_run: ProfileRun) -> None:
+    windows = [w for w in mission_run.windows if w.window_start_s >= 2.0]
+    # the profile's dwell times over the windows' span, each frequency in its steady state
+    mission = MISSION.dwell(bin_hz=0.25, start_s=windows[0].window_start_s,
+                            end_s=windows[-1].window_start_s + windows[-1].window_duration_s)
+    offline = mission_quadratic(_pes_batch(params, mission, params.pes_stiffness, None), mission)
+    # The windows also hold the tail's transients after steps and the ramps' own dynamics.
+    assert best_fixed_stiffness(windows) == pytest.approx(float(offline.unconstrained_optimum), rel=0.01)
+
+
+def test_the_variable_aes_beats_the_best_fixed_one_within_its_rate_limit(params: FishParams,
+                                                                         mission_run: ProfileRun) -> None:
+    windows = [w for w in mission_run.windows if w.window_start_s >= 2.0]
+    fixed = best_fixed_stiffness(windows)
+    best = mission_run.fixed_metrics(fixed, start_s=2.0, end_s=19.0)
+    scheduled = mission_run.scheduled_metrics(start_s=2.0, end_s=19.0)
+    assert scheduled.power_var_w2 < 0.9 * best.power_var_w2
+    assert scheduled.energy_j == pytest.approx(best.energy_j, rel=0.01)
+    k, t = mission_run.aes_stiffness, mission_run.t
+    follower = scheduler(params).follower
+    assert np.all(k >= follower.lower - 1e-12) and np.all(k <= follower.upper + 1e-12)
+    assert np.all(np.abs(np.diff(k)) <= follower.max_rate * (np.diff(t) + 0.01) + 1e-9)
+    # settled at the schedule's κ1*(f) in each hold (to the hysteresis band)
+    for t_hold, f in ((7.5, 8.0), (10.5, 4.0), (13.5, 6.0), (18.5, 2.0)):
+        i = int(np.searchsorted(t, t_hold))
+        assert k[i] == pytest.approx(follower_target(params, f), rel=0.025), (t_hold, f)
+
+
+def follower_target(params: FishParams, f: float) -> float:
+    return scheduler(params).table.at(f)
+
+
+def test_a_slower_actuator_saves_less(params: FishParams, mission_run: ProfileRun) -> None:
+    slow = run_profile(params, MISSION, pes_stiffness=params.pes_stiffness,
+                       scheduler=scheduler(params, ScheduleSettings(time_constant_s=3.0)))
+    fast = mission_run.scheduled_metrics(start_s=2.0, end_s=19.0).power_var_w2
+    assert slow.scheduled_metrics(start_s=2.0, end_s=19.0).power_var_w2 > fast
+    assert math.isfinite(fast)

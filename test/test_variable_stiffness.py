@@ -1,0 +1,74 @@
+"""The variable-stiffness AES, live: the graph on a 2-8 Hz mission profile against the offline run.
+
+``run_twin.py --schedule --profile ... --record`` runs stiffness_scheduler beside the twin and
+motor_power follows its setpoints; the recorded bag, measured by ``fish-twin profile --bag``,
+must agree with the same profile run offline through the live layer within 2 % in energy and
+power variance (seen: 0.04 % and 0.24 %), and its setpoints must be rate-limited, inside the
+actuator's range and settle on the offline ones.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fish_twin.bag.profile import read_profile_run
+from fish_twin.cli.main import main
+from fish_twin.live.profile_run import profile_metrics, run_profile
+from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
+from fish_twin.model.mission_profile import FrequencyProfile
+from fish_twin.model.params import FishParams
+
+from .graph_process import running_graph
+
+pytestmark = pytest.mark.timeout(180)
+
+# 4 s at 2 Hz (the scheduler has settled before the span compared), a ramp up to 6 Hz, a step
+# down to 3 Hz, a step up to 8 Hz.
+PROFILE = "0:2,4:2,5.5:6,8:6,8:3,10.5:3,10.5:8,13:8"
+RATE_HZ = 1000.0
+GRID = [1.0 + 0.25 * k for k in range(37)]          # stiffness_scheduler's default grid
+
+
+def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "profile_bag"
+    with running_graph(domain, "--schedule", "--profile", PROFILE, "--record", str(bag), "--duration", "20",
+                       "--param", f"reel_commander:rate_hz:={RATE_HZ}") as graph:
+        assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
+        assert graph.proc.wait(60) == 0, graph.output()
+    live = read_profile_run(bag)
+    profile = FrequencyProfile.parse(PROFILE)
+    table, minimum = model_table(params, params.pes_stiffness, GRID)
+    scheduler = StiffnessScheduler(table, ScheduleSettings(), minimum=minimum)
+    offline = run_profile(params, profile, pes_stiffness=params.pes_stiffness, scheduler=scheduler, rate_hz=RATE_HZ)
+    start, end = 4.0, 13.0
+    expected = offline.scheduled_metrics(start_s=start, end_s=end)
+    got = profile_metrics(live.t, live.power, live.windows, start_s=start, end_s=end)
+    diff = got.relative_difference(expected)
+    print(f"live vs offline: {diff}")
+    assert got.windows == expected.windows >= 3
+    assert diff["energy_j"] < 0.02 and diff["power_var_w2"] < 0.02, (got, expected)
+    # The setpoints: inside the actuator's range, rate-limited (receive times jitter by a few ms),
+    # and settled on the offline ones at the end of each hold.
+    f = scheduler.follower
+    t_live = np.asarray([t for t, _ in live.setpoints])
+    k_live = np.asarray([k for _, k in live.setpoints])
+    assert np.all((k_live >= f.lower - 1e-12) & (k_live <= f.upper + 1e-12))
+    assert np.all(np.abs(np.diff(k_live)) <= f.max_rate * (np.diff(t_live) + 0.02))
+    stamps = np.asarray([t for t, _ in offline.setpoints])
+    values = np.asarray([k for _, k in offline.setpoints])
+    assert np.all(np.abs(np.diff(values)) <= f.max_rate * np.diff(stamps) + 1e-9)
+    for hold_end in (8.0, 10.5, 13.0):
+        live_last = k_live[t_live < hold_end][-1]
+        assert live_last == pytest.approx(values[stamps < hold_end][-1], rel=1e-9), hold_end
+
+    # The user's path: the CLI measures the same bag and reports the comparison.
+    capsys.readouterr()
+    assert main(["profile", "--profile", PROFILE, "--skip", "4", "--rate", str(RATE_HZ), "--bag", str(bag)]) == 0
+    report = yaml.safe_load(capsys.readouterr().out)
+    assert report["live"]["agrees_within_2_percent"] is True
+    assert report["offline"]["scheduled"]["power_var_w2"] < report["offline"]["best_fixed"]["power_var_w2"]

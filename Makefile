@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate clean
+.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate clean
 
 install: $(STAMP)
 
@@ -44,6 +44,18 @@ $(STAMP): pyproject.toml
 
 demo: install
 	$(BIN)/python -m fish_twin.runtime.demo
+
+# A 2-8 Hz mission profile with a variable-stiffness AES: the live graph records a bag, then
+# fish-twin profile compares it with the offline run and the best fixed AES (out/profile.png).
+# 500 Hz commands: six nodes and the recorder at 1 kHz saturate two cores (docs/performance.md).
+PROFILE ?= 0:2,4:2,6:8,9:8,9:4,12:4,12:6,15:6,17:2,20:2
+PROFILE_RATE ?= 500
+demo-schedule: install
+	rm -rf out/schedule_bag out/profile.png
+	$(BIN)/python launch_scripts/run_twin.py --schedule --profile $(PROFILE) --record out/schedule_bag \
+		--duration 26 --param reel_commander:rate_hz:=$(PROFILE_RATE)
+	$(BIN)/fish-twin profile --profile $(PROFILE) --rate $(PROFILE_RATE) --skip 4 --bag out/schedule_bag \
+		--out out/profile.png
 
 test: install
 	$(BIN)/python -m pytest $(PYTEST_ARGS)

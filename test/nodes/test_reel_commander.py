@@ -86,3 +86,31 @@ def test_read_only_parameters(name: str) -> None:
         node, *_ = start(context, executor)
         value = "sim" if name == "clock_mode" else 1.0
         assert not node.set_parameters([Parameter(name, value=value)])[0].successful
+
+
+def test_an_integer_for_a_double_parameter_is_taken_as_a_double() -> None:
+    # `-p rate_hz:=500` arrives as an INTEGER parameter; rclpy alone refuses it for a double.
+    with ros_context() as (context, executor, _):
+        node, got, _ = start(context, executor, rate_hz=500, frequency_hz=3)
+        assert node.param("rate_hz") == 500.0 and isinstance(node.param("rate_hz"), float)
+        assert spin_until(executor, lambda: len(got) >= 20)
+        node.destroy_node()
+
+
+def test_a_frequency_profile_ramps_and_steps_with_a_continuous_angle() -> None:
+    with ros_context() as (context, executor, _):
+        node, got, _ = start(context, executor, rate_hz=1000.0, frequency_profile="0:2,0.1:4,0.2:4,0.2:1")
+        assert spin_until(executor, lambda: len(got) >= 400)
+        t_ns = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
+        t = (t_ns - t_ns[0]) * 1e-9
+        f = np.array([m.velocity[0] for m in got]) / (2 * math.pi)
+        phi = np.unwrap(np.array([m.position[0] for m in got]))
+        ramp, hold, after = t < 0.1 - 1e-6, (t > 0.1) & (t < 0.2 - 1e-6), t >= 0.2
+        np.testing.assert_allclose(f[ramp], 2.0 + 20.0 * t[ramp], rtol=1e-9)
+        assert np.all(f[hold] == pytest.approx(4.0)) and np.all(f[after] == pytest.approx(1.0))
+        # φm is the integral of 2π f: the trapezoid rule is exact on the ramp and the holds
+        steps, trapezoid = np.diff(phi), np.pi * (f[1:] + f[:-1]) * np.diff(t)
+        away_from_step = np.abs(t[1:] - 0.2) > 1.5e-3
+        np.testing.assert_allclose(steps[away_from_step], trapezoid[away_from_step], atol=1e-9)
+        assert not node.set_parameters([Parameter("frequency_profile", value="1:2,0:3")])[0].successful
+        node.destroy_node()

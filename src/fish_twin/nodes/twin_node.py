@@ -18,6 +18,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_policy_name_from_kind
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
@@ -136,7 +137,12 @@ class TwinNode(Node):
         self.fish: FishParams = load_params(path)
         resolved = specs(self.fish) if callable(specs) else specs
         self._specs = {s.name: s for s in resolved}
+        overrides: dict[str, Parameter] = getattr(self, "_parameter_overrides", {})
         for spec in resolved:
+            given = overrides.get(spec.name)
+            if isinstance(spec.default, float) and given is not None and given.type_ == Parameter.Type.INTEGER:
+                # `-p rate_hz:=500` arrives as an integer: a double parameter takes it as 500.0
+                overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(given.value))
             self.declare_parameter(spec.name, spec.default, spec.descriptor())
         bad = [r for s in resolved if (r := s.check(self.get_parameter(s.name).value))]
         if bad:

@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate clean
+.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-design clean
 
 install: $(STAMP)
 
@@ -72,7 +72,7 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate
+bench: bench-model bench-design bench-streams bench-graph bench-bags bench-faults bench-calibrate
 
 bench-model: install
 	@mkdir -p bench/results
@@ -97,6 +97,10 @@ bench-faults: install
 bench-calibrate: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_calibrate.py --json bench/results/calibrate.json
+
+bench-design: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_design.py --json bench/results/design.json
 
 clean:
 	rm -rf .venv .venv-kilted out bench/results .pytest_cache .mypy_cache .ruff_cache

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,8 @@ def cmd_design(args: argparse.Namespace) -> int:
         raise CliError(f"{args.out} already exists (nothing is overwritten)")
     result = design(params, mission, aes_thicknesses=[d * 1e-3 for d in args.aes_stock_mm],
                     pes_thicknesses=[d * 1e-3 for d in args.pes_stock_mm], objective=objective,
-                    torque_max=args.torque_max, power_max=args.power_max, thrust_min=args.thrust_min)
+                    torque_max=args.torque_max, power_max=args.power_max, thrust_min=args.thrust_min,
+                    workers=args.workers)
     if result.best is None:
         reasons = sorted({p.reason for p in result.points})
         raise MissionError("no stock pair meets the constraints: " + " | ".join(reasons[:4]))
@@ -146,6 +148,8 @@ def add_design_commands(sub: Any) -> None:
     p.add_argument("--thrust-min", type=nonnegative_float, default=0.0, metavar="N",
                    help="required mean forward thrust over the mission [N]")
     p.add_argument("--out", type=Path, metavar="DIR", help="write pairs.csv and pareto.png (new directory)")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="threads for the steady states (default: up to 2); the result does not depend on it")
     add_model_options(p)
     p.set_defaults(handler=cmd_design)
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +29,7 @@ import numpy as np
 from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import FishParams, ModelConvention
-from fish_twin.model.steady_state import periodic_steady_state
+from fish_twin.model.steady_state import default_steps_per_cycle, periodic_steady_state
 from fish_twin.model.stiffness import (
     VarianceQuadratic,
     aes_stiffness,
@@ -117,6 +118,10 @@ class DesignResult:
     continuous_optimum: dict[float, float]      # PES thickness [m] → mission κ1* [N m] within the bounds
 
 
+_BATCH_CONDITIONS = 120
+"""Conditions per steady-state batch in ``design``: numpy stays efficient, memory bounded."""
+
+
 @dataclass(frozen=True)
 class _PesBatch:
     a: np.ndarray          # (F, N) A of P = A + κ1 B [W]
@@ -129,13 +134,46 @@ class _PesBatch:
 
 
 def _pes_batch(params: FishParams, mission: Mission, k2: float, convention: ModelConvention | None) -> _PesBatch:
+    return _pes_batches(params, mission, [k2], convention)[0]
+
+
+def _pes_batches(params: FishParams, mission: Mission, pes: Sequence[float], convention: ModelConvention | None,
+                 *, workers: int = 1) -> list[_PesBatch]:
+    """The steady states of every (f_i, κ2_j) [Hz, N m] as one batch, per κ2 in ``pes`` order.
+
+    All conditions share one grid (the finest any of them needs, N of
+    :func:`default_steps_per_cycle`), so the answer does not depend on ``workers``: with more
+    than one, the κ2 values are split into that many batches run in threads (the integrator is
+    compiled and releases the GIL; large numpy operations do too).
+    """
     f = np.asarray(mission.frequencies_hz)
-    traj = periodic_steady_state(params, f, np.full(f.shape, k2))
-    a, b = traj.power_split(convention)
-    t0 = traj.motor_torque(0.0, convention)
-    t1 = traj.motor_torque(1.0, convention) - t0
-    lower, upper = aes_stiffness_bounds(params, f, np.full(f.shape, k2), traj)
-    return _PesBatch(a, b, t0, t1, np.mean(traj.loads.force_x, axis=-1), np.asarray(lower), float(upper))
+    k2 = np.asarray([float(x) for x in pes])
+    steps = default_steps_per_cycle(params, np.repeat(f[None, :], k2.size, 0).ravel(), np.repeat(k2, f.size))
+
+    def run(chunk: np.ndarray) -> list[_PesBatch]:
+        ff, kk = np.tile(f, chunk.size), np.repeat(chunk, f.size)
+        traj = periodic_steady_state(params, ff, kk, steps_per_cycle=steps)
+        a, b = traj.power_split(convention)
+        t0 = traj.motor_torque(0.0, convention)
+        t1 = traj.motor_torque(1.0, convention) - t0
+        lower, upper = aes_stiffness_bounds(params, ff, kk, traj)
+        thrust = np.mean(traj.loads.force_x, axis=-1)
+        lower = np.asarray(lower)
+        n = f.size
+        return [_PesBatch(a[i * n:(i + 1) * n], b[i * n:(i + 1) * n], t0[i * n:(i + 1) * n],
+                          t1[i * n:(i + 1) * n], thrust[i * n:(i + 1) * n], lower[i * n:(i + 1) * n], float(upper))
+                for i in range(chunk.size)]
+
+    def run_all(share: np.ndarray) -> list[_PesBatch]:
+        # batches of at most _BATCH_CONDITIONS: the trajectories' memory stays bounded
+        per = max(1, _BATCH_CONDITIONS // f.size)
+        return [batch for i in range(0, share.size, per) for batch in run(share[i:i + per])]
+
+    shares = [c for c in np.array_split(k2, max(1, min(workers, k2.size))) if c.size]
+    if len(shares) == 1:
+        return run_all(shares[0])
+    with ThreadPoolExecutor(max_workers=len(shares)) as pool:
+        return [batch for part in pool.map(run_all, shares) for batch in part]
 
 
 def mission_quadratic(batch: _PesBatch, mission: Mission) -> VarianceQuadratic:
@@ -177,12 +215,13 @@ def _evaluate(params: FishParams, batch: _PesBatch, mission: Mission, d1: float,
 def design(params: FishParams, mission: Mission, *, aes_thicknesses: Sequence[float],
            pes_thicknesses: Sequence[float], objective: DesignObjective = DesignObjective.VARIANCE,
            torque_max: float | None = None, power_max: float | None = None, thrust_min: float = 0.0,
-           convention: ModelConvention | None = None) -> DesignResult:
+           convention: ModelConvention | None = None, workers: int = 1) -> DesignResult:
     """The best (AES, PES) stock pair [m] for ``mission`` under the constraints (see the module docstring).
 
     ``torque_max`` [N m] and ``power_max`` [W] default to the fish's T_m,max and P_allow;
     ``thrust_min`` [N] is the forward mean thrust required over the mission. Ties in the
-    objective (the mean power does not depend on κ1) go to the smaller variance.
+    objective (the mean power does not depend on κ1) go to the smaller variance. Every (f, κ2)
+    steady state is computed in one batch, split over ``workers`` threads.
     """
     torque_max = params.motor.torque_max if torque_max is None else torque_max
     power_max = params.motor.power_allowable if power_max is None else power_max
@@ -190,9 +229,9 @@ def design(params: FishParams, mission: Mission, *, aes_thicknesses: Sequence[fl
         raise MissionError("the stock needs at least one AES and one PES thickness")
     points: list[DesignPoint] = []
     continuous: dict[float, float] = {}
-    for d2 in pes_thicknesses:
-        k2 = float(pes_stiffness(params, d2))
-        batch = _pes_batch(params, mission, k2, convention)
+    pes_values = [float(pes_stiffness(params, d2)) for d2 in pes_thicknesses]
+    batches = _pes_batches(params, mission, pes_values, convention, workers=workers)
+    for d2, k2, batch in zip(pes_thicknesses, pes_values, batches, strict=True):
         lo, hi = float(np.max(batch.lower)), batch.upper
         continuous[float(d2)] = (float(optimal_aes_stiffness(mission_quadratic(batch, mission), lo, hi))
                                  if lo <= hi else math.nan)

@@ -14,11 +14,13 @@ its mirror image.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any, cast, overload
 
 import numpy as np
 
+from fish_twin.model import tail_kernel
 from fish_twin.model.errors import SteadyStateError
 from fish_twin.model.kinematics import Drive, ReelMotion, drive_from_reel, reel_from_motor_angle
 from fish_twin.model.params import FishParams, ModelConvention
@@ -123,7 +125,27 @@ def default_steps_per_cycle(params: FishParams, frequency_hz: Any, pes_stiffness
     return n + (n % 2)
 
 
-def _stage_drives(params: FishParams, omega: np.ndarray, steps: int) -> tuple[Drive, list[FinDrive]]:
+class _Stages(Sequence[FinDrive]):
+    """The drive terms of M7 at each stage phase, made on demand from the (2N, B) arrays."""
+
+    def __init__(self, fd: FinDrive) -> None:
+        self._fd = fd
+        self._n = next(np.shape(x)[0] for x in fd if np.ndim(x))
+
+    def __len__(self) -> int:
+        return int(self._n)
+
+    @overload
+    def __getitem__(self, j: int) -> FinDrive: ...
+    @overload
+    def __getitem__(self, j: slice) -> Sequence[FinDrive]: ...
+    def __getitem__(self, j: int | slice) -> FinDrive | Sequence[FinDrive]:
+        if isinstance(j, slice):
+            return [self[i] for i in range(*j.indices(len(self)))]
+        return FinDrive(*(cast(np.ndarray, x)[j] if np.ndim(x) else x for x in self._fd))
+
+
+def _stage_drives(params: FishParams, omega: np.ndarray, steps: int) -> tuple[Drive, Sequence[FinDrive]]:
     """The drive at every RK4 stage phase of one cycle (2N phases), as (2N, B) arrays and per stage."""
     phases = np.arange(2 * steps) * (math.pi / steps)
     angle, d1, d2 = (np.asarray(x)[:, None]
@@ -132,7 +154,7 @@ def _stage_drives(params: FishParams, omega: np.ndarray, steps: int) -> tuple[Dr
     reel = ReelMotion(angle, d1 * w, d2 * w * w, d1)
     full = drive_from_reel(reel, params)
     fd = fin_drive(full)
-    return full, [FinDrive(*(np.asarray(x)[j] if np.ndim(x) else x for x in fd)) for j in range(2 * steps)]
+    return full, _Stages(FinDrive(*(np.asarray(x) if np.ndim(x) else x for x in fd)))
 
 
 def _index_drive(drive: Drive, j: Any) -> Drive:
@@ -151,9 +173,35 @@ def _transpose_drive(drive: Drive, batch: int) -> Drive:
     return Drive(reel, *(t(x) for x in drive[1:]))
 
 
+def _unit_stages(params: FishParams, steps: int) -> np.ndarray:
+    """The drive terms of M7 at the 2N stage phases of a cycle for ω = 1 rad/s, (7, 2N) (the kernel's input)."""
+    phases = np.arange(2 * steps) * (math.pi / steps)
+    angle, d1, d2 = (np.asarray(x) for x in reel_from_motor_angle(phases, params.transmission.eccentric_ratio))
+    fd = fin_drive(drive_from_reel(ReelMotion(angle, d1, d2, d1), params))
+    return np.ascontiguousarray([np.broadcast_to(np.asarray(x, dtype=float), phases.shape) for x in fd])
+
+
 def _integrate(tc: TailConstants, kappa2: np.ndarray, q: np.ndarray, v: np.ndarray, h: np.ndarray,
-               stages: list[FinDrive], n_steps: int, record: bool = False
+               stages: Sequence[FinDrive], n_steps: int, record: bool = False, *,
+               unit: np.ndarray | None = None, omega: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """RK4 over ``n_steps`` steps from (q, v) [rad, rad/s], (B,) or (R, B) for R states per condition.
+
+    With ``unit`` (:func:`_unit_stages`) and ``omega`` [rad/s] the compiled kernel runs
+    (:mod:`fish_twin.model.tail_kernel`), else the numpy path through :func:`tail.rk4_step`.
+    """
+    if unit is not None and omega is not None and tail_kernel.AVAILABLE:
+        shape = np.shape(q)
+        batch = shape[-1]
+        column = np.tile(np.arange(batch), int(np.prod(shape[:-1], dtype=int)))
+        q_end, v_end, out_q, out_v = tail_kernel.integrate(
+            np.ravel(q), np.ravel(v), column, np.ascontiguousarray(h, dtype=float), np.ascontiguousarray(
+                kappa2, dtype=float), np.ascontiguousarray(omega, dtype=float), unit, n_steps,
+            np.asarray(tc.strip_points), np.asarray(tc.strip_weights), tc.fin_normal_drag,
+            tc.fin_mass * tc.fin_com, tc.fin_inertia_o2, record)
+        rows = [out_q[k].reshape(shape) for k in range(n_steps)] if record else []
+        rows_v = [out_v[k].reshape(shape) for k in range(n_steps)] if record else []
+        return q_end.reshape(shape), v_end.reshape(shape), rows, rows_v
     qs: list[np.ndarray] = []
     vs: list[np.ndarray] = []
     m = len(stages)
@@ -181,37 +229,82 @@ def _trajectory(params: FishParams, tc: TailConstants, f: np.ndarray, k2: np.nda
                       iterations=iterations)
 
 
-def _shoot(tc: TailConstants, k2: np.ndarray, omega: np.ndarray, steps: int, stages: list[FinDrive],
-           q0: np.ndarray, v0: np.ndarray, tolerance: float, max_iterations: int
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Newton on x(T/2; x0) + x0 = 0 with a finite-difference Jacobian from the same batch.
+Jacobian = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""∂R/∂x0 of the half-period residual per condition: (J00, J01, J10, J11), each (B,)."""
 
-    Stops once the Newton update is below ``tolerance`` while the residual is already small
-    (quadratic convergence: the next residual is then far below ``tolerance``), so the caller's
-    next integration checks it. Returns (q0, v0, last residual, iterations).
+
+def _fd_jacobian(tc: TailConstants, k2: np.ndarray, omega: np.ndarray, h: np.ndarray, stages: Sequence[FinDrive],
+                 steps: int, q0: np.ndarray, v0: np.ndarray, unit: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray, Jacobian]:
+    """The residual at x0 and its finite-difference Jacobian, three trajectories in one batch."""
+    dq, dv = 1e-6, 1e-6 * omega
+    qe, ve, _, _ = _integrate(tc, k2, np.stack([q0, q0 + dq, q0]), np.stack([v0, v0, v0 + dv]),
+                              h, stages, steps // 2, unit=unit, omega=omega)
+    jac = ((qe[1] - qe[0]) / dq + 1.0, (qe[2] - qe[0]) / dv, (ve[1] - ve[0]) / dq, (ve[2] - ve[0]) / dv + 1.0)
+    return qe[0] + q0, ve[0] + v0, jac
+
+
+def _broyden(jac: Jacobian, s_q: np.ndarray, s_v: np.ndarray, y_q: np.ndarray, y_v: np.ndarray,
+             omega: np.ndarray) -> Jacobian:
+    """Broyden's rank-one update J + (y − J s) sᵀW / (sᵀW s), W = diag(1, 1/ω²) (q̇ scaled by 1/ω)."""
+    j00, j01, j10, j11 = jac
+    wq, wv = s_q, s_v / (omega * omega)
+    denom = s_q * wq + s_v * wv
+    safe = denom > 1e-300
+    denom = np.where(safe, denom, 1.0)
+    e_q = np.where(safe, y_q - (j00 * s_q + j01 * s_v), 0.0) / denom
+    e_v = np.where(safe, y_v - (j10 * s_q + j11 * s_v), 0.0) / denom
+    return j00 + e_q * wq, j01 + e_q * wv, j10 + e_v * wq, j11 + e_v * wv
+
+
+def _shoot(tc: TailConstants, k2: np.ndarray, omega: np.ndarray, steps: int, stages: Sequence[FinDrive],
+           q0: np.ndarray, v0: np.ndarray, tolerance: float, max_iterations: int, *,
+           jacobian: Jacobian | None = None, record: bool = False, unit: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, Jacobian, list[np.ndarray], list[np.ndarray]]:
+    """Newton–Broyden on R(x0) = x(T/2; x0) + x0 = 0 over half a period.
+
+    The first Jacobian is a finite difference from the same batch (three trajectories), unless
+    one is given (e.g. from a coarser grid); after it every iteration integrates the nominal
+    trajectory alone and updates the Jacobian by Broyden's formula (superlinear convergence).
+    Stops when the residual at x0 is below ``tolerance``; with ``record`` the half cycle from
+    that x0 is returned. Returns (q0, v0, residual, iterations, Jacobian, qs, vs).
     """
     h = (2.0 * math.pi / steps) / omega
-    dq, dv = 1e-6, 1e-6 * omega
     residual = np.full_like(q0, np.inf)
+    jac = jacobian
+    last: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None   # (r_q, r_v, step_q, step_v)
+    qs: list[np.ndarray] = []
+    vs: list[np.ndarray] = []
     for iteration in range(1, max_iterations + 1):
-        qe, ve, _, _ = _integrate(tc, k2, np.stack([q0, q0 + dq, q0]), np.stack([v0, v0, v0 + dv]),
-                                  h, stages, steps // 2)
-        r_q, r_v = qe[0] + q0, ve[0] + v0
+        if jac is None:
+            r_q, r_v, jac = _fd_jacobian(tc, k2, omega, h, stages, steps, q0, v0, unit)
+            qs, vs = [], []
+        else:
+            q_end, v_end, qs, vs = _integrate(tc, k2, q0, v0, h, stages, steps // 2, record=record, unit=unit,
+                                              omega=omega)
+            r_q, r_v = q_end + q0, v_end + v0
+            if last is not None:
+                jac = _broyden(jac, last[2], last[3], r_q - last[0], r_v - last[1], omega)
         residual = np.maximum(np.abs(r_q), np.abs(r_v) / omega)
         if not np.all(np.isfinite(residual)):
             break
-        j00 = (qe[1] - qe[0]) / dq + 1.0
-        j01 = (qe[2] - qe[0]) / dv
-        j10 = (ve[1] - ve[0]) / dq
-        j11 = (ve[2] - ve[0]) / dv + 1.0
+        if np.all(residual < tolerance) and (qs or not record):
+            return q0, v0, residual, iteration, jac, qs, vs
+        j00, j01, j10, j11 = jac
         det = j00 * j11 - j01 * j10
         step_q = (j11 * r_q - j01 * r_v) / det
         step_v = (j00 * r_v - j10 * r_q) / det
+        # Converged conditions stay put (a zero step), so Broyden leaves their Jacobian alone.
+        done = residual < tolerance
+        step_q, step_v = np.where(done, 0.0, step_q), np.where(done, 0.0, step_v)
         q0, v0 = q0 - step_q, v0 - step_v
-        update = np.maximum(np.abs(step_q), np.abs(step_v) / omega)
-        if np.all(residual < tolerance) or (np.all(update < tolerance) and np.all(residual < 1e-5)):
-            return q0, v0, residual, iteration
-    return q0, v0, residual, max_iterations
+        last = (r_q, r_v, -step_q, -step_v)
+    return q0, v0, residual, max_iterations, jac if jac is not None else _nan_jacobian(q0), qs, vs
+
+
+def _nan_jacobian(like: np.ndarray) -> Jacobian:
+    nan = np.full_like(like, np.nan)
+    return nan, nan, nan, nan
 
 
 def periodic_steady_state(params: FishParams, frequency_hz: Any, pes_stiffness: Any, *,
@@ -247,23 +340,24 @@ def periodic_steady_state(params: FishParams, frequency_hz: Any, pes_stiffness: 
 
     q0, v0 = np.zeros_like(f), np.zeros_like(f)
     iterations = 0
+    jacobian: Jacobian | None = None
     if initial_state is not None:
         q0 = np.broadcast_to(np.asarray(initial_state[0], dtype=float), f.shape).copy()
         v0 = np.broadcast_to(np.asarray(initial_state[1], dtype=float), f.shape).copy()
     elif steps >= 4 * _COARSE_MIN_STEPS:
-        # A cheap start: shoot on a 4× coarser grid (still stable, ω_n h ≤ 1), then refine.
+        # A cheap start: shoot on a 4× coarser grid (still stable, ω_n h ≤ 1); its Jacobian
+        # starts the fine grid's Broyden iterations, which then integrate one trajectory each.
         coarse = (steps // 8) * 2
         _, coarse_stages = _stage_drives(params, omega, coarse)
-        q0, v0, _, iterations = _shoot(tc, k2, omega, coarse, coarse_stages, q0, v0, 1e-6, max_iterations)
-    residual = np.full_like(f, np.inf)
-    for _ in range(3):
-        q0, v0, _, n = _shoot(tc, k2, omega, steps, stages, q0, v0, tolerance, max_iterations)
-        iterations += n
-        # The recorded half cycle doubles as the check of the final Newton update.
-        q_end, v_end, qs, vs = _integrate(tc, k2, q0, v0, h, stages, half, record=True)
-        residual = np.maximum(np.abs(q_end + q0), np.abs(v_end + v0) / omega)
-        if np.all(residual < tolerance) or not np.all(np.isfinite(residual)):
-            break
+        q0, v0, _, iterations, jacobian, _, _ = _shoot(tc, k2, omega, coarse, coarse_stages, q0, v0, 1e-6,
+                                                       max_iterations, unit=_unit_stages(params, coarse))
+    # The fine grid: the recorded half cycle is that of the accepted x0 (no separate check pass).
+    unit = _unit_stages(params, steps)
+    q0, v0, residual, n, _, qs, vs = _shoot(tc, k2, omega, steps, stages, q0, v0, tolerance, max_iterations,
+                                            jacobian=jacobian, record=True, unit=unit)
+    iterations += n
+    if not qs:        # not converged: the half cycle from the last x0, for the error report
+        _, _, qs, vs = _integrate(tc, k2, q0, v0, h, stages, half, record=True, unit=unit, omega=omega)
     if not np.all(np.isfinite(residual)) or np.any(residual > ACCEPT_TOLERANCE):
         worst = int(np.nanargmax(np.where(np.isfinite(residual), residual, np.inf)))
         raise SteadyStateError(
@@ -294,7 +388,8 @@ def simulate_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any
     h = (2.0 * math.pi / steps) / omega
     full_drive, stages = _stage_drives(params, omega, steps)
     n = math.floor(duration_s / float(h[0]) + 1e-9)
-    q_end, v_end, qs, vs = _integrate(tc, k2, np.zeros_like(f), np.zeros_like(f), h, stages, n, record=True)
+    q_end, v_end, qs, vs = _integrate(tc, k2, np.zeros_like(f), np.zeros_like(f), h, stages, n, record=True,
+                                      unit=_unit_stages(params, steps), omega=omega)
     q = np.stack([*qs, q_end], axis=1)
     v = np.stack([*vs, v_end], axis=1)
     return _trajectory(params, tc, f, k2, steps, full_drive, q, v, np.arange(n + 1),
@@ -318,17 +413,18 @@ def settle_from_rest(params: FishParams, frequency_hz: Any, pes_stiffness: Any, 
     omega = 2.0 * math.pi * f
     h = (2.0 * math.pi / steps) / omega
     full_drive, stages = _stage_drives(params, omega, steps)
+    unit = _unit_stages(params, steps)
     q, v = np.zeros_like(f), np.zeros_like(f)
     change = np.full_like(f, np.inf)
     for cycle in range(1, max_cycles + 1):  # noqa: B007 - reported below
-        q_new, v_new, _, _ = _integrate(tc, k2, q, v, h, stages, steps)
+        q_new, v_new, _, _ = _integrate(tc, k2, q, v, h, stages, steps, unit=unit, omega=omega)
         change = np.maximum(np.abs(q_new - q), np.abs(v_new - v) / omega)
         q, v = q_new, v_new
         if np.all(change < tolerance):
             break
     else:
         raise SteadyStateError(f"not settled after {max_cycles} cycles (change {np.max(change):.3g} rad)")
-    q_end, v_end, qs, vs = _integrate(tc, k2, q, v, h, stages, steps, record=True)
+    q_end, v_end, qs, vs = _integrate(tc, k2, q, v, h, stages, steps, record=True, unit=unit, omega=omega)
     residual = np.maximum(np.abs(q_end - q), np.abs(v_end - v) / omega)
     return _trajectory(params, tc, f, k2, steps, full_drive, np.stack(qs, axis=1), np.stack(vs, axis=1),
                        np.arange(steps), True, residual, cycle + 1)

@@ -1,0 +1,45 @@
+"""The compiled RK4 kernel against the numpy path it replaces: the same numbers, to rounding."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fish_twin.model import steady_state, tail_kernel
+from fish_twin.model.design import Mission, design
+from fish_twin.model.params import FishParams, Hydrodynamics, load_params
+from fish_twin.model.tail import TailConstants
+
+from ..conftest import CONFIG
+
+
+@pytest.mark.skipif(not tail_kernel.AVAILABLE, reason="numba not installed")
+@pytest.mark.parametrize("reactive", [False, True])
+def test_the_kernel_integrates_as_the_numpy_path(params: FishParams, reactive: bool) -> None:
+    p = load_params(CONFIG / "fish_reactive.yaml") if reactive else params
+    assert (p.model.hydrodynamics is Hydrodynamics.MORISON_REACTIVE) == reactive
+    rng = np.random.default_rng(7)
+    f = rng.uniform(0.5, 10.0, 40)
+    k2 = rng.uniform(0.5, 20.0, 40)
+    steps = 512
+    tc = TailConstants.from_params(p)
+    omega = 2 * math.pi * f
+    h = (2 * math.pi / steps) / omega
+    _, stages = steady_state._stage_drives(p, omega, steps)
+    unit = steady_state._unit_stages(p, steps)
+    q0, v0 = rng.normal(0, 0.5, (3, 40)), rng.normal(0, 20.0, (3, 40))
+    numpy_path = steady_state._integrate(tc, k2, q0, v0, h, stages, 300, record=True)
+    kernel = steady_state._integrate(tc, k2, q0, v0, h, stages, 300, record=True, unit=unit, omega=omega)
+    for a, b in zip(numpy_path[:2], kernel[:2], strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.stack(kernel[2]), np.stack(numpy_path[2]), rtol=1e-12, atol=1e-12)
+
+
+def test_the_design_does_not_depend_on_the_threads(params: FishParams) -> None:
+    mission = Mission.of([2.0, 4.0, 7.0], [0.3, 0.3, 0.4])
+    kw = {"aes_thicknesses": [d * 1e-4 for d in range(2, 14)], "pes_thicknesses": [2e-4, 4e-4, 6e-4, 8e-4]}
+    one, two = design(params, mission, workers=1, **kw), design(params, mission, workers=2, **kw)
+    assert [(p.variance, p.peak_power, p.mean_thrust) for p in one.points] == \
+        [(p.variance, p.peak_power, p.mean_thrust) for p in two.points]

@@ -3,7 +3,7 @@
 ``run_twin.py --schedule --profile ... --record`` runs stiffness_scheduler beside the twin and
 motor_power follows its setpoints; the recorded bag, measured by ``fish-twin profile --bag``,
 must agree with the same profile run offline through the live layer within 2 % in energy and
-power variance (seen: 0.04 % and 0.24 %), and its setpoints must be rate-limited, inside the
+power variance (seen at 500 Hz: 0.02 % and 0.03 %), and its setpoints must be rate-limited, inside the
 actuator's range and settle on the offline ones.
 """
 
@@ -29,7 +29,7 @@ pytestmark = pytest.mark.timeout(180)
 # 4 s at 2 Hz (the scheduler has settled before the span compared), a ramp up to 6 Hz, a step
 # down to 3 Hz, a step up to 8 Hz.
 PROFILE = "0:2,4:2,5.5:6,8:6,8:3,10.5:3,10.5:8,13:8"
-RATE_HZ = 1000.0
+RATE_HZ = 500.0           # at 1 kHz six processes and the recorder saturate two cores (docs/design.md)
 GRID = [1.0 + 0.25 * k for k in range(37)]          # stiffness_scheduler's default grid
 
 

@@ -143,7 +143,7 @@ def plot_pareto(points: Sequence[DesignPoint], front: Sequence[DesignPoint], bes
                 objective: DesignObjective, path: Path) -> None:
     """pareto.png: every feasible stock pair's mean power against its variance (or peak power).
 
-    Coloured by forward thrust; the Pareto front joined, the best pair marked.
+    Coloured by forward thrust; the Pareto front ringed, the best pair marked.
     """
     def second(p: DesignPoint) -> float:
         return p.peak_power if objective is DesignObjective.PEAK_POWER else p.variance
@@ -152,8 +152,10 @@ def plot_pareto(points: Sequence[DesignPoint], front: Sequence[DesignPoint], bes
     sc = ax.scatter([second(p) for p in feasible], [p.mean_power for p in feasible],
                     c=[-p.mean_thrust for p in feasible], cmap="viridis", s=14)
     fig.colorbar(sc, ax=ax, label="mean forward thrust [N]")
-    ordered = sorted(front, key=second)
-    ax.plot([second(p) for p in ordered], [p.mean_power for p in ordered], "k.-", lw=1, label="Pareto front")
+    # The front is three-dimensional (mean power, variance or peak, thrust): its pairs are ringed,
+    # not joined (a line through a projection would cross dominated pairs).
+    ax.scatter([second(p) for p in front], [p.mean_power for p in front], s=70, facecolors="none",
+               edgecolors="k", linewidths=1.2, label=f"Pareto front ({len(front)} pairs)")
     ax.plot([second(best)], [best.mean_power], "r*", ms=14,
             label=f"best: AES {best.aes_thickness * 1e3:.1f} mm, PES {best.pes_thickness * 1e3:.1f} mm")
     ax.set_xlabel("mission peak power [W]" if objective is DesignObjective.PEAK_POWER

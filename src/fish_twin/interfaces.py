@@ -25,6 +25,8 @@ __all__ = [
     "RECORDED_ABSOLUTE",
     "REEL_COMMAND",
     "REEL_COMMAND_INPUT",
+    "SIM_ACK",
+    "SIM_DONE",
     "TAIL_JOINT_STATES",
     "TAIL_WRENCH",
     "TUNER_AES_COMMAND",
@@ -98,6 +100,11 @@ MOTOR_STATE_MEASURED = Topic("motor/state_measured", _JOINT_STATE, QosKind.INPUT
 """A real fish's measured motor state (joint ``motor``: velocity [rad/s], effort [N m]); input."""
 MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.INPUT)
 """A real fish's measured motor power [W], unstamped; input."""
+SIM_ACK = Topic("sim/ack", "std_msgs/msg/Header", QosKind.STREAM)
+"""Sim mode: a consumer's acknowledgement (frame_id = its node name, stamp = the newest command
+stamp it has handled); the commander stays within ``lockstep_window_s`` of the slowest one."""
+SIM_DONE = "[fish_twin] sim run complete:"
+"""The line the commander prints once every consumer has acked the last command of a sim run."""
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.DIAGNOSTICS)
 """Every node's status."""
 

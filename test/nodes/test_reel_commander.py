@@ -55,16 +55,18 @@ def test_kinematics_and_continuity(params) -> None:
 def test_sim_mode_publishes_clock_faster_than_real_time() -> None:
     with ros_context() as (context, executor, _):
         # 500 Hz of sim time at 4x: 2 kHz of commands (this test's one thread also receives them).
-        node, got, clocks = start(context, executor, clock_mode="sim", real_time_factor=4.0, rate_hz=500.0)
+        # No lockstep consumer: the commander paces itself at the factor alone.
+        node, got, clocks = start(context, executor, clock_mode="sim", real_time_factor=4.0, rate_hz=500.0,
+                                  lockstep_consumers="")
         assert spin_until(executor, lambda: len(got) >= 1000 and len(clocks) > 10, timeout_s=20)
         stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
         assert stamps[0] > 0                                          # nothing stamped 0
         assert np.all(np.diff(stamps) == 2_000_000)                   # exact 2 ms sim-time grid
         ticks = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks])
         assert np.all(np.diff(ticks) > 0) and np.all(ticks % 2_000_000 == 0)
-        assert node._ticks_per_callback == 4                          # 2 kHz of commands, 500 Hz callbacks
-        # /clock at about clock_rate_hz (100 Hz wall), not once per command: far fewer messages.
-        assert len(clocks) < len(got) / 5
+        assert np.all(np.diff(ticks) == 50_000_000)                   # every 1/clock_rate_hz of sim time
+        assert len(clocks) < len(got) / 5                             # not once per command
+        assert node._driver is not None and node._driver.achieved_factor == pytest.approx(4.0, rel=0.3)
 
 
 def test_reel_only_and_parameter_validation() -> None:
@@ -102,7 +104,7 @@ def test_a_frequency_profile_ramps_and_steps_with_a_continuous_angle() -> None:
         node, got, _ = start(context, executor, rate_hz=1000.0, frequency_profile="0:2,0.1:4,0.2:4,0.2:1")
         assert spin_until(executor, lambda: len(got) >= 400)
         t_ns = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
-        t = (t_ns - t_ns[0]) * 1e-9
+        t = (t_ns - node._t_ref_ns) * 1e-9          # the profile's clock (the probe may miss the first)
         f = np.array([m.velocity[0] for m in got]) / (2 * math.pi)
         phi = np.unwrap(np.array([m.position[0] for m in got]))
         ramp, hold, after = t < 0.1 - 1e-6, (t > 0.1) & (t < 0.2 - 1e-6), t >= 0.2

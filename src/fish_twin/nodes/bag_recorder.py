@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import re
+import struct
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,9 +25,18 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from std_msgs.msg import Float64MultiArray
 
 from fish_twin.bag.writer import BagWriter
-from fish_twin.interfaces import MOTOR_POWER_STATS, RECORDED_ABSOLUTE, TWIN_TOPICS, QosKind, topic_by_name
+from fish_twin.interfaces import (
+    MOTOR_POWER_STATS,
+    MOTOR_STATE,
+    NS_PER_S,
+    RECORDED_ABSOLUTE,
+    TWIN_TOPICS,
+    QosKind,
+    topic_by_name,
+)
 from fish_twin.model.params import FishParams, default_params_path
 from fish_twin.nodes.diagnostics import OK, WARN
+from fish_twin.nodes.lockstep import LockstepAck
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.twin_node import TwinNode, create_draining_subscription
@@ -109,6 +119,8 @@ class BagRecorder(TwinNode):
             for topic in (*TWIN_TOPICS, *RECORDED_ABSOLUTE):
                 self._subscribe(topic.resolve(ns), topic.type_name, None)
         self._stats_topic = MOTOR_POWER_STATS.resolve(ns)
+        self._ack_topic = MOTOR_STATE.resolve(ns)       # the end of the chain: acked in sim mode
+        self.lockstep = LockstepAck(self)
         self.create_timer(self.param("discovery_period_s"), self._discover)
 
     def _resolve(self, name: str) -> str:
@@ -153,6 +165,10 @@ class BagRecorder(TwinNode):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        if topic == self._ack_topic and self.lockstep.enabled and len(data) >= 12:
+            # CDR: a 4-byte encapsulation header (byte 1: 1 = little endian), then header.stamp
+            sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+            self.lockstep.handled(sec * NS_PER_S + nanosec)
         if topic == self._stats_topic:
             stats = deserialize_message(data, Float64MultiArray)
             if len(stats.data) > 8:

@@ -41,6 +41,7 @@ from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerSt
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
+from fish_twin.nodes.lockstep import LockstepAck
 from fish_twin.nodes.messages import joint_map
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
@@ -97,6 +98,7 @@ class MotorPower(TwinNode):
         self._energy_pub = self.publisher(Float64, AES_ENERGY)
         self._stats_pub = self.publisher(Float64MultiArray, MOTOR_POWER_STATS)
         self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state)
+        self.lockstep = LockstepAck(self)
         self._measured = self._make_measured()
         self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state)
         self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power)
@@ -133,6 +135,12 @@ class MotorPower(TwinNode):
 
     def on_tail_state(self, msg: JointState) -> None:
         """One tail state → T_m, P_m, E_aes, statistics (:class:`MotorFromTail`, M1–M12)."""
+        try:
+            self._on_tail_state(msg)
+        finally:
+            self.lockstep.handled(stamp_ns(msg.header.stamp))
+
+    def _on_tail_state(self, msg: JointState) -> None:
         try:
             theta1, rate1, tau = joint_map(msg, ("aes", "pes"))["aes"]
         except KeyError:

@@ -12,22 +12,22 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from fish_twin.interfaces import REEL_COMMAND, set_stamp
 from fish_twin.model.design import MissionError
 from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.mission_profile import FrequencyProfile
-from fish_twin.nodes.diagnostics import OK
+from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
+from fish_twin.nodes.sim_driver import SimDriver
 from fish_twin.nodes.twin_node import TwinNode, guarded
 
 
@@ -48,9 +48,18 @@ SPECS = (
     ParamSpec("rate_hz", 1000.0, "command rate", "Hz", 1.0, 5000.0),
     ParamSpec("clock_mode", "wall", "time source: wall clock, or simulated time published on /clock",
               choices=("wall", "sim"), read_only=True),
-    ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second (clock_mode sim)", "-", 0.1, 100.0),
-    ParamSpec("clock_rate_hz", 100.0, "clock_mode sim: /clock messages per wall second (every node with "
-              "use_sim_time wakes for each; commands carry their own stamps)", "Hz", 1.0, 1000.0),
+    ParamSpec("real_time_factor", 1.0, "clock_mode sim: simulated seconds per wall second at most; 0 = as fast "
+              "as the lockstep consumers allow", "-", 0.0, 1000.0),
+    ParamSpec("clock_rate_hz", 20.0, "clock_mode sim: /clock messages per simulated second (every node with "
+              "use_sim_time wakes for each; commands carry their own stamps)", "Hz", 1.0, 1000.0, read_only=True),
+    ParamSpec("lockstep_consumers", "tail_dynamics,motor_power", "clock_mode sim: nodes (names) that must ack "
+              "on sim/ack before commands start; any other node that acks joins", read_only=True),
+    ParamSpec("lockstep_window_s", 0.2, "clock_mode sim: most command time ahead of the slowest consumer's ack",
+              "s", 0.001, 10.0, read_only=True),
+    ParamSpec("on_consumer_lost", "pause", "clock_mode sim: a consumer silent for 1 s pauses the graph until it "
+              "is back, or is left out", choices=("pause", "continue"), read_only=True),
+    ParamSpec("sim_duration_s", 0.0, "clock_mode sim: stop commanding after this much simulated time "
+              "(0 = never)", "s", 0.0, 1e6, read_only=True),
     ParamSpec("joints", "both", "joints sent: both, motor only, or reel only (like a reel encoder)",
               choices=("both", "motor", "reel")),
     ParamSpec("burst", 3, "wall mode: commands published together per wake-up (their stamps stay on the "
@@ -59,8 +68,6 @@ SPECS = (
               read_only=True),
 )
 
-# Sim mode: wall-clock callbacks per second at most; faster command rates batch several ticks.
-_MAX_CALLBACK_HZ = 500.0
 # Wall mode: ticks published late at most (a longer stall restarts the tick grid).
 _MAX_CATCH_UP = 200
 
@@ -72,9 +79,6 @@ class ReelCommander(TwinNode):
         super().__init__("reel_commander", SPECS, **kwargs)
         self._pub = self.publisher(JointState, REEL_COMMAND)
         self._sim = self.param("clock_mode") == "sim"
-        self._clock_pub = (self.create_publisher(ClockMsg, "/clock",
-                                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-                           if self._sim else None)
         self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self._omega = 2.0 * math.pi * self.param("frequency_hz")
         self._period_ns = 1e9 / self.param("rate_hz")       # cached: used at every tick
@@ -83,14 +87,13 @@ class ReelCommander(TwinNode):
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
         self._profile = self._parse_profile(self.param("frequency_profile"))
         self._sim_ns = 0
-        self._sim_origin_ns = 0
-        self._next_clock_ns = 0
         self._tick_index = 0
         self._grid_origin_ns: int | None = None
         self._last_ns: int | None = None
         self.sent = 0
         self.last_sent_ns = 0
         self._timer = None
+        self._driver: SimDriver | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -99,11 +102,13 @@ class ReelCommander(TwinNode):
 
     def _make_timer(self) -> None:
         if self._sim:
-            if self._timer is not None:
-                self.destroy_timer(self._timer)
-            rate = self.param("rate_hz") * self.param("real_time_factor")
-            self._ticks_per_callback = max(1, math.ceil(rate / _MAX_CALLBACK_HZ))
-            self._timer = self.create_timer(self._ticks_per_callback / rate, self._on_timer, clock=self._wall)
+            if self._driver is None:
+                self._driver = SimDriver(
+                    self, self._publish_sim, rate_hz=self.param("rate_hz"),
+                    real_time_factor=self.param("real_time_factor"),
+                    consumers=[c.strip() for c in self.param("lockstep_consumers").split(",") if c.strip()],
+                    window_s=self.param("lockstep_window_s"), pause_on_loss=self.param("on_consumer_lost") == "pause",
+                    clock_rate_hz=self.param("clock_rate_hz"), duration_s=self.param("sim_duration_s"))
         elif self._thread is None:
             # Wall mode: a plain thread sleeps to the next due tick and publishes. At 1 kHz an
             # rclpy timer costs ~2x the CPU (an executor wake-up per tick); the executor thread
@@ -129,7 +134,8 @@ class ReelCommander(TwinNode):
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
         last = f"{self.last_sent_ns * 1e-9:.6f} s" if self.sent else "none"
-        print(f"[fish_twin] reel_commander sent {self.sent} commands, last stamp {last}", flush=True)
+        sim = f"; {self._driver.summary()}" if self._driver is not None else ""
+        print(f"[fish_twin] reel_commander sent {self.sent} commands, last stamp {last}{sim}", flush=True)
 
     def destroy_node(self) -> None:
         """Stop the publishing thread, then destroy the node."""
@@ -175,23 +181,21 @@ class ReelCommander(TwinNode):
             self._profile = self._parse_profile(self.param("frequency_profile"))
         if "burst" in names:
             self._burst = self.param("burst")
-        if names & {"rate_hz", "real_time_factor"}:
+        if self._driver is not None and "real_time_factor" in names:
+            gate, factor = self._driver.gate, self.param("real_time_factor")
+            if factor > 0 and gate.started_s is not None:    # continue from here at the new pace
+                gate.started_s = time.monotonic() - gate.newest_ns * 1e-9 / factor
+            gate.real_time_factor = factor
+        if "rate_hz" in names and self._driver is not None:
+            self._driver.period_ns = 1e9 / self.param("rate_hz")
+            self._driver.tick = math.floor(self._sim_ns / self._driver.period_ns) + 1
+        elif "rate_hz" in names:
             self._period_ns = 1e9 / self.param("rate_hz")
             self._grid_origin_ns = None                       # wall: a new grid from now
-            self._sim_origin_ns, self._tick_index = self._sim_ns, 0   # sim: continue from here
-            self._make_timer()
 
-    def _on_timer(self) -> None:
-        for _ in range(self._ticks_per_callback):
-            self._sim_ns = self._tick_ns(self._tick_index + 1, origin=self._sim_origin_ns)
-            self._tick_index += 1
-            self._publish(self._sim_ns)
-        now_wall = self._wall.now().nanoseconds
-        if self._clock_pub is not None and now_wall >= self._next_clock_ns:
-            self._next_clock_ns = now_wall + round(1e9 / self.param("clock_rate_hz"))
-            clock = ClockMsg()
-            set_stamp(clock.clock, self._sim_ns)
-            self._clock_pub.publish(clock)
+    def _publish_sim(self, t_ns: int) -> None:
+        self._sim_ns = t_ns
+        self._publish(t_ns)
 
     def _tick_ns(self, k: int, origin: int) -> int:
         return int(origin + round(k * self._period_ns))
@@ -236,7 +240,16 @@ class ReelCommander(TwinNode):
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""
         frequency = self.motor_speed(self._last_ns or 0) / (2.0 * math.pi)
-        return OK, f"commanding {frequency:g} Hz" + (" (profile)" if self._profile else ""), {
+        values: dict[str, Any] = {}
+        level, note = OK, ""
+        if self._driver is not None:
+            values = self._driver.diagnostic_values()
+            factor = self._driver.gate.real_time_factor
+            if values["waiting_for"]:
+                level, note = WARN, f"; waiting for {values['waiting_for']}"
+            elif factor > 0 and self.sent > 1000 and values["achieved_factor"] < 0.9 * factor:
+                level, note = WARN, f"; ×{values['achieved_factor']:.2f} achieved of ×{factor:g} requested"
+        return level, f"commanding {frequency:g} Hz" + (" (profile)" if self._profile else "") + note, {**values,
             "frequency_hz": frequency, "rate_hz": self.param("rate_hz"),
             "clock_mode": self.param("clock_mode"), "commands_sent": self.sent,
             "profile_origin_ns": self._t_ref_ns if self._profile is not None and self._t_ref_ns is not None else 0}

@@ -21,6 +21,7 @@ from fish_twin.live.command import CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
+from fish_twin.nodes.lockstep import LockstepAck
 from fish_twin.nodes.messages import command_from_joint_state
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
@@ -55,6 +56,7 @@ class TailDynamics(TwinNode):
         self._origin = StampOrigin()
         self.stream = StreamMonitor()
         self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command)
+        self.lockstep = LockstepAck(self)
         self.accepted = 0
         self.diverged = 0
         self.holding = False
@@ -85,6 +87,12 @@ class TailDynamics(TwinNode):
 
     def on_command(self, msg: JointState) -> None:
         """One ``reel/command``: integrate the tail to its stamp and publish, or refuse it."""
+        try:
+            self._on_command(msg)
+        finally:
+            self.lockstep.handled(stamp_ns(msg.header.stamp))
+
+    def _on_command(self, msg: JointState) -> None:
         try:
             command = command_from_joint_state(msg, self._origin)
             sample = self._integrator.push(command)

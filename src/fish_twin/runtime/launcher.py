@@ -12,9 +12,11 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -22,8 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from fish_twin.interfaces import SIM_DONE
 from fish_twin.paths import config_file
-from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
+from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, without_shared_memory
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
 from fish_twin.runtime.shm_clean import clean_zombie_shm
 
@@ -55,6 +58,8 @@ class Launcher:
         self.out = out
         self._lock = threading.Lock()
         self._stopping = threading.Event()
+        self.sim_done = threading.Event()          # the commander's sim run is complete
+        self._tmp: Path | None = None              # derived profile files
 
     def _say(self, text: str) -> None:
         with self._lock:
@@ -66,13 +71,16 @@ class Launcher:
         for line in proc.stdout:
             if line.startswith(READY):
                 child.ready.set()
+            elif line.startswith(SIM_DONE):
+                self.sim_done.set()
             self._say(f"[{child.entry.name}] {line.rstrip()}")
 
-    def start(self, child: Child) -> None:
-        """Start (or restart) one node's process and forward its output."""
+    def start(self, child: Child, *, udp_only: bool = False) -> None:
+        """Start (or restart) one node's process and forward its output (``udp_only``: without SHM)."""
         child.ready.clear()
+        env = without_shared_memory(self.env, self._scratch()) if udp_only else self.env
         child.process = subprocess.Popen(
-            child.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            child.argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             bufsize=1, start_new_session=True)
         child.started_at = time.monotonic()
         child.pump = threading.Thread(target=self._pump, args=(child, child.process), daemon=True)
@@ -93,11 +101,11 @@ class Launcher:
                 return False
         return True
 
-    def watch(self, until: float | None) -> int:
-        """Watch the children until ``until`` (monotonic) or a stop request; returns an exit code."""
+    def watch(self, until: float | None, done: threading.Event | None = None) -> int:
+        """Watch the children until ``until`` (monotonic), ``done`` or a stop request; returns an exit code."""
         code = 0
         while not self._stopping.is_set():
-            if until is not None and time.monotonic() >= until:
+            if (until is not None and time.monotonic() >= until) or (done is not None and done.is_set()):
                 break
             for child in self.children:
                 proc = child.process
@@ -112,12 +120,17 @@ class Launcher:
                         cleaned = clean_zombie_shm()
                         if cleaned:
                             self._say(f"[run_twin] removed {cleaned} shared-memory files of dead processes")
-                    self.start(child)
+                    self.start(child, udp_only=proc.returncode is not None and proc.returncode < 0)
                 else:
                     code = proc.returncode or 1
                     self._stopping.set()
             self._stopping.wait(0.05)
         return code
+
+    def _scratch(self) -> Path:
+        if self._tmp is None:
+            self._tmp = Path(tempfile.mkdtemp(prefix="fish_twin_launcher_"))
+        return self._tmp
 
     def request_stop(self) -> None:
         """Ask the watch loop to stop the graph (from a signal handler)."""
@@ -144,6 +157,8 @@ class Launcher:
         for child in self.children:
             if child.pump is not None:
                 child.pump.join(max(0.0, deadline - time.monotonic()))
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
         return [c.process.returncode if c.process else None for c in self.children]
 
 
@@ -175,6 +190,19 @@ def node_argv(entry: NodeEntry, *, namespace: str, params_file: Path, fish_param
     return argv
 
 
+def _factor(text: str) -> float:
+    """``--real-time-factor``: a number > 0, or max (0 for the commander)."""
+    if text.strip().lower() == "max":
+        return 0.0
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or max, got {text!r}") from None
+    if not (value > 0 and value < 1e3):
+        raise argparse.ArgumentTypeError(f"expected 0 < X < 1000 or max, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="run_twin", description="Start the fish_twin node graph.")
     ap.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
@@ -190,7 +218,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--schedule", action="store_true",
                     help="variable-stiffness AES: run stiffness_scheduler and let motor_power follow it")
     ap.add_argument("--sim", action="store_true", help="simulated time: the commander publishes /clock")
-    ap.add_argument("--real-time-factor", type=float, default=None, metavar="X", help="with --sim")
+    ap.add_argument("--real-time-factor", type=_factor, default=None, metavar="X|max",
+                    help="with --sim: simulated seconds per wall second at most, or max (as fast as the "
+                         "graph allows); the graph runs in lockstep and loses nothing")
+    ap.add_argument("--sim-duration", type=float, default=None, metavar="S",
+                    help="with --sim: command S seconds of simulated time, then stop once every consumer has it")
     ap.add_argument("--no-commander", action="store_true",
                     help="leave out reel_commander: follow an external reel/command publisher")
     ap.add_argument("--record", type=Path, default=None, metavar="DIR",
@@ -226,6 +258,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:
             overrides.append(f"reel_commander:real_time_factor:={float(args.real_time_factor)}")
+        if args.sim_duration is not None:
+            overrides.append(f"reel_commander:sim_duration_s:={float(args.sim_duration)}")
+        consumers = ["tail_dynamics", "motor_power"] + (["bag_recorder"] if args.record is not None else [])
+        overrides.append(f"reel_commander:lockstep_consumers:={','.join(consumers)}")
+        # lockstep is lossless by construction only over reliable subscriptions
+        for node in ("tail_dynamics", "stiffness_scheduler"):
+            overrides.append(f"{node}:qos_overrides.{args.namespace.rstrip('/')}/reel/command."
+                             "subscription.reliability:=reliable")
     if args.record is not None:
         if args.record.exists():
             print(f"run_twin: error: {args.record} already exists (a bag is never overwritten)", file=sys.stderr)
@@ -251,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             launcher._say(f"[run_twin] not every node was ready within {args.ready_timeout} s")
         until = None if args.duration is None else time.monotonic() + args.duration
-        code = launcher.watch(until)
+        code = launcher.watch(until, done=launcher.sim_done if args.sim_duration is not None else None)
     finally:
         codes = launcher.stop_all()
         names = (c.entry.name for c in children)

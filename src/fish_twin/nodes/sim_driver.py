@@ -1,0 +1,121 @@
+"""The commander's simulated time: lockstep with the graph's consumers, ``/clock``, the achieved factor.
+
+Commands are stamped on the ``rate_hz`` grid of simulated time from its first step; each goes out only
+when :class:`fish_twin.live.lockstep.LockstepGate` allows it (within ``lockstep_window_s`` of
+the slowest consumer's ack on ``sim/ack``, and no faster than ``real_time_factor``; 0 = as fast
+as they allow). ``/clock`` follows at fixed steps of simulated time (1/``clock_rate_hz``), so
+every run with the same parameters publishes the same messages. A wall timer (5 ms) and each
+ack move the stream on. After ``sim_duration_s`` the commander stops, and once every consumer
+has acked the last command it prints ``SIM_DONE`` (the launcher then stops the graph).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Header
+
+from fish_twin.interfaces import SIM_ACK, SIM_DONE, set_stamp, stamp_ns
+from fish_twin.live.lockstep import LockstepGate
+from fish_twin.nodes.qos import qos_profile
+
+__all__ = ["SIM_DONE", "SimDriver"]
+
+_MAX_PER_WAKE = 400           # commands per callback at most (the executor stays responsive)
+
+
+class SimDriver:
+    """Drives ``publish(t_ns)`` in simulated time for the commander node (see the module docstring)."""
+
+    def __init__(self, node: Node, publish: Callable[[int], None], *, rate_hz: float, real_time_factor: float,
+                 consumers: list[str], window_s: float, pause_on_loss: bool, clock_rate_hz: float,
+                 duration_s: float) -> None:
+        self._node = node
+        self._publish = publish
+        self.period_ns = 1e9 / rate_hz
+        self.gate = LockstepGate(frozenset(consumers), round(window_s * 1e9), real_time_factor,
+                                 pause_on_loss=pause_on_loss)
+        self.end_ns = round(duration_s * 1e9) if duration_s > 0 else None
+        self._clock_step_ns = round(1e9 / clock_rate_hz)
+        self._next_clock_ns = 0
+        self.tick = 1                      # index of the next command (stamp 0 means "unset")
+        self.sent = 0
+        self.done = False
+        self.wall_start: float | None = None
+        self.lost_events = 0
+        self._clock_pub = node.create_publisher(ClockMsg, "/clock",
+                                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(Header, SIM_ACK.name, self._on_ack, qos_profile(SIM_ACK))
+        node.create_timer(0.005, self._advance, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._clock(0)
+
+    def _on_ack(self, msg: Header) -> None:
+        self.gate.ack(msg.frame_id, stamp_ns(msg.stamp), time.monotonic())
+        self._advance()
+
+    def _clock(self, t_ns: int) -> None:
+        msg = ClockMsg()
+        set_stamp(msg.clock, t_ns)
+        self._clock_pub.publish(msg)
+
+    def _stamp(self, k: int) -> int:
+        return round(k * self.period_ns)
+
+    def _advance(self) -> None:
+        now = time.monotonic()
+        for name in self.gate.check(now):
+            self.lost_events += 1
+            self._node.get_logger().warning(
+                f"lockstep consumer {name} silent for {self.gate.silence_s:g} s: "
+                + ("paused until it is back" if self.gate.pause_on_loss else "going on without it"))
+        limit = self.gate.limit_ns(now)
+        if self.wall_start is None and limit > -1:
+            self.wall_start = now
+        n = 0
+        while n < _MAX_PER_WAKE:
+            t_ns = self._stamp(self.tick)
+            if t_ns > limit or (self.end_ns is not None and t_ns > self.end_ns):
+                break
+            while t_ns >= self._next_clock_ns:        # /clock at fixed simulated steps
+                self._clock(self._next_clock_ns)
+                self._next_clock_ns += self._clock_step_ns
+            self._publish(t_ns)
+            self.gate.newest_ns = t_ns
+            self.tick += 1
+            self.sent += 1
+            n += 1
+        if (not self.done and self.end_ns is not None and self.sent
+                and self._stamp(self.tick) > self.end_ns and self.gate.slowest_ns() >= self.gate.newest_ns):
+            self.done = True
+            print(f"{SIM_DONE} {self.sent} commands, every consumer acked the last "
+                  f"({self.gate.newest_ns * 1e-9:.6f} s); {self.summary()}", flush=True)
+
+    @property
+    def achieved_factor(self) -> float:
+        """Simulated seconds published per wall second since the first command."""
+        if self.wall_start is None or not self.sent:
+            return 0.0
+        return self.gate.newest_ns * 1e-9 / max(time.monotonic() - self.wall_start, 1e-9)
+
+    def summary(self) -> str:
+        """``sim S s in W s wall: ×F (requested R)`` for logs."""
+        wall = time.monotonic() - self.wall_start if self.wall_start is not None else 0.0
+        requested = self.gate.real_time_factor
+        return (f"sim {self.gate.newest_ns * 1e-9:.3f} s in {wall:.3f} s wall: ×{self.achieved_factor:.2f} "
+                f"(requested {'max' if requested == 0 else f'{requested:g}'})")
+
+    def diagnostic_values(self) -> dict[str, Any]:
+        """Values for the commander's ``/diagnostics``."""
+        values: dict[str, Any] = {
+            "achieved_factor": self.achieved_factor, "requested_factor": self.gate.real_time_factor,
+            "waiting_for": ",".join(self.gate.waiting_for), "consumers": ",".join(sorted(self.gate.consumers)),
+            "consumers_lost": self.lost_events,
+            "lag_s": (self.gate.newest_ns - self.gate.slowest_ns()) * 1e-9}
+        return values

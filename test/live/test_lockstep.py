@@ -1,0 +1,61 @@
+"""The lockstep gate: commands never run more than the window ahead of the slowest consumer."""
+
+from __future__ import annotations
+
+import math
+
+from fish_twin.live.lockstep import LockstepGate
+
+MS = 1_000_000
+
+
+def gate(**kw: object) -> LockstepGate:
+    args: dict = {"required": frozenset({"tail", "motor"}), "window_ns": 200 * MS, "real_time_factor": 0.0}
+    args.update(kw)
+    return LockstepGate(**args)
+
+
+def test_nothing_goes_out_until_every_required_consumer_is_heard() -> None:
+    g = gate()
+    assert g.limit_ns(0.0) == -math.inf and g.waiting_for == ["motor", "tail"]
+    g.ack("tail", 0, 0.0)
+    assert g.limit_ns(0.0) == -math.inf
+    g.ack("motor", 0, 0.1)
+    assert g.limit_ns(0.1) == 200 * MS
+
+
+def test_the_slowest_consumer_sets_the_window_and_others_join() -> None:
+    g = gate()
+    g.ack("tail", 0, 0.0)
+    g.ack("motor", 0, 0.0)
+    g.newest_ns = 200 * MS
+    g.ack("tail", 150 * MS, 0.1)
+    g.ack("motor", 90 * MS, 0.1)
+    assert g.limit_ns(0.1) == 290 * MS
+    g.ack("user_node", 50 * MS, 0.2)                        # a node that acks joins ...
+    assert g.limit_ns(0.2) == 290 * MS                       # ... from the newest command, not behind it
+    g.ack("user_node", 210 * MS, 0.3)
+    g.ack("motor", 220 * MS, 0.3)
+    assert g.limit_ns(0.3) == 350 * MS                       # tail is the slowest now
+
+
+def test_a_silent_consumer_pauses_the_graph_until_it_is_back() -> None:
+    g = gate()
+    g.ack("tail", 0, 0.0)
+    g.ack("motor", 0, 0.0)
+    g.newest_ns = 100 * MS
+    g.ack("tail", 100 * MS, 1.2)
+    assert g.check(1.2) == ["motor"]                         # silent for 1.2 s > 1 s
+    assert g.limit_ns(1.2) == -math.inf and g.waiting_for == ["motor"]
+    g.ack("motor", 0, 2.0)                                   # respawned: it has handled nothing yet
+    assert g.limit_ns(2.0) == 300 * MS                       # counts from the newest command
+
+
+def test_continue_drops_a_silent_consumer_and_the_factor_paces() -> None:
+    g = gate(pause_on_loss=False, real_time_factor=2.0)
+    g.ack("tail", 0, 0.0)
+    g.ack("motor", 0, 0.0)
+    assert g.limit_ns(0.0) == 0.0                            # the pace starts at the first command
+    g.ack("tail", 5_000 * MS, 1.5)
+    g.check(1.5)
+    assert g.limit_ns(1.5) == 3_000 * MS                    # 2 × 1.5 s of wall time, motor left out

@@ -1,0 +1,100 @@
+"""Simulated time in lockstep: nothing lost at any factor, the same bag twice, the recorder kept up.
+
+``run_twin.py --sim`` runs the commander in lockstep with tail_dynamics, motor_power and (with
+``--record``) the recorder: a command goes out only within ``lockstep_window_s`` of the slowest
+consumer's acknowledgement. Before lockstep, 20× lost ~90 % of the commands without a word.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fish_twin.bag.analyze import open_reader
+from fish_twin.interfaces import DIAGNOSTICS, SIM_ACK
+from fish_twin.live.command import Command
+from fish_twin.live.motor_from_tail import MotorFromTail
+from fish_twin.live.power_window import PowerWindow
+from fish_twin.live.tail_integrator import TailIntegrator
+from fish_twin.model.kinematics import reel_from_motor
+from fish_twin.model.params import FishParams
+
+from .graph_process import running_graph
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def run_sim(domain: int, bag: Path, factor: str, seconds: float) -> str:
+    with running_graph(domain, "--sim", "--real-time-factor", factor, "--sim-duration", str(seconds),
+                       "--record", str(bag), "--frequency", "6") as graph:
+        assert graph.wait_for_line(r"sim run complete", 120), graph.output()
+        assert graph.proc.wait(60) == 0, graph.output()
+        return graph.output()
+
+
+def counter(output: str, pattern: str) -> int:
+    m = re.search(pattern, output)
+    assert m, (pattern, output[-3000:])
+    return int(m.group(1))
+
+
+def messages(bag: Path) -> dict[str, list[bytes]]:
+    reader, _ = open_reader(bag)
+    out: dict[str, list[bytes]] = {}
+    skip = {DIAGNOSTICS.name, "/clock", SIM_ACK.resolve("/fish")}
+    try:
+        for conn, _, raw in reader.messages():
+            if conn.topic not in skip:
+                out.setdefault(conn.topic, []).append(bytes(raw))
+    finally:
+        reader.close()
+    return out
+
+
+@pytest.mark.parametrize("factor", ["20", "max"])
+def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: int, tmp_path: Path,
+                                                     factor: str) -> None:
+    seconds = 6.0
+    output = run_sim(domain, tmp_path / "bag", factor, seconds)
+    n = round(seconds * 1000)                              # stamps 1 ms, 2 ms, …, 6 s
+    assert counter(output, r"reel_commander sent (\d+) commands") == n
+    assert counter(output, r"tail_dynamics accepted (\d+) commands") == n
+    assert counter(output, r"tail_dynamics accepted \d+ commands, (\d+) missing") == 0
+    assert counter(output, r"motor_power published (\d+) samples") == n
+    factor_seen = float(re.search(r"×([\d.]+) \(requested", output).group(1))
+    print(f"achieved ×{factor_seen:.2f} (requested {factor})")
+    recorded = messages(tmp_path / "bag")
+    for topic in ("/fish/reel/command", "/fish/tail/joint_states", "/fish/motor/state", "/fish/motor/power"):
+        assert len(recorded[topic]) == n, (topic, len(recorded[topic]))
+    # The graph's numbers are the live layer's, run offline on the same commands (bit for bit).
+    integrator, motor = TailIntegrator(params, params.pes_stiffness), MotorFromTail(params)
+    window = PowerWindow(6, aes_stiffness=params.aes_stiffness, pes_stiffness=params.pes_stiffness)
+    omega = 2 * np.pi * 6.0
+    powers = []
+    for k in range(1, n + 1):
+        t = (k * 1_000_000) * 1e-9                         # as the nodes see their stamps
+        phi = (omega * ((k - 1) * 1_000_000) * 1e-9) % (2 * np.pi)  # φm = 0 at the first command
+        reel = reel_from_motor(phi, omega, params.transmission.eccentric_ratio)
+        s = integrator.push(Command(t, motor_angle=phi, motor_speed=omega, reel_angle=float(reel.angle),
+                                    reel_rate=float(reel.rate)))
+        if s is None:
+            continue
+        m = motor.sample(t, float(s.loads.theta1), float(s.loads.theta1_rate), float(s.loads.joint_torque),
+                         params.aes_stiffness)
+        powers.append(m.power)
+        window.add(t, m.phase, m.a, m.b, m.power, m.omega)
+    live_power = [struct.unpack_from("<d", raw, 4)[0] for raw in recorded["/fish/motor/power"]]
+    assert np.allclose(live_power, powers, rtol=1e-12, atol=1e-12)
+
+
+def test_two_runs_give_the_same_bag(domain: int, tmp_path: Path) -> None:
+    run_sim(domain, tmp_path / "a", "max", 5.0)
+    run_sim(domain, tmp_path / "b", "max", 5.0)
+    a, b = messages(tmp_path / "a"), messages(tmp_path / "b")
+    assert sorted(a) == sorted(b)
+    for topic in a:
+        assert a[topic] == b[topic], topic

@@ -10,7 +10,8 @@ MS = 1_000_000
 
 
 def gate(**kw: object) -> LockstepGate:
-    args: dict = {"required": frozenset({"tail", "motor"}), "window_ns": 200 * MS, "real_time_factor": 0.0}
+    args: dict = {"required": frozenset({"tail", "motor"}), "window_ns": 200 * MS, "real_time_factor": 0.0,
+                  "settle_s": 0.0}
     args.update(kw)
     return LockstepGate(**args)
 
@@ -59,3 +60,11 @@ def test_continue_drops_a_silent_consumer_and_the_factor_paces() -> None:
     g.ack("tail", 5_000 * MS, 1.5)
     g.check(1.5)
     assert g.limit_ns(1.5) == 3_000 * MS                    # 2 × 1.5 s of wall time, motor left out
+
+
+def test_the_first_command_waits_for_discovery_to_settle() -> None:
+    g = gate(settle_s=0.3)
+    g.ack("tail", 0, 0.0)
+    g.ack("motor", 0, 1.0)
+    assert g.limit_ns(1.1) == -math.inf and g.started_s is None
+    assert g.limit_ns(1.31) == 200 * MS and g.started_s == 1.31

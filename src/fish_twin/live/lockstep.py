@@ -4,7 +4,7 @@ Consumers acknowledge the newest command stamp they have handled. The commander 
 command stamped t only if t ≤ (slowest live consumer's ack) + ``window_ns``, and, for a real-time
 factor F > 0, only if t ≤ F × (wall time since the start): so the graph never loses a command,
 and goes as fast as its slowest consumer when F = 0 ("max"). It starts once every required
-consumer has been heard. A consumer silent for ``silence_s`` of wall time is lost: with
+consumer has been heard (and ``settle_s`` more). A consumer silent for ``silence_s`` of wall time is lost: with
 ``pause`` the graph waits until it is back (a respawned consumer resumes from the newest
 command), with ``continue`` it goes on without it. Any other node that acks joins. Times:
 stamps in integer ns, wall time in s (monotonic).
@@ -36,7 +36,9 @@ class LockstepGate:
     real_time_factor: float              # 0 = as fast as the consumers allow
     pause_on_loss: bool = True
     silence_s: float = 1.0
+    settle_s: float = 0.3                # after the last required consumer is heard, before the first command
     consumers: dict[str, Consumer] = field(default_factory=dict)
+    all_heard_s: float | None = None
     started_s: float | None = None       # wall time of the first command
     newest_ns: int = 0                   # newest stamp published
 
@@ -46,6 +48,8 @@ class LockstepGate:
         if c is None or c.lost:
             # A consumer that (re)joins cannot get older commands: it counts from the newest.
             self.consumers[name] = Consumer(max(stamp_ns, self.newest_ns), now_s)
+            if self.all_heard_s is None and not self.waiting_for:
+                self.all_heard_s = now_s
             return True
         c.ack_ns = max(c.ack_ns, stamp_ns)
         c.heard_s = now_s
@@ -73,6 +77,12 @@ class LockstepGate:
         if self.waiting_for:
             return -math.inf
         if self.started_s is None:
+            # Let the writers match the readers that just declared themselves (both sides of
+            # discovery) before the first command: a command sent earlier could miss one.
+            if self.all_heard_s is None:
+                self.all_heard_s = now_s
+            if now_s - self.all_heard_s < self.settle_s:
+                return -math.inf
             self.started_s = now_s
         live = [c.ack_ns for c in self.consumers.values() if not c.lost]
         limit = float(min(live) + self.window_ns) if live else math.inf

@@ -30,6 +30,8 @@ from fish_twin.interfaces import (
     MOTOR_STATE,
     NS_PER_S,
     RECORDED_ABSOLUTE,
+    REEL_COMMAND,
+    TAIL_JOINT_STATES,
     TWIN_TOPICS,
     QosKind,
     topic_by_name,
@@ -120,8 +122,15 @@ class BagRecorder(TwinNode):
                 self._subscribe(topic.resolve(ns), topic.type_name, None)
         self._stats_topic = MOTOR_POWER_STATS.resolve(ns)
         self._ack_topic = MOTOR_STATE.resolve(ns)       # the end of the chain: acked in sim mode
-        self.lockstep = LockstepAck(self)
+        chain = [t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE)]
+        self.lockstep = LockstepAck(self, ready=lambda: self._matched(chain))
         self.create_timer(self.param("discovery_period_s"), self._discover)
+
+    def _matched(self, chain: list[str]) -> bool:
+        """Every subscription has matched the publishers the graph shows, and the chain has some."""
+        subs = self._subs
+        return all(t in subs and subs[t].get_publisher_count() > 0 for t in chain) and all(
+            s.get_publisher_count() >= self.count_publishers(t) for t, s in subs.items())
 
     def _resolve(self, name: str) -> str:
         return name if name.startswith("/") else f"{self.get_namespace().rstrip('/')}/{name}"

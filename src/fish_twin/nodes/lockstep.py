@@ -2,14 +2,16 @@
 
 A node that consumes the command stream in simulated time (tail_dynamics, motor_power,
 bag_recorder, or a user's node) publishes std_msgs/Header on ``sim/ack``: ``frame_id`` its node
-name, ``stamp`` the newest command stamp it has handled. It acks every ``ack_period_s`` of stamp
-time and, as a heartbeat, every 0.25 s of wall time; the commander publishes commands only
+name, ``stamp`` the newest command stamp it has handled. Its first ack waits until ``ready()``
+(its subscriptions matched); then it acks every ``ack_period_s`` of stamp time and, as a
+heartbeat, every 0.25 s of wall time; the commander publishes commands only
 within ``lockstep_window_s`` of the slowest consumer's ack, and notices a consumer silent for
 1 s. Nothing is sent in wall-time mode.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.clock import Clock
@@ -29,9 +31,11 @@ HEARTBEAT_S = 0.25
 class LockstepAck:
     """Publishes a node's acknowledgements in sim mode (see the module docstring)."""
 
-    def __init__(self, node: Node, *, ack_period_s: float = 0.02) -> None:
+    def __init__(self, node: Node, *, ready: Callable[[], bool] = lambda: True, ack_period_s: float = 0.02) -> None:
         self.enabled = bool(node.get_parameter("use_sim_time").value)
         self._node = node
+        self._ready = ready
+        self._is_ready = False
         self._period_ns = round(ack_period_s * 1e9)
         self._handled_ns = 0
         self._sent_ns = -1
@@ -50,6 +54,12 @@ class LockstepAck:
             self._send()
 
     def _heartbeat(self) -> None:
+        # The first ack declares the node: only once its subscriptions have matched their
+        # publishers, or the first commands would go out before it can receive them.
+        if not self._is_ready:
+            self._is_ready = self._ready()
+            if not self._is_ready:
+                return
         self._send()
 
     def _send(self) -> None:

@@ -55,8 +55,8 @@ class TailDynamics(TwinNode):
         self._integrator = self._make_integrator()
         self._origin = StampOrigin()
         self.stream = StreamMonitor()
-        self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command)
-        self.lockstep = LockstepAck(self)
+        commands = self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command)
+        self.lockstep = LockstepAck(self, ready=lambda: commands.get_publisher_count() > 0)
         self.accepted = 0
         self.diverged = 0
         self.holding = False

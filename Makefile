@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-design clean
+.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-design bench-sim bench-wall-ab clean
 
 install: $(STAMP)
 
@@ -74,7 +74,7 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-design bench-streams bench-graph bench-bags bench-faults bench-calibrate
+bench: bench-model bench-design bench-streams bench-graph bench-sim bench-bags bench-faults bench-calibrate
 
 bench-model: install
 	@mkdir -p bench/results
@@ -103,6 +103,15 @@ bench-calibrate: install
 bench-design: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_design.py --json bench/results/design.json
+
+bench-sim: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_sim.py --json bench/results/sim.json
+
+# wall mode before/after a change, interleaved: make bench-wall-ab BASE=<commit>
+bench-wall-ab: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_wall_ab.py --base $(BASE) --json bench/results/wall_ab.json
 
 clean:
 	rm -rf .venv .venv-kilted out bench/results .pytest_cache .mypy_cache .ruff_cache

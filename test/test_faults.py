@@ -71,7 +71,7 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
         def recorded_commands() -> int:
             fresh = [v for stamp, _, v in twin.node_status("bag_recorder") if stamp > killed_recorder_at]
             return int(fresh[-1].get("count /fish/reel/command", 0)) if fresh else 0
-        assert twin.spin_until(lambda: recorded_commands() > 1000, 30), \
+        assert twin.spin_until(lambda: recorded_commands() > 1000, 60), \
             (recorded_commands(), [line for line in graph.output().splitlines() if "bag_recorder" in line])
         assert graph.stop() == 0
     print(f"recovery after kill -9 (s): {[round(r, 2) for r in recoveries]}, "

@@ -7,7 +7,9 @@ consumer's acknowledgement. Before lockstep, 20× lost ~90 % of the commands wit
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import struct
 from pathlib import Path
 
@@ -15,6 +17,7 @@ import numpy as np
 import pytest
 
 from fish_twin.bag.analyze import open_reader
+from fish_twin.client import TwinClient
 from fish_twin.interfaces import DIAGNOSTICS, SIM_ACK
 from fish_twin.live.command import Command
 from fish_twin.live.motor_from_tail import MotorFromTail
@@ -23,7 +26,7 @@ from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.params import FishParams
 
-from .graph_process import running_graph
+from .graph_process import alive, running_graph
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -98,3 +101,38 @@ def test_two_runs_give_the_same_bag(domain: int, tmp_path: Path) -> None:
     assert sorted(a) == sorted(b)
     for topic in a:
         assert a[topic] == b[topic], topic
+
+
+def test_a_killed_consumer_pauses_the_graph_and_its_replacement_resumes_without_a_gap(
+        domain: int, tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    seconds = 8.0
+    with running_graph(domain, "--sim", "--real-time-factor", "2", "--sim-duration", str(seconds),
+                       "--record", str(bag), "--respawn") as graph, TwinClient() as twin:
+        assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
+
+        def samples() -> int:
+            status = twin.node_status("motor_power")
+            return int(status[-1][2]["samples"]) if status else 0
+        assert twin.spin_until(lambda: samples() > 1500, 60), graph.output()[-2000:]
+        victim = graph.pids["motor_power"][-1]
+        os.kill(victim, signal.SIGKILL)
+        assert graph.wait_for_line(r"lockstep consumer motor_power silent", 10), graph.output()[-2000:]
+        assert twin.spin_until(lambda: len(graph.pids["motor_power"]) == 2, 20), graph.output()[-2000:]
+        assert graph.wait_for_line(r"resuming after", 30), graph.output()[-2000:]
+        assert graph.wait_for_line(r"sim run complete", 120), graph.output()[-3000:]
+        assert graph.proc.wait(60) == 0, graph.output()[-3000:]
+    assert not alive(victim)
+    reader, _ = open_reader(bag)
+    stamps = []
+    try:
+        for conn, _, raw in reader.messages():
+            if conn.topic == "/fish/motor/state":
+                sec, nanosec = struct.unpack_from("<iI", raw, 4)
+                stamps.append(sec * 10**9 + nanosec)
+    finally:
+        reader.close()
+    n = round(seconds * 1000)
+    unique = sorted(set(stamps))
+    assert unique == [k * 1_000_000 for k in range(1, n + 1)], "a gap in motor/state"
+    assert len(stamps) - len(unique) <= 1            # at most the one published but not yet acked

@@ -27,6 +27,7 @@ __all__ = [
     "REEL_COMMAND_INPUT",
     "SIM_ACK",
     "SIM_DONE",
+    "SIM_RESUME",
     "TAIL_JOINT_STATES",
     "TAIL_WRENCH",
     "TUNER_AES_COMMAND",
@@ -103,6 +104,9 @@ MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.INPUT)
 SIM_ACK = Topic("sim/ack", "std_msgs/msg/Header", QosKind.STREAM)
 """Sim mode: a consumer's acknowledgement (frame_id = its node name, stamp = the newest command
 stamp it has handled); the commander stays within ``lockstep_window_s`` of the slowest one."""
+SIM_RESUME = Topic("sim/resume", "std_msgs/msg/Header", QosKind.LATCHED)
+"""Sim mode: published by the commander when a consumer falls silent (frame_id = its name, stamp =
+its last ack); the consumer respawned in its place resumes after that stamp."""
 SIM_DONE = "[fish_twin] sim run complete:"
 """The line the commander prints once every consumer has acked the last command of a sim run."""
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.DIAGNOSTICS)

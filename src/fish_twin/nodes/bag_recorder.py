@@ -15,10 +15,14 @@ from __future__ import annotations
 import importlib
 import re
 import struct
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -61,6 +65,9 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("flush_period_s", 1.0, "data time between flushes to disk (bounds the loss on a crash)", "s",
                   0.05, 60.0, read_only=True),
         ParamSpec("discovery_period_s", 1.0, "how often the graph is searched for topics", "s", 0.1, 60.0),
+        ParamSpec("deaf_timeout_s", 10.0, "stop (for --respawn to restart it) if nothing has arrived this long "
+                  "while reel/command has publishers (a transport left broken by a killed process); 0 = never",
+                  "s", 0.0, 3600.0, read_only=True),
         ParamSpec("twin_params_file", str(config_file("twin.params.yaml")), "node parameter file stored in the "
                   "bag's metadata", read_only=True),
     )
@@ -124,7 +131,45 @@ class BagRecorder(TwinNode):
         self._ack_topic = MOTOR_STATE.resolve(ns)       # the end of the chain: acked in sim mode
         chain = [t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE)]
         self.lockstep = LockstepAck(self, ready=lambda: self._matched(chain))
+        self._commands_topic = chain[0]
+        self._deaf_since = time.monotonic()
+        self._tail_accepted = self._tail_accepted_at_start = -1   # tail_dynamics' count in /diagnostics
+        if self.param("deaf_timeout_s") > 0:
+            self.create_timer(1.0, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(self.param("discovery_period_s"), self._discover)
+
+    def _watchdog(self) -> None:
+        """Stop if this process hears nothing of a graph that runs (a transport left broken by a kill).
+
+        Deaf: nothing at all recorded for ``deaf_timeout_s`` although /diagnostics has publishers
+        (every node reports at 1 Hz), or no command recorded although tail_dynamics reports (in
+        the /diagnostics recorded here) that it accepts commands. Not in sim mode (lockstep).
+        """
+        now = time.monotonic()
+        counts = self.writer.counts()
+        commands = counts.get(self._commands_topic, 0)
+        if commands or self.lockstep.enabled:
+            self._deaf_since = now
+            return
+        flowing = self._tail_accepted > self._tail_accepted_at_start
+        silent = sum(counts.values()) == 0 and self.count_publishers("/diagnostics") > 0
+        if not (flowing or silent):
+            self._deaf_since = now
+            return
+        if now - self._deaf_since >= self.param("deaf_timeout_s"):
+            self.get_logger().error(f"heard nothing of {self._commands_topic} for {self.param('deaf_timeout_s'):g} s "
+                                    "while the graph runs: stopping (a respawn starts afresh)")
+            print("[fish_twin] bag_recorder deaf: stopping", flush=True)
+            self.context.try_shutdown()
+
+    def _note_tail(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith("/tail_dynamics"):
+                for kv in status.values:
+                    if kv.key == "commands_accepted" and kv.value.isdigit():
+                        self._tail_accepted = int(kv.value)
+                        if self._tail_accepted_at_start < 0:
+                            self._tail_accepted_at_start = self._tail_accepted
 
     def _matched(self, chain: list[str]) -> bool:
         """Every subscription has matched the publishers the graph shows, and the chain has some."""
@@ -145,7 +190,11 @@ class BagRecorder(TwinNode):
             known_topic = topic_by_name(topic, self.get_namespace())
             latched = known_topic is not None and known_topic.qos is QosKind.LATCHED
             reliable = topic != "/clock"
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10 if latched else 5000,
+        # A deep queue for streams, even transient-local ones (sim mode keeps the tail states); only
+        # the table's latched topics are slow enough for 10.
+        known_latched = (known_topic := topic_by_name(topic, self.get_namespace())) is not None and \
+            known_topic.qos is QosKind.LATCHED
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10 if latched and known_latched else 5000,
                           reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
@@ -178,6 +227,8 @@ class BagRecorder(TwinNode):
             # CDR: a 4-byte encapsulation header (byte 1: 1 = little endian), then header.stamp
             sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
             self.lockstep.handled(sec * NS_PER_S + nanosec)
+        if topic == "/diagnostics" and self.param("deaf_timeout_s") > 0:
+            self._note_tail(deserialize_message(data, DiagnosticArray))
         if topic == self._stats_topic:
             stats = deserialize_message(data, Float64MultiArray)
             if len(stats.data) > 8:

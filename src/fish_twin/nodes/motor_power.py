@@ -97,8 +97,12 @@ class MotorPower(TwinNode):
         self._power_pub = self.publisher(Float64, MOTOR_POWER)
         self._energy_pub = self.publisher(Float64, AES_ENERGY)
         self._stats_pub = self.publisher(Float64MultiArray, MOTOR_POWER_STATS)
-        tail = self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state)
-        self.lockstep = LockstepAck(self, ready=lambda: tail.get_publisher_count() > 0)
+        self._tail_sub: Any = None
+        # In sim mode the tail subscription opens once the resume point is known (lockstep.py);
+        # motor_power acks every sample there, so a replacement resumes exactly after it.
+        self.lockstep = LockstepAck(
+            self, ready=lambda: self._tail_sub is not None and self._tail_sub.get_publisher_count() > 0,
+            ack_period_s=0.0, resume=self._open_tail)
         self._measured = self._make_measured()
         self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state)
         self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power)
@@ -133,8 +137,13 @@ class MotorPower(TwinNode):
                                    f"(d_T1 = {aes_thickness(self.fish, self.installed) * 1e3:.4g} mm); "
                                    "statistics restart at the next cycle")
 
+    def _open_tail(self) -> None:
+        self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state)
+
     def on_tail_state(self, msg: JointState) -> None:
         """One tail state → T_m, P_m, E_aes, statistics (:class:`MotorFromTail`, M1–M12)."""
+        if self.lockstep.skip(stamp_ns(msg.header.stamp)):
+            return
         try:
             self._on_tail_state(msg)
         finally:

@@ -22,7 +22,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Header
 
-from fish_twin.interfaces import SIM_ACK, SIM_DONE, set_stamp, stamp_ns
+from fish_twin.interfaces import SIM_ACK, SIM_DONE, SIM_RESUME, set_stamp, stamp_ns
 from fish_twin.live.lockstep import LockstepGate
 from fish_twin.nodes.qos import qos_profile
 
@@ -53,6 +53,7 @@ class SimDriver:
         self._clock_pub = node.create_publisher(ClockMsg, "/clock",
                                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         node.create_subscription(Header, SIM_ACK.name, self._on_ack, qos_profile(SIM_ACK))
+        self._resume_pub = node.create_publisher(Header, SIM_RESUME.name, qos_profile(SIM_RESUME))
         node.create_timer(0.005, self._advance, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._clock(0)
 
@@ -72,6 +73,9 @@ class SimDriver:
         now = time.monotonic()
         for name in self.gate.check(now):
             self.lost_events += 1
+            resume = Header(frame_id=name)
+            set_stamp(resume.stamp, self.gate.consumers[name].ack_ns)
+            self._resume_pub.publish(resume)
             self._node.get_logger().warning(
                 f"lockstep consumer {name} silent for {self.gate.silence_s:g} s: "
                 + ("paused until it is back" if self.gate.pause_on_loss else "going on without it"))

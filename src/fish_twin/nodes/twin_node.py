@@ -19,7 +19,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, qos_policy_name_from_kind
+from rclpy.qos import QoSPolicyKind, QoSProfile, qos_policy_name_from_kind
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from fish_twin.interfaces import Topic
@@ -29,6 +29,12 @@ from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.qos import qos_profile
 
 __all__ = ["TwinNode", "create_draining_subscription", "guarded"]
+
+
+def _overridable() -> QoSOverridingOptions:
+    """The policies every table topic takes from ``qos_overrides`` (rclpy's defaults lack durability)."""
+    return QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
+                                 QoSPolicyKind.DURABILITY])
 
 
 def _report_failure(node: Node, exc: Exception) -> None:
@@ -166,7 +172,7 @@ class TwinNode(Node):
     def publisher(self, msg_type: Any, topic: Topic) -> Any:
         """A publisher on a topic of the table, with the table's QoS, overridable by ``qos_overrides``."""
         return self.create_publisher(msg_type, topic.name, qos_profile(topic),
-                                     qos_overriding_options=QoSOverridingOptions.with_default_policies())
+                                     qos_overriding_options=_overridable())
 
     def subscribe(self, msg_type: Any, topic: Topic, callback: Callable[[Any], None]) -> Any:
         """A draining, guarded subscription to a topic of the table (:func:`create_draining_subscription`).
@@ -175,7 +181,7 @@ class TwinNode(Node):
         """
         return create_draining_subscription(
             self, msg_type, topic.name, callback, qos_profile(topic),
-            qos_overriding_options=QoSOverridingOptions.with_default_policies(),
+            qos_overriding_options=_overridable(),
             event_callbacks=self._subscription_events(topic.name))
 
     def _subscription_events(self, topic: str) -> SubscriptionEventCallbacks:

@@ -262,10 +262,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             overrides.append(f"reel_commander:sim_duration_s:={float(args.sim_duration)}")
         consumers = ["tail_dynamics", "motor_power"] + (["bag_recorder"] if args.record is not None else [])
         overrides.append(f"reel_commander:lockstep_consumers:={','.join(consumers)}")
-        # lockstep is lossless by construction only over reliable subscriptions
+        # lockstep is lossless by construction only over reliable subscriptions; the tail states
+        # are kept (transient-local) for a motor_power respawned after a kill
+        ns = args.namespace.rstrip("/")
         for node in ("tail_dynamics", "stiffness_scheduler"):
-            overrides.append(f"{node}:qos_overrides.{args.namespace.rstrip('/')}/reel/command."
-                             "subscription.reliability:=reliable")
+            overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
+        overrides += [f"tail_dynamics:qos_overrides.{ns}/tail/joint_states.publisher.durability:=transient_local",
+                      f"motor_power:qos_overrides.{ns}/tail/joint_states.subscription.durability:=transient_local"]
     if args.record is not None:
         if args.record.exists():
             print(f"run_twin: error: {args.record} already exists (a bag is never overwritten)", file=sys.stderr)

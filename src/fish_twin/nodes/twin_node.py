@@ -143,7 +143,7 @@ class TwinNode(Node):
         self.fish: FishParams = load_params(path)
         resolved = specs(self.fish) if callable(specs) else specs
         self._specs = {s.name: s for s in resolved}
-        overrides: dict[str, Parameter] = getattr(self, "_parameter_overrides", {})
+        overrides: dict[str, Any] = getattr(self, "_parameter_overrides", {})
         for spec in resolved:
             given = overrides.get(spec.name)
             if isinstance(spec.default, float) and given is not None and given.type_ == Parameter.Type.INTEGER:

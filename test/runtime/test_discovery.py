@@ -158,19 +158,3 @@ def test_the_fast_dds_generation_follows_the_distribution(monkeypatch) -> None:
         monkeypatch.setenv("ROS_DISTRO", distro)
         assert fast_dds_generation() == generation
 
-
-def test_a_respawned_node_gets_the_localhost_profile_without_shared_memory(tmp_path) -> None:
-    import xml.etree.ElementTree as ET
-
-    from fish_twin.runtime.discovery import LOCALHOST_PROFILE, LOCALHOST_PROFILE_V2, without_shared_memory
-    for variable, profile in (("FASTDDS_DEFAULT_PROFILES_FILE", LOCALHOST_PROFILE),
-                              ("FASTRTPS_DEFAULT_PROFILES_FILE", LOCALHOST_PROFILE_V2)):
-        env = without_shared_memory({variable: str(profile), "OTHER": "x"}, tmp_path)
-        assert env["OTHER"] == "x" and env[variable] != str(profile)
-        ns = {"d": "http://www.eprosima.com"}
-        root = ET.parse(env[variable]).getroot()
-        used = [e.text for e in root.findall(".//d:participant/d:rtps/d:userTransports/d:transport_id", ns)]
-        assert used == ["fish_twin_udp_localhost"]
-        assert root.find(".//d:participant/d:rtps/d:useBuiltinTransports", ns).text == "false"
-    assert without_shared_memory({"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"}, tmp_path) == {
-        "FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"}

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import importlib.metadata
 import os
-import re
 from collections.abc import MutableMapping
 from pathlib import Path
 
@@ -37,7 +36,6 @@ __all__ = [
     "describe_discovery",
     "fast_dds_generation",
     "use_fast_discovery",
-    "without_shared_memory",
 ]
 
 DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
@@ -91,24 +89,3 @@ def describe_discovery(env: MutableMapping[str, str]) -> str:
     range_ = env.get(_RANGE) or "(default)"
     return f"{range_}" + (f" (profile {profile})" if profile else "")
 
-
-def without_shared_memory(env: MutableMapping[str, str], directory: Path) -> dict[str, str]:
-    """``env`` for a node respawned after kill -9: our localhost profile without its SHM transport.
-
-    A killed process's shared-memory port can stay unusable for the participant that takes its
-    id ("open_and_lock_file failed": it then receives nothing, seen once in ~6 CI runs even after
-    the zombie files were removed). The respawned node talks UDP on 127.0.0.1 instead; the others
-    keep shared memory between themselves. Other profiles are left alone. The derived file is
-    written into ``directory``.
-    """
-    out = dict(env)
-    for name in _VARIABLES:
-        path = out.get(name)
-        if path not in (str(LOCALHOST_PROFILE), str(LOCALHOST_PROFILE_V2)):
-            continue
-        text = Path(path).read_text(encoding="utf-8")
-        udp = re.sub(r"(<userTransports>\s*)<transport_id>fish_twin_shm</transport_id>\s*", r"\1", text)
-        target = directory / f"udp_only_{Path(path).name}"
-        target.write_text(udp, encoding="utf-8")
-        out[name] = str(target)
-    return out

@@ -12,11 +12,9 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -26,7 +24,7 @@ from typing import IO
 
 from fish_twin.interfaces import SIM_DONE
 from fish_twin.paths import config_file
-from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, without_shared_memory
+from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
 from fish_twin.runtime.shm_clean import clean_zombie_shm
 
@@ -59,7 +57,6 @@ class Launcher:
         self._lock = threading.Lock()
         self._stopping = threading.Event()
         self.sim_done = threading.Event()          # the commander's sim run is complete
-        self._tmp: Path | None = None              # derived profile files
 
     def _say(self, text: str) -> None:
         with self._lock:
@@ -75,12 +72,11 @@ class Launcher:
                 self.sim_done.set()
             self._say(f"[{child.entry.name}] {line.rstrip()}")
 
-    def start(self, child: Child, *, udp_only: bool = False) -> None:
-        """Start (or restart) one node's process and forward its output (``udp_only``: without SHM)."""
+    def start(self, child: Child) -> None:
+        """Start (or restart) one node's process and forward its output."""
         child.ready.clear()
-        env = without_shared_memory(self.env, self._scratch()) if udp_only else self.env
         child.process = subprocess.Popen(
-            child.argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            child.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             bufsize=1, start_new_session=True)
         child.started_at = time.monotonic()
         child.pump = threading.Thread(target=self._pump, args=(child, child.process), daemon=True)
@@ -120,17 +116,12 @@ class Launcher:
                         cleaned = clean_zombie_shm()
                         if cleaned:
                             self._say(f"[run_twin] removed {cleaned} shared-memory files of dead processes")
-                    self.start(child, udp_only=proc.returncode is not None and proc.returncode < 0)
+                    self.start(child)
                 else:
                     code = proc.returncode or 1
                     self._stopping.set()
             self._stopping.wait(0.05)
         return code
-
-    def _scratch(self) -> Path:
-        if self._tmp is None:
-            self._tmp = Path(tempfile.mkdtemp(prefix="fish_twin_launcher_"))
-        return self._tmp
 
     def request_stop(self) -> None:
         """Ask the watch loop to stop the graph (from a signal handler)."""
@@ -157,8 +148,6 @@ class Launcher:
         for child in self.children:
             if child.pump is not None:
                 child.pump.join(max(0.0, deadline - time.monotonic()))
-        if self._tmp is not None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
         return [c.process.returncode if c.process else None for c in self.children]
 
 

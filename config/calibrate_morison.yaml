@@ -12,3 +12,11 @@ free:
   - fin_link.inertia=1e-8:1e-3:log                   # I2 [kg m^2]
   - fin_link.normal_drag_area=1e-5:0.05:log          # c_d,2 S_y,2 [m^2]
   - fin_link.tangential_drag_area=1e-8:1e-3:log      # c_f,2 S_x,2 [m^2]
+# Priors for MAP fitting (fish_twin.calibration.prior): centred on the start file's values (MODEL.md),
+# widths in ln units for log-scaled parameters (0.7: a factor 2 at 1σ), in the unit otherwise.
+# `--cv` chooses the strength λ from `strengths` (0: plain least squares) by held-out error.
+prior:
+  width: 0.7
+  widths:
+    transmission.eccentric_ratio: 0.15
+  strengths: [0, 0.03, 0.3, 3]

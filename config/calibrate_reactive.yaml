@@ -14,3 +14,11 @@ free:
   - fin_link.tangential_drag_area=1e-8:1e-3:log      # c_f,2 S_x,2 [m^2]
   - reactive.trailing_edge_added_mass=1e-3:5:log     # m_TE [kg/m]
   - reactive.fin_length=0.06:0.15:log                # l2f [m] (hinge to trailing edge: the fish's size)
+# Priors for MAP fitting (fish_twin.calibration.prior): centred on the start file's values (MODEL.md),
+# widths in ln units for log-scaled parameters (0.7: a factor 2 at 1σ), in the unit otherwise.
+# `--cv` chooses the strength λ from `strengths` (0: plain least squares) by held-out error.
+prior:
+  width: 0.7
+  widths:
+    transmission.eccentric_ratio: 0.15
+  strengths: [0, 0.03, 0.3, 3]

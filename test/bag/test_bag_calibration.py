@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -23,6 +25,7 @@ NAMES = ("fin_link.normal_drag_area", "fin_link.added_mass_coefficient", "fin_li
          "transmission.reel_ratio")
 FREE = ["fin_link.normal_drag_area=1e-4:0.02:log", "fin_link.added_mass_coefficient=0.5:20:log",
         "fin_link.com_distance=0.01:0.1:log", "transmission.reel_ratio=0.5:3:log"]
+NAMES_FREE = [spec.split("=")[0] for spec in FREE]
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +80,37 @@ def test_calibrate_cli_writes_a_loadable_file_with_provenance_and_never_overwrit
     assert main(argv) == 2
     assert "already exists" in capsys.readouterr().err
     assert out.read_bytes() == before
+
+
+def test_cross_validated_calibration_from_bags_recovers_the_parameters(
+        bags: list[Path], tmp_path: Path, params: FishParams, capsys) -> None:
+    """``--cv groups`` over 2-s blocks of the two bags (one group per bag), priors centred 25 % off.
+
+    The bags are exact, so held-out blocks are predicted best without a prior: CV must choose
+    λ = 0, and the final fit recovers the truth within 2 % as the fit without CV does.
+    """
+    start = tmp_path / "start.yaml"
+    data = params_to_mapping(params)
+    for name in NAMES:
+        section, key = name.split(".")
+        data[section][key] *= 1.25
+    start.write_text(yaml.safe_dump(data), encoding="utf-8")
+    out = tmp_path / "cv.yaml"
+    argv = ["calibrate", "--params", str(start), "--bag", str(bags[0]), "--bag", str(bags[1]),
+            *(a for spec in FREE for a in ("--free", spec)), "--cv", "groups", "--bag-block-s", "2",
+            "--prior-width", "0.7", "--prior-strength", "0,0.3", "--out", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "leave one group out, 2 folds over 4 units" in text
+    fitted = load_params(out)
+    for name in NAMES:
+        assert value(fitted, name) == pytest.approx(value(params, name), rel=0.02), name
+    cv = json.loads(fitted.provenance["cross_validation"])
+    assert cv["chosen_strength"] == 0.0 and cv["folds"] == 2
+    assert sorted(cv["held_out_errors"]) == sorted(f"{b.name}#{k}" for b in bags for k in (0, 1))
+    assert cv["cv_error"]["0"] < 1e-4 < cv["cv_error"]["0.3"]     # the prior only biases exact data
+    assert fitted.uncertainty is not None and fitted.uncertainty.parameters == tuple(NAMES_FREE)
+    assert np.all(np.linalg.eigvalsh(fitted.uncertainty.matrix()) >= 0)
 
 
 def test_unusable_bags_are_refused_with_the_reason(tmp_path: Path, bags: list[Path]) -> None:

@@ -22,7 +22,7 @@ from fish_twin.calibration.observations import SIGNALS, HarmonicObservation, har
 from fish_twin.interfaces import MOTOR_POWER_STATS, MOTOR_STATE, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
 from fish_twin.model.params import params_from_mapping
 
-__all__ = ["bag_observation"]
+__all__ = ["bag_observation", "bag_observations"]
 
 _STEADY_FREQUENCY = 1e-3
 
@@ -30,6 +30,20 @@ _STEADY_FREQUENCY = 1e-3
 def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
                     aes_stiffness: float | None = None, pes_stiffness: float | None = None) -> HarmonicObservation:
     """The harmonic observation of the bag at ``path``; raises :class:`BagError` saying why not."""
+    return bag_observations(path, skip_s=skip_s, harmonics=harmonics, aes_stiffness=aes_stiffness,
+                            pes_stiffness=pes_stiffness)[0]
+
+
+def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, block_s: float | None = None,
+                     aes_stiffness: float | None = None, pes_stiffness: float | None = None
+                     ) -> list[HarmonicObservation]:
+    """The bag's harmonic observations: the whole steady part, or one per ``block_s`` [s] block.
+
+    Blocks are named ``<bag>#<k>`` with group ``<bag>`` (cross-validation units); raises
+    :class:`BagError` saying why not.
+    """
+    if block_s is not None and not (math.isfinite(block_s) and block_s > 0):
+        raise BagError(f"block length must be a number of seconds > 0, got {block_s!r}")
     if harmonics < 1:
         raise BagError(f"harmonics must be >= 1, got {harmonics}")
     reader, paths = open_reader(path)
@@ -85,8 +99,27 @@ def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
         fx = np.array([thrust.get(int(s), math.nan) for s in common[keep]])
         if np.all(np.isfinite(fx)):
             values["thrust"] = fx
-    coefficients = {name: harmonic_fit(phase, values[name], harmonics) for name in SIGNALS if name in values}
-    rms = {name: float(np.sqrt(np.mean(values[name] ** 2))) for name in coefficients}
-    return HarmonicObservation(frequency_hz=f, aes_stiffness=float(k1), pes_stiffness=float(k2),
-                               harmonics=harmonics, coefficients=coefficients, rms=rms,
-                               samples=int(np.count_nonzero(keep)), source=Path(path).name)
+    name = Path(path).name
+    tk = t[keep]
+    if block_s is None:
+        blocks = [np.ones(tk.size, dtype=bool)]
+    else:
+        if block_s < 2.0 / f:
+            raise BagError(f"{path}: a {block_s:g} s block holds less than two cycles at {f:.3g} Hz")
+        span = float(tk[-1] - tk[0]) + float(np.median(np.diff(tk)))      # the samples cover [t0, t_end + dt)
+        count = int(span / block_s + 1e-9)
+        if count < 1:
+            raise BagError(f"{path}: {tk[-1] - tk[0]:.3g} s of steady data holds no whole {block_s:g} s block")
+        index = np.minimum(((tk - tk[0]) // block_s).astype(int), count - 1)
+        blocks = [index == k for k in range(count)]
+    out = []
+    for k, sel in enumerate(blocks):
+        if np.count_nonzero(sel) < 4 * harmonics + 2:
+            raise BagError(f"{path}: block {k} has only {np.count_nonzero(sel)} samples")
+        coefficients = {s: harmonic_fit(phase[sel], values[s][sel], harmonics) for s in SIGNALS if s in values}
+        rms = {s: float(np.sqrt(np.mean(values[s][sel] ** 2))) for s in coefficients}
+        out.append(HarmonicObservation(frequency_hz=f, aes_stiffness=float(k1), pes_stiffness=float(k2),
+                                       harmonics=harmonics, coefficients=coefficients, rms=rms,
+                                       samples=int(np.count_nonzero(sel)),
+                                       source=name if block_s is None else f"{name}#{k}", group=name))
+    return out

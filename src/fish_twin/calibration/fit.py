@@ -26,18 +26,32 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from fish_twin.calibration.free import FreeParameter, current_value, parse_free
 from fish_twin.calibration.observations import HarmonicObservation, observation_residuals
+from fish_twin.calibration.prior import Prior
 from fish_twin.calibration.targets import Evaluation, TargetSet, evaluate
 from fish_twin.model.errors import CalibrationError, FishTwinError
-from fish_twin.model.params import FishParams, params_to_mapping
+from fish_twin.model.params import FishParams
 
-__all__ = ["DEFAULT_MAX_STEPS", "DEFAULT_TOLERANCE", "CalibrationData", "CalibrationResult", "FreeParameter",
-           "calibrate", "parse_free"]
+__all__ = [
+    "DEFAULT_MAX_STEPS",
+    "DEFAULT_TOLERANCE",
+    "CalibrationData",
+    "CalibrationResult",
+    "FishProblem",
+    "FitOutcome",
+    "FreeParameter",
+    "ParameterReport",
+    "ResidualProblem",
+    "calibrate",
+    "fit_problem",
+    "parse_free",
+]
 
 _AT_BOUND = 1e-3
 _SENSITIVITY = 1e-3
@@ -51,85 +65,6 @@ DEFAULT_TOLERANCE = 1e-5
 DEFAULT_MAX_STEPS = 100
 """Optimiser steps (function evaluations of ``least_squares``) per start; each also costs a Jacobian."""
 _RESAMPLE = 10
-
-
-@dataclass(frozen=True)
-class FreeParameter:
-    """A fitted parameter: dotted name, bounds in its unit, log scale or linear."""
-
-    name: str
-    lower: float
-    upper: float
-    log: bool = False
-
-    def value(self, u: Any) -> Any:
-        """Physical value at the optimiser's coordinate u ∈ [0, 1]."""
-        if self.log:
-            return self.lower * (self.upper / self.lower) ** np.asarray(u)
-        return self.lower + np.asarray(u) * (self.upper - self.lower)
-
-    def coordinate(self, x: float) -> float:
-        """u ∈ [0, 1] of the physical value ``x`` (clipped into the bounds)."""
-        x = min(max(x, self.lower), self.upper)
-        if self.log:
-            return math.log(x / self.lower) / math.log(self.upper / self.lower)
-        return (x - self.lower) / (self.upper - self.lower)
-
-    def derivative(self, u: float) -> float:
-        """dx/du at u."""
-        return float(self.value(u)) * math.log(self.upper / self.lower) if self.log else self.upper - self.lower
-
-    def spec(self) -> str:
-        """The free parameter as written on the command line (``path[:low:high]``)."""
-        return f"{self.name}={self.lower:g}:{self.upper:g}{':log' if self.log else ''}"
-
-
-def _current(params: FishParams, name: str) -> float:
-    data = params_to_mapping(params)
-    section, _, key = name.partition(".")
-    if section not in data or section == "provenance" or key not in data[section]:
-        raise CalibrationError(f"free parameter {name!r}: unknown parameter (use section.key of the parameter file)")
-    value = data[section][key]
-    if isinstance(value, bool) or not isinstance(value, float):
-        raise CalibrationError(f"free parameter {name!r}: not a continuous parameter ({value!r})")
-    return float(value)
-
-
-def parse_free(specs: Sequence[str], params: FishParams) -> list[FreeParameter]:
-    """Parse ``section.key=LO:HI[:log]`` specs; raises :class:`CalibrationError` with the reason."""
-    out: list[FreeParameter] = []
-    for spec in specs:
-        name, sep, bounds = spec.partition("=")
-        name = name.strip()
-        if not sep:
-            raise CalibrationError(f"free parameter {spec!r}: expected section.key=LO:HI[:log]")
-        _current(params, name)
-        parts = [p.strip() for p in bounds.split(":")]
-        log = len(parts) == 3 and parts[2] == "log"
-        if len(parts) not in (2, 3) or (len(parts) == 3 and not log):
-            raise CalibrationError(f"free parameter {spec!r}: bounds must be LO:HI or LO:HI:log")
-        try:
-            lo, hi = float(parts[0]), float(parts[1])
-        except ValueError:
-            raise CalibrationError(
-                f"free parameter {spec!r}: bounds {parts[0]!r}, {parts[1]!r} are not numbers") from None
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise CalibrationError(f"free parameter {spec!r}: bounds must be finite")
-        if not lo < hi:
-            raise CalibrationError(f"free parameter {spec!r}: inverted or empty bounds (lower {lo:g} >= upper {hi:g})")
-        if log and lo <= 0:
-            raise CalibrationError(f"free parameter {spec!r}: a log scale needs a lower bound > 0")
-        if any(p.name == name for p in out):
-            raise CalibrationError(f"free parameter {name!r} given twice")
-        try:
-            params.replace(**{name: lo})
-            params.replace(**{name: hi})
-        except FishTwinError as exc:
-            raise CalibrationError(f"free parameter {spec!r}: a bound is not a valid value: {exc}") from None
-        out.append(FreeParameter(name, lo, hi, log))
-    if not out:
-        raise CalibrationError("no free parameters given")
-    return out
 
 
 @dataclass(frozen=True)
@@ -167,7 +102,13 @@ class CalibrationData:
 
 @dataclass(frozen=True)
 class ParameterReport:
-    """Fitted value, start, 1-σ uncertainty and identifiability of one free parameter."""
+    """Fitted value, start, 1-σ uncertainty and identifiability of one free parameter.
+
+    ``sigma`` is the posterior 1σ (data and prior); ``identifiable`` is the data's verdict alone;
+    ``data_share`` ∈ [0, 1] is the diagonal of the resolution matrix (JᵀJ + P)⁻¹JᵀJ in the fitting
+    scale: 1 = set by the data, 0 = kept at its prior. ``kept_at_prior``: a prior applies and the
+    data's share is below ½.
+    """
 
     name: str
     start: float
@@ -176,15 +117,23 @@ class ParameterReport:
     sensitivity: float
     identifiable: bool
     reasons: tuple[str, ...]
+    data_share: float = 1.0
+    kept_at_prior: bool = False
 
     @property
     def relative_sigma(self) -> float:
+        """1σ / |value| (inf at 0)."""
         return self.sigma / abs(self.value) if self.value else math.inf
 
 
 @dataclass(frozen=True)
 class CalibrationResult:
-    """A calibration's outcome: fitted values, costs before and after, uncertainty and identifiability."""
+    """A calibration's outcome: fitted values, costs before and after, uncertainty and identifiability.
+
+    ``cost`` is the data's ½Σr² over the fitted residuals (``mask``), ``prior_cost`` the prior's;
+    ``residual`` covers every data residual, held-out ones included. ``covariance`` is the
+    posterior covariance in the fitting scale (ln x for log parameters, x otherwise).
+    """
 
     params: FishParams
     start_params: FishParams
@@ -201,24 +150,45 @@ class CalibrationResult:
     evaluations: int
     wall_s: float
     singular_values: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    prior: Prior | None = None
+    prior_cost: float = 0.0
+    covariance: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    cross_validation: Any = None
+    """A :class:`fish_twin.calibration.cv.CrossValidation` when the fit was cross-validated."""
+
+
+class ResidualProblem(Protocol):
+    """What :func:`fit_problem` fits: the data residuals as a function of u ∈ [0, 1]ⁿ (picklable).
+
+    ``warm`` is what the previous call returned (a start for nearby parameters) or None.
+    Raises :class:`FishTwinError` where the model has no answer (e.g. no steady state).
+    """
+
+    free: tuple[FreeParameter, ...]
+
+    def __call__(self, u: np.ndarray, warm: dict[str, Any] | None = None
+                 ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Every data residual at u, and a warm start for the next call."""
+        ...
 
 
 def _apply(params: FishParams, free: Sequence[FreeParameter], u: np.ndarray) -> FishParams:
     return params.replace(**{p.name: float(p.value(ui)) for p, ui in zip(free, u, strict=True)})
 
 
-class _Problem:
-    """The residual function of u, picklable so Jacobian columns can run in worker processes."""
+class FishProblem:
+    """The fish model's residuals of u, picklable so Jacobian columns can run in worker processes."""
 
     def __init__(self, params: FishParams, free: Sequence[FreeParameter], data: CalibrationData) -> None:
         self.params, self.free, self.data = params, tuple(free), data
 
     def __call__(self, u: np.ndarray, warm: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Targets' then recordings' residuals at u, and the steady states found."""
         r, solved, _ = self.data.residuals(_apply(self.params, self.free, u), warm)
         return r, solved
 
 
-def _column(problem: _Problem, u: np.ndarray, j: int, r0: np.ndarray, warm: dict[str, Any]) -> np.ndarray:
+def _column(problem: ResidualProblem, u: np.ndarray, j: int, r0: np.ndarray, warm: dict[str, Any]) -> np.ndarray:
     """∂r/∂u_j by a forward difference (backward at the upper bound or where forward fails)."""
     first = _DIFF_STEP if u[j] + _DIFF_STEP <= 1.0 else -_DIFF_STEP
     for du in (first, -first):
@@ -233,23 +203,35 @@ def _column(problem: _Problem, u: np.ndarray, j: int, r0: np.ndarray, warm: dict
 
 
 class _Objective:
-    """Caches the last evaluation so ``least_squares``'s fun and jac share it."""
+    """Data residuals (those in ``mask``) then prior residuals.
 
-    def __init__(self, problem: _Problem, pool: Executor | None,
-                 progress: Callable[[str], None] | None = None) -> None:
+    Caches the last evaluation so ``least_squares``'s fun and jac share it.
+    """
+
+    def __init__(self, problem: ResidualProblem, pool: Executor | None, mask: np.ndarray | None,
+                 prior: Prior | None, progress: Callable[[str], None] | None = None) -> None:
         self.problem, self.pool, self.progress = problem, pool, progress
+        self.mask, self.prior = mask, prior
         self.best = math.inf
         self.u: np.ndarray | None = None
+        self.r_data = np.zeros(0)
         self.r = np.zeros(0)
         self.warm: dict[str, Any] = {}
         self.evaluations = 0
         self.failures = 0
 
+    def _select(self, r: np.ndarray) -> np.ndarray:
+        return r if self.mask is None else r[self.mask]
+
+    def _prior(self, u: np.ndarray) -> np.ndarray:
+        return np.zeros(0) if self.prior is None else self.prior.residuals(u)
+
     def fun(self, u: np.ndarray) -> np.ndarray:
         if self.u is None or not np.array_equal(u, self.u):
             self.evaluations += 1
             try:
-                self.r, self.warm = self.problem(u, self.warm or None)
+                self.r_data, self.warm = self.problem(u, self.warm or None)
+                self.r = np.concatenate([self._select(self.r_data), self._prior(u)])
             except FishTwinError:
                 if self.u is None:
                     raise               # the start itself has no steady state
@@ -263,8 +245,10 @@ class _Objective:
                     self.progress(f"  evaluation {self.evaluations}: cost {cost:.6g}")
         return self.r
 
-    def jac(self, u: np.ndarray) -> np.ndarray:
-        r0 = self.fun(u)
+    def data_jac(self, u: np.ndarray) -> np.ndarray:
+        """∂(all data residuals)/∂u at u (held-out ones included)."""
+        self.fun(u)
+        r0 = self.r_data
         n = u.size
         if self.pool is not None:
             futures = [self.pool.submit(_column, self.problem, u, j, r0, self.warm) for j in range(n)]
@@ -273,6 +257,11 @@ class _Objective:
             cols = [_column(self.problem, u, j, r0, self.warm) for j in range(n)]
         self.evaluations += n
         return np.stack(cols, axis=1)
+
+    def jac(self, u: np.ndarray) -> np.ndarray:
+        jd = self.data_jac(u)
+        jp = np.zeros((0, u.size)) if self.prior is None else self.prior.jacobian(u)
+        return np.vstack([self._select(jd), jp])
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -287,6 +276,14 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+def worker_pool(jobs: int) -> Executor | None:
+    """``jobs`` forked worker processes that leave with this one (None for jobs ≤ 1)."""
+    if jobs <= 1:
+        return None
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork" if os.name == "posix" else "spawn"),
+                               initializer=_exit_with_parent, initargs=(os.getpid(),))
+
+
 def _starts(free: Sequence[FreeParameter], u0: np.ndarray, count: int, seed: int) -> list[np.ndarray]:
     """The given start, then a Latin-hypercube spread over [0.1, 0.9] per parameter."""
     out = [u0]
@@ -298,19 +295,35 @@ def _starts(free: Sequence[FreeParameter], u0: np.ndarray, count: int, seed: int
     return out
 
 
-def _identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.ndarray, cost: float, m: int
-                     ) -> tuple[list[ParameterReport], np.ndarray]:
+def _identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.ndarray, cost: float, m: int,
+                     prior: Prior | None) -> tuple[list[ParameterReport], np.ndarray, np.ndarray]:
+    """Per-parameter reports, the scaled Jacobian's singular values, the posterior covariance (scale g).
+
+    ``jac_u``: the fitted data residuals' Jacobian in u; ``cost`` their ½Σr².
+    """
     n = len(free)
-    dxdu = np.array([p.derivative(ui) for p, ui in zip(free, u, strict=True)])
     x = np.array([float(p.value(ui)) for p, ui in zip(free, u, strict=True)])
-    jac_x = jac_u / dxdu[None, :]
+    jac_g = jac_u / np.array([p.scale_derivative() for p in free])[None, :]   # ∂r/∂g, g = ln x or x
+    dxdg = np.array([xi if p.log else 1.0 for p, xi in zip(free, x, strict=True)])
+    jac_x = jac_g / dxdg[None, :]
     jac_ln = jac_x * x[None, :]                    # ∂r/∂ln x
     sens = np.linalg.norm(jac_ln, axis=0)
-    s2 = 2.0 * cost / (m - n) if m > n else 1.0
-    cov = s2 * np.linalg.pinv(jac_x.T @ jac_x)
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    info = jac_g.T @ jac_g
+    precision = np.zeros((n, n)) if prior is None else prior.precision_scaled()
+    if np.any(precision):
+        post = np.linalg.inv(info + precision)
+        share = np.clip(np.diag(post @ info), 0.0, 1.0)
+    else:
+        post = np.linalg.pinv(info)
+        share = np.clip(np.diag(post @ info), 0.0, 1.0)
+    n_eff = float(share.sum())
+    s2 = 2.0 * cost / (m - n_eff) if m > n_eff + 0.5 else 1.0
+    cov_g = s2 * post
+    sigma = np.sqrt(np.clip(np.diag(cov_g), 0.0, None)) * dxdg
+    sigma_data = np.sqrt(np.clip(np.diag(s2 * np.linalg.pinv(info)), 0.0, None)) * dxdg
     scaled = jac_ln / np.where(sens > 0, sens, 1.0)[None, :]
     _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
+    regularised = prior is not None and prior.strength > 0
     reports: list[ParameterReport] = []
     for i, p in enumerate(free):
         reasons: list[str] = []
@@ -318,78 +331,121 @@ def _identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.nda
             reasons.append("at lower bound" if u[i] < 0.5 else "at upper bound")
         if sens[i] < _SENSITIVITY * max(float(sens.max()), 1e-300):
             reasons.append("negligible sensitivity")
-        if sigma[i] > _UNCERTAIN * abs(x[i]):
-            reasons.append(f"1σ = {sigma[i] / abs(x[i]):.2g}× the value")
+        if sigma_data[i] > _UNCERTAIN * abs(x[i]):
+            reasons.append(f"1σ = {sigma_data[i] / abs(x[i]):.2g}× the value")
         for k, s in enumerate(sv):
             if s < _NULL_SPACE * sv[0] and abs(vt[k, i]) > _NULL_WEIGHT:
                 partners = [free[j].name for j in range(n) if j != i and abs(vt[k, j]) > _NULL_WEIGHT]
                 reasons.append("correlated" + (f" with {', '.join(partners)}" if partners else "")
                                + f" (singular value {s / sv[0]:.1e} of the largest)")
         reports.append(ParameterReport(p.name, math.nan, float(x[i]), float(sigma[i]), float(sens[i]),
-                                       not reasons, tuple(reasons)))
-    return reports, sv
+                                       not reasons, tuple(reasons), float(share[i]),
+                                       regularised and share[i] < 0.5))
+    return reports, sv, cov_g
+
+
+@dataclass(frozen=True)
+class FitOutcome:
+    """The best start's fit of a :class:`ResidualProblem`."""
+
+    u: np.ndarray
+    cost: float
+    """½Σr² of the fitted data residuals (mask) at u."""
+    prior_cost: float
+    residual: np.ndarray
+    """Every data residual at u (held-out ones included)."""
+    parameters: tuple[ParameterReport, ...]
+    singular_values: np.ndarray
+    covariance: np.ndarray
+    starts: tuple[dict[str, Any], ...]
+    evaluations: int
+
+
+def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | None = None,
+                prior: Prior | None = None, starts: int = 1, seed: int = 0, pool: Executor | None = None,
+                max_nfev: int = DEFAULT_MAX_STEPS, tolerance: float = DEFAULT_TOLERANCE,
+                progress: Callable[[str], None] | None = None) -> FitOutcome:
+    """Bounded least squares of ``problem``'s residuals in ``mask`` (all if None) plus ``prior``'s.
+
+    The first start is ``u0``; the others spread over the bounds; the lowest total cost wins.
+    """
+    free = problem.free
+    runs: list[dict[str, Any]] = []
+    best: tuple[float, np.ndarray, _Objective] | None = None
+    evaluations = 0
+    rng = np.random.default_rng(seed + 1)
+    for k, u_start in enumerate(_starts(free, u0, max(1, starts), seed)):
+        obj = _Objective(problem, pool, mask, prior, progress)
+        for _ in range(_RESAMPLE if k else 0):
+            try:                    # a spread start without a steady state: draw another one
+                obj.fun(u_start)
+                break
+            except FishTwinError:
+                u_start = 0.1 + 0.8 * rng.random(len(free))
+                obj = _Objective(problem, pool, mask, prior, progress)
+        try:
+            sol = least_squares(obj.fun, u_start, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
+                                x_scale=1.0, ftol=tolerance, xtol=tolerance, gtol=tolerance,
+                                max_nfev=max_nfev)
+            cost, u_fit, status = float(sol.cost), np.asarray(sol.x), sol.message
+        except (ValueError, ArithmeticError, FishTwinError) as exc:
+            cost, u_fit, status = math.inf, u_start, f"failed: {exc}"
+        evaluations += obj.evaluations
+        runs.append({"start": k, "cost": cost, "evaluations": obj.evaluations, "status": str(status),
+                     "rejected_without_steady_state": obj.failures,
+                     "values": {p.name: float(p.value(ui)) for p, ui in zip(free, u_fit, strict=True)}})
+        if progress is not None:
+            progress(f"start {k + 1}/{max(1, starts)}: cost {cost:.6g} after {obj.evaluations} evaluations")
+        if math.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, u_fit, obj)
+    if best is None:
+        raise CalibrationError("every start failed: " + "; ".join(r["status"] for r in runs))
+    _, u_fit, obj = best
+    jac_all = obj.data_jac(u_fit)              # also evaluates the residuals at u_fit
+    evaluations += len(free) + 1
+    r_all = obj.r_data
+    sel = r_all if mask is None else r_all[mask]
+    jac_fit = jac_all if mask is None else jac_all[mask]
+    cost = 0.5 * float(sel @ sel)
+    r_prior = np.zeros(0) if prior is None else prior.residuals(u_fit)
+    reports, sv, cov = _identifiability(free, u_fit, jac_fit, cost, sel.size, prior)
+    return FitOutcome(u=u_fit, cost=cost, prior_cost=0.5 * float(r_prior @ r_prior), residual=r_all,
+                      parameters=tuple(reports), singular_values=sv, covariance=cov, starts=tuple(runs),
+                      evaluations=evaluations)
 
 
 def calibrate(params: FishParams, free: Sequence[FreeParameter], data: CalibrationData, *,
-              starts: int = 1, seed: int = 0, jobs: int = 1, max_nfev: int = DEFAULT_MAX_STEPS,
-              tolerance: float = DEFAULT_TOLERANCE, progress: Callable[[str], None] | None = None) -> CalibrationResult:
-    """Fit ``free`` parameters of ``params`` to ``data``; the best of ``starts`` starts wins.
+              prior: Prior | None = None, mask: np.ndarray | None = None,
+              starts: int = 1, seed: int = 0, jobs: int = 1, pool: Executor | None = None,
+              max_nfev: int = DEFAULT_MAX_STEPS, tolerance: float = DEFAULT_TOLERANCE,
+              progress: Callable[[str], None] | None = None) -> CalibrationResult:
+    """Fit ``free`` parameters of ``params`` to ``data`` (MAP with ``prior``); best of ``starts`` wins.
 
     The first start is the parameters' current values (clipped into the bounds); the others
-    spread over the bounds. ``jobs`` > 1 computes Jacobian columns in that many processes.
+    spread over the bounds. ``mask`` (boolean over the data residuals) fits a subset, for
+    cross-validation. ``jobs`` > 1 computes Jacobian columns in that many processes (or give a
+    ``pool``).
     """
     t0 = time.perf_counter()
-    problem = _Problem(params, free, data)
-    u0 = np.array([p.coordinate(_current(params, p.name)) for p in free])
+    problem = FishProblem(params, free, data)
+    u0 = np.array([p.coordinate(current_value(params, p.name)) for p in free])
     r_start, _, ev_start = data.residuals(_apply(params, free, u0))
-    cost_start = 0.5 * float(r_start @ r_start)
-    pool: Executor | None = None
-    if jobs > 1:
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork" if os.name == "posix" else "spawn"),
-                                   initializer=_exit_with_parent, initargs=(os.getpid(),))
-    runs: list[dict[str, Any]] = []
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
-    evaluations = 1
+    sel0 = r_start if mask is None else r_start[mask]
+    own_pool = worker_pool(jobs) if pool is None else None
     try:
-        rng = np.random.default_rng(seed + 1)
-        for k, u_start in enumerate(_starts(free, u0, max(1, starts), seed)):
-            obj = _Objective(problem, pool, progress)
-            for _ in range(_RESAMPLE if k else 0):
-                try:                    # a spread start without a steady state: draw another one
-                    obj.fun(u_start)
-                    break
-                except FishTwinError:
-                    u_start = 0.1 + 0.8 * rng.random(len(free))
-                    obj = _Objective(problem, pool, progress)
-            try:
-                sol = least_squares(obj.fun, u_start, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
-                                    x_scale=1.0, ftol=tolerance, xtol=tolerance, gtol=tolerance,
-                                    max_nfev=max_nfev)
-                cost, u_fit, status = float(sol.cost), np.asarray(sol.x), sol.message
-            except (ValueError, ArithmeticError, FishTwinError) as exc:
-                cost, u_fit, status = math.inf, u_start, f"failed: {exc}"
-            evaluations += obj.evaluations
-            runs.append({"start": k, "cost": cost, "evaluations": obj.evaluations, "status": str(status),
-                         "rejected_without_steady_state": obj.failures,
-                         "values": {p.name: float(p.value(ui)) for p, ui in zip(free, u_fit, strict=True)}})
-            if progress is not None:
-                progress(f"start {k + 1}/{max(1, starts)}: cost {cost:.6g} after {obj.evaluations} evaluations")
-            if math.isfinite(cost) and (best is None or cost < best[0]):
-                best = (cost, u_fit, obj.jac(u_fit))
-                evaluations += len(free)
+        out = fit_problem(problem, u0, mask=mask, prior=prior, starts=starts, seed=seed,
+                          pool=pool or own_pool, max_nfev=max_nfev, tolerance=tolerance, progress=progress)
     finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-    if best is None:
-        raise CalibrationError("every start failed: " + "; ".join(r["status"] for r in runs))
-    cost, u_fit, jac_u = best
-    fitted = _apply(params, free, u_fit)
-    r_fit, _, ev_fit = data.residuals(fitted)
-    reports, sv = _identifiability(free, u_fit, jac_u, cost, r_fit.size)
-    reports = [ParameterReport(r.name, float(p.value(u0i)), r.value, r.sigma, r.sensitivity, r.identifiable,
-                               r.reasons) for r, p, u0i in zip(reports, free, u0, strict=True)]
+        if own_pool is not None:
+            own_pool.shutdown(cancel_futures=True)
+    fitted = _apply(params, free, out.u)
+    ev_fit = evaluate(fitted, data.targets) if data.targets is not None else None
+    reports = tuple(ParameterReport(r.name, float(p.value(u0i)), r.value, r.sigma, r.sensitivity, r.identifiable,
+                                    r.reasons, r.data_share, r.kept_at_prior)
+                    for r, p, u0i in zip(out.parameters, free, u0, strict=True))
     return CalibrationResult(
-        params=fitted, start_params=_apply(params, free, u0), free=tuple(free), parameters=tuple(reports),
-        cost_start=cost_start, cost=0.5 * float(r_fit @ r_fit), residual_start=r_start, residual=r_fit,
-        labels=tuple(data.labels()), evaluation_start=ev_start, evaluation=ev_fit, starts=tuple(runs),
-        evaluations=evaluations, wall_s=time.perf_counter() - t0, singular_values=sv)
+        params=fitted, start_params=_apply(params, free, u0), free=tuple(free), parameters=reports,
+        cost_start=0.5 * float(sel0 @ sel0), cost=out.cost, residual_start=r_start, residual=out.residual,
+        labels=tuple(data.labels()), evaluation_start=ev_start, evaluation=ev_fit, starts=out.starts,
+        evaluations=out.evaluations + 1, wall_s=time.perf_counter() - t0, singular_values=out.singular_values,
+        prior=prior, prior_cost=out.prior_cost, covariance=out.covariance)

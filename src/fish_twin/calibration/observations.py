@@ -50,6 +50,8 @@ class HarmonicObservation:
     samples: int = 0
     source: str = "<observation>"
     weights: Mapping[str, float] = field(default_factory=dict)
+    group: str = ""
+    """Cross-validation group: the recording (bag) a time block came from; empty = ``source``."""
 
     def labels(self) -> list[str]:
         """One label per residual, in order."""

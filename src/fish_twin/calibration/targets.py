@@ -96,7 +96,8 @@ RANGES = ("min_over_f", "max_over_f", "min_over_grid", "max_over_grid")
 
 DEFAULT_GRID_FREQUENCIES_HZ = (0.5, 2.0, 3.0, 4.0, 5.0, 6.0, 6.5, 7.0, 7.5)
 DEFAULT_GRID_PES_THICKNESS_M = tuple(round(0.1e-3 * k, 7) for k in range(2, 9))
-_ITEM_KEYS = {"id", "metric", "value", "unit", "weight", "approx", "range", "f", "kappa1", "kappa2", "note"}
+_ITEM_KEYS = {"id", "metric", "value", "unit", "weight", "approx", "range", "f", "kappa1", "kappa2", "note",
+              "group"}
 _STOCK_MATCH = 0.01
 _FLOOR = 1e-9
 
@@ -115,6 +116,9 @@ class Target:
     frequency_hz: float | None = None
     aes_stiffness: float | None = None
     pes_stiffness: float | None = None
+    group: str = ""
+    """Cross-validation group (``--cv groups`` leaves one out): the item's ``group`` key, else
+    ``kappa2=<κ2>`` for items at a fixed κ2, else the metric."""
 
     def condition(self) -> str:
         """A short human-readable condition, e.g. ``f=4 κ1=0.15 κ2=1.31`` or ``max over f, κ2=0.164``."""
@@ -199,9 +203,14 @@ def _item(raw: Any, index: int, source: str) -> Target:
             raise TargetError(f"{where}: {rng} ranges over kappa2 too; remove kappa2")
     if spec.needs_kappa1 and cond["kappa1"] is None:
         raise TargetError(f"{where}: {metric} needs kappa1")
+    group = raw.get("group")
+    if group is not None and (not isinstance(group, str) or not group.strip()):
+        raise TargetError(f"{where}: group = {group!r} must be a non-empty string")
+    if group is None:
+        group = f"kappa2={cond['kappa2']:g}" if cond["kappa2"] is not None else metric
     return Target(id=tid, metric=metric, value=value, weight=weight, unit=str(raw.get("unit", spec.unit)),
                   approx=bool(raw.get("approx", False)), range=rng, frequency_hz=cond["f"],
-                  aes_stiffness=cond["kappa1"], pes_stiffness=cond["kappa2"])
+                  aes_stiffness=cond["kappa1"], pes_stiffness=cond["kappa2"], group=str(group).strip())
 
 
 def _grid(raw: Any, source: str) -> dict[str, Any]:

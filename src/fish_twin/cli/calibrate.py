@@ -15,7 +15,6 @@ import json
 import math
 import os
 import re
-import sys
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -23,16 +22,17 @@ from typing import Any
 import numpy as np
 import yaml
 
+from fish_twin.calibration.cv import parse_cv
 from fish_twin.calibration.fit import (
     DEFAULT_MAX_STEPS,
     DEFAULT_TOLERANCE,
     CalibrationData,
     CalibrationResult,
-    calibrate,
     parse_free,
 )
 from fish_twin.calibration.observations import HarmonicObservation
 from fish_twin.calibration.targets import Evaluation, evaluate, load_targets
+from fish_twin.cli.calibrate_cv import add_cv_options, cv_provenance, cv_table, fit_with_cv, prior_from_args
 from fish_twin.cli.options import add_model_options, model_params
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
@@ -83,16 +83,22 @@ def _observation_table(observations: tuple[HarmonicObservation, ...], before: np
 
 
 def _parameter_table(result: CalibrationResult) -> str:
-    out = [f"{'parameter':<36} {'start':>11} {'fitted':>11} {'± 1σ':>10} {'rel. σ':>8}  identifiable"]
+    out = [f"{'parameter':<36} {'start':>11} {'fitted':>11} {'± 1σ':>10} {'rel. σ':>8} {'data':>5}  "
+           "identifiable (by the data alone)"]
     for p in result.parameters:
         verdict = "yes" if p.identifiable else "NO: " + "; ".join(p.reasons)
+        if p.kept_at_prior:
+            verdict = "kept at prior; " + verdict
         rel = f"{p.relative_sigma:.1%}" if p.relative_sigma < 10 else f"{p.relative_sigma:.2g}×"
-        out.append(f"{p.name:<36} {p.start:>11.5g} {p.value:>11.5g} {p.sigma:>10.3g} {rel:>8}  {verdict}")
+        out.append(f"{p.name:<36} {p.start:>11.5g} {p.value:>11.5g} {p.sigma:>10.3g} {rel:>8} "
+                   f"{p.data_share:>5.2f}  {verdict}")
     return "\n".join(out)
 
 
-def _free_specs(args: argparse.Namespace) -> list[str]:
+def _free_specs(args: argparse.Namespace) -> tuple[list[str], Any]:
+    """The free parameter specs, and the free file's ``prior:`` section (None without one)."""
     specs = list(args.free or [])
+    prior = None
     if args.free_file is not None:
         try:
             data = yaml.safe_load(args.free_file.read_text(encoding="utf-8"))
@@ -104,14 +110,18 @@ def _free_specs(args: argparse.Namespace) -> list[str]:
                 or not all(isinstance(s, str) for s in data["free"]):
             raise CalibrateCliError(f"{args.free_file}: expected 'free:' with a list of section.key=LO:HI[:log]")
         specs.extend(data["free"])
-    return specs
+        prior = data.get("prior")
+        if prior is not None and not isinstance(prior, dict):
+            raise CalibrateCliError(f"{args.free_file}: 'prior:' must be a mapping")
+    return specs, prior
 
 
 def _observations(args: argparse.Namespace) -> tuple[HarmonicObservation, ...]:
     if not args.bag:
         return ()
-    from fish_twin.bag.observations import bag_observation
-    return tuple(bag_observation(b, skip_s=args.skip_s, harmonics=args.harmonics) for b in args.bag)
+    from fish_twin.bag.observations import bag_observations
+    return tuple(o for b in args.bag
+                 for o in bag_observations(b, skip_s=args.skip_s, harmonics=args.harmonics, block_s=args.bag_block_s))
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -132,6 +142,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def _provenance(args: argparse.Namespace, result: CalibrationResult) -> dict[str, str]:
     not_ident = [f"{p.name} ({'; '.join(p.reasons)})" for p in result.parameters if not p.identifiable]
+    fitted = [p.name for p in result.parameters if not p.kept_at_prior]
     prov = {
         "source": "fish-twin calibrate",
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
@@ -142,9 +153,10 @@ def _provenance(args: argparse.Namespace, result: CalibrationResult) -> dict[str
         "cost_start": f"{result.cost_start:.6g}",
         "cost": f"{result.cost:.6g}",
         "free": ", ".join(p.spec() for p in result.free),
-        "fitted": ", ".join(p.name for p in result.parameters),
+        "fitted": ", ".join(fitted) or "none",
         "not_identifiable": ", ".join(not_ident) or "none",
         "starts": str(len(result.starts)),
+        **cv_provenance(result),
     }
     return prov
 
@@ -161,7 +173,9 @@ def _rewrite_start_file(text: str, values: dict[str, float], provenance: dict[st
         top = re.match(r"^([A-Za-z_][A-Za-z0-9_]*):", line)
         if top:
             section = top.group(1)
-            skipping = section == "provenance"
+            skipping = section in ("provenance", "uncertainty")
+            if section == "uncertainty":
+                continue
             if skipping:
                 out.append("provenance:")
                 out.extend(f"  {k}: {json.dumps(v, ensure_ascii=False)}" for k, v in provenance.items())
@@ -196,11 +210,18 @@ def _write_params(path: Path, start_file: Path, result: CalibrationResult, prove
                        f"{provenance['start_parameters']} against targets {provenance['targets']} and bags "
                        f"{provenance['bags']}: cost {provenance['cost_start']} -> {provenance['cost']}.", 100),
         *textwrap.wrap(f"Fitted: {provenance['fitted']}.", 100),
-        *textwrap.wrap(f"Not identifiable: {provenance['not_identifiable']}.", 100),
+        *textwrap.wrap(f"Kept at prior: {provenance['kept_at_prior']}.", 100),
+        *textwrap.wrap(f"Not identifiable (by the data alone): {provenance['not_identifiable']}.", 100),
         "Everything else is the start file's. Provenance below; every key is required."])
+    tail = ""
+    if result.params.uncertainty is not None:
+        tail = ("\n# Posterior covariance of the fitted parameters in their fitting scale (ln x for log-scaled ones):\n"
+                "# tune --interval propagates it to κ1*, its stock thickness and f_max.\n"
+                + yaml.safe_dump({"uncertainty": result.params.uncertainty.to_mapping()}, sort_keys=False,
+                                 default_flow_style=None, width=200))
     text = None
     try:
-        text = header + _rewrite_start_file(start_file.read_text(encoding="utf-8"), values, provenance)
+        text = header + _rewrite_start_file(start_file.read_text(encoding="utf-8"), values, provenance) + tail
         if params_to_mapping(params_from_mapping(yaml.safe_load(text))) != \
                 {**params_to_mapping(result.params), "provenance": provenance}:
             text = None
@@ -220,19 +241,26 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.force:
         raise CalibrateCliError(f"{args.out} already exists (use --force to overwrite)")
     params = model_params(args)
-    free = parse_free(_free_specs(args), params)
+    specs, prior_raw = _free_specs(args)
+    free = parse_free(specs, params)
+    if args.cv is not None:
+        parse_cv(args.cv)
+    prior, strengths = prior_from_args(args, prior_raw, params, free)
     data = CalibrationData(targets=load_targets(args.targets) if args.targets else None,
                            observations=_observations(args))
     jobs = args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1)
-    result = calibrate(params, free, data, starts=args.starts, seed=args.seed, jobs=jobs,
-                       max_nfev=args.max_evaluations, tolerance=args.tolerance,
-                       progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    result = fit_with_cv(args, params, free, data, prior, strengths, jobs)
     print(f"start: {params.source} (hydrodynamics {params.model.hydrodynamics.value})")
+    if result.cross_validation is not None:
+        print(cv_table(result.cross_validation))
     if result.evaluation_start is not None:
         print(_target_table(result.evaluation_start, result.evaluation))
     if data.observations:
         n_t = len(data.targets.items) if data.targets else 0
         print(_observation_table(data.observations, result.residual_start[n_t:], result.residual[n_t:]))
+    if result.prior is not None:
+        print(f"prior strength λ = {result.prior.strength:g}: prior cost {result.prior_cost:.6g} "
+              "(not in the data cost below)")
     print(f"cost ½Σr²: {result.cost_start:.6g} -> {result.cost:.6g}  ({result.evaluations} model evaluations, "
           f"{result.wall_s:.1f} s, {len(result.starts)} start(s))")
     for run in result.starts:
@@ -276,6 +304,7 @@ def add_calibration_commands(sub: Any) -> None:
     p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
                    help="least_squares ftol = xtol = gtol: stop when a step changes the cost by less than "
                         f"this fraction (default {DEFAULT_TOLERANCE:g})")
+    add_cv_options(p)
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="parameter file to write")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     add_model_options(p)

@@ -80,6 +80,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
         result["aes_stiffness_range"] = list(interval) if interval is not None else None
         result["aes_thickness_range_mm"] = ([float(aes_thickness(params, k)) * 1e3 for k in interval]
                                             if interval is not None else None)
+    if args.interval:
+        from fish_twin.model.tune_interval import tune_intervals
+
+        if params.uncertainty is None:
+            raise CliError(f"--interval: {params.source} has no uncertainty section "
+                           "(a file written by fish-twin calibrate has one)")
+        result["interval_95"] = tune_intervals(params, args.frequency, k2, objective=Objective(args.objective),
+                                               max_frequency=not args.no_max_frequency)
     emit({**model_options(params), **result})
     return 0
 
@@ -172,6 +180,10 @@ def add_model_commands(sub: Any) -> None:
     p.add_argument("--objective", choices=[o.value for o in Objective], default="variance")
     p.add_argument("--variance-max", type=positive_float, metavar="W2",
                    help="also report the κ1 range with var(P_m) <= W2 [W²] within the bounds (M16)")
+    p.add_argument("--interval", action="store_true",
+                   help="95 %% intervals of κ1*, its stock thickness and f_max from the parameter file's "
+                        "posterior covariance (its uncertainty section)")
+    p.add_argument("--no-max-frequency", action="store_true", help="with --interval: skip f_max (faster)")
     add_model_options(p)
     p.set_defaults(handler=cmd_tune)
 

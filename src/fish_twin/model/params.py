@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 import yaml
 
 from fish_twin.model.errors import ParameterError
+from fish_twin.model.uncertainty import ParameterUncertainty, names_known, uncertainty_from_mapping
 from fish_twin.paths import config_file
 
 __all__ = [
@@ -176,6 +177,8 @@ class FishParams:
     reactive: ReactiveParams
     provenance: Mapping[str, str] = field(default_factory=dict)
     source: str = "<mapping>"
+    uncertainty: ParameterUncertainty | None = None
+    """Posterior covariance of the calibrated parameters (:mod:`fish_twin.model.uncertainty`)."""
 
     @property
     def aes_stiffness(self) -> float:
@@ -277,7 +280,7 @@ def params_from_mapping(data: Any, *, source: str = "<mapping>") -> FishParams:
     """Validate a parsed parameter document (the structure of ``config/fish.yaml``)."""
     if not isinstance(data, Mapping):
         raise ParameterError(f"{source}: the file must hold a mapping of sections, got {data!r}")
-    known = set(_SECTIONS) | {"provenance"}
+    known = set(_SECTIONS) | {"provenance", "uncertainty"}
     unknown = sorted(set(map(str, data)) - known)
     if unknown:
         raise ParameterError(f"{source}: unknown section(s) {', '.join(unknown)} "
@@ -290,8 +293,12 @@ def params_from_mapping(data: Any, *, source: str = "<mapping>") -> FishParams:
     provenance = data.get("provenance") or {}
     if not isinstance(provenance, Mapping):
         raise ParameterError(f"{source}: provenance must be a mapping, got {provenance!r}")
+    uncertainty = None
+    if data.get("uncertainty") is not None:
+        uncertainty = uncertainty_from_mapping(data["uncertainty"], source)
+        names_known(data, uncertainty, source)
     return FishParams(**sections, provenance={str(k): str(v) for k, v in provenance.items()},
-                      source=source)
+                      source=source, uncertainty=uncertainty)
 
 
 def params_to_mapping(params: FishParams) -> dict[str, Any]:
@@ -301,6 +308,8 @@ def params_to_mapping(params: FishParams) -> dict[str, Any]:
         section = getattr(params, name)
         out[name] = {k: (v.value if isinstance(v, enum.Enum) else v)
                      for k, v in dataclasses.asdict(section).items()}
+    if params.uncertainty is not None:
+        out["uncertainty"] = params.uncertainty.to_mapping()
     return out
 
 

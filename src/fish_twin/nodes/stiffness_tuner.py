@@ -4,6 +4,8 @@ Services (std_srvs/Trigger):
 - ``~/tune``: κ1* and its report as YAML in the response message. ``source: live`` uses the
   latest ``motor/power_stats`` window (var A, cov(A,B), var B; M13–M14); ``source: model``
   runs the offline model at the ``frequency_hz`` and ``pes_stiffness`` parameters.
+  With ``interval: true`` it adds 95 % intervals of κ1*, its stock thickness and f_max from the
+  parameter file's posterior covariance (:mod:`fish_twin.model.tune_interval`).
 - ``~/apply``: sets motor_power's ``aes_stiffness`` to the best stock thickness's κ1 (M19)
   through its parameter service.
 The last κ1* is published on ``tuner/optimal_aes_stiffness`` (Float64, transient-local).
@@ -32,6 +34,7 @@ from fish_twin.model.analysis import Objective, TuneResult, tune, tune_from_quad
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
+from fish_twin.model.tune_interval import tune_intervals
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.qos import qos_profile
@@ -65,6 +68,8 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("motor_power_node", "motor_power", "node whose aes_stiffness ~/apply sets (relative names "
                   "resolve in this node's namespace)"),
         ParamSpec("apply_timeout_s", 5.0, "how long ~/apply waits for the parameter service", "s", 0.1, 60.0),
+        ParamSpec("interval", False, "~/tune also reports 95 % intervals of κ1*, its stock thickness and f_max "
+                  "from the parameter file's posterior covariance (the model at the tuned condition; seconds)"),
         ParamSpec("stats_timeout_s", 5.0, "live statistics older than this plus their window's duration are "
                   "stale: ~/tune refuses them", "s", 0.1, 3600.0),
     )
@@ -155,12 +160,24 @@ class StiffnessTuner(TwinNode):
         report = {"source": source.value, **result.as_dict(),
                   "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,
                   "stock_thickness_mm": result.stock_thickness * 1e3}
+        if self.param("interval"):
+            report["interval_95"] = self._intervals(result)
         if source is not TuneSource.MODEL and self.stats is not None:
             report.update(window_start_s=self.stats.window_start_s, window_cycles=self.stats.cycles,
                           installed_aes_stiffness=self.stats.aes_stiffness,
                           live_power_var=self.stats.power_var,
                           power_source="measured" if self.stats.power_source is PowerSource.MEASURED else "twin")
         return report
+
+    def _intervals(self, result: TuneResult) -> dict[str, Any]:
+        """The model's intervals at the tuned (f, κ2); the parameter file must carry its covariance."""
+        if self.fish.uncertainty is None:
+            raise FishTwinError(f"interval: {self.fish.source} has no uncertainty section (use a file written "
+                                "by fish-twin calibrate, e.g. config/fish.yaml)")
+        objective = Objective(self.param("objective")) if self._source() is TuneSource.MODEL else Objective.VARIANCE
+        return {"of": "model", **tune_intervals(self.fish, result.frequency_hz, result.pes_stiffness,
+                                                objective=objective,
+                                                convention=ModelConvention(self.param("model_convention")))}
 
     def on_tune(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/tune``: the report as YAML, or success=false with the reason."""

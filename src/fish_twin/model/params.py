@@ -104,6 +104,10 @@ class SpineParams:
     pes_thickness: float = _p("m", 0.0)
     buckling_length_factor: float = _p("-", 0.0)
     stock_thickness_step: float = _p("m", 0.0)
+    pes_damping: float = field(default=0.0, metadata={
+        "unit": "N m s", "min": 0.0, "strict": False, "max": None, "optional": True,
+        "doc": "viscous (Kelvin–Voigt) damping c_s of the PES joint, torque c_s θ̇s (fish_twin extension, "
+               "docs/calibration.md); optional, 0 = the paper's model"})
 
 
 @dataclass(frozen=True)
@@ -258,11 +262,15 @@ def _build_section(name: str, cls: type[T], raw: Any, source: str) -> T:
     if unknown:
         raise ParameterError(f"{where0}: unknown key(s) {', '.join(unknown)} "
                              f"(known: {', '.join(sorted(names))})")
-    missing = sorted(names - set(map(str, raw)))
+    optional = {f.name for f in fields(cls) if f.metadata.get("optional")}  # type: ignore[arg-type]
+    missing = sorted(names - set(map(str, raw)) - optional)
     if missing:
         raise ParameterError(f"{where0}: missing key(s) {', '.join(missing)}")
     values: dict[str, Any] = {}
     for f in fields(cls):  # type: ignore[arg-type]
+        if f.name not in raw:
+            values[f.name] = f.default                  # an optional key
+            continue
         value = raw[f.name]
         where = f"{source}: {name}.{f.name}"
         if isinstance(f.default, enum.Enum):

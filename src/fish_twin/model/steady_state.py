@@ -198,7 +198,7 @@ def _integrate(tc: TailConstants, kappa2: np.ndarray, q: np.ndarray, v: np.ndarr
             np.ravel(q), np.ravel(v), column, np.ascontiguousarray(h, dtype=float), np.ascontiguousarray(
                 kappa2, dtype=float), np.ascontiguousarray(omega, dtype=float), unit, n_steps,
             np.asarray(tc.strip_points), np.asarray(tc.strip_weights), tc.fin_normal_drag,
-            tc.fin_mass * tc.fin_com, tc.fin_inertia_o2, record)
+            tc.fin_mass * tc.fin_com, tc.fin_inertia_o2, record, tc.pes_damping)
         rows = [out_q[k].reshape(shape) for k in range(n_steps)] if record else []
         rows_v = [out_v[k].reshape(shape) for k in range(n_steps)] if record else []
         return q_end.reshape(shape), v_end.reshape(shape), rows, rows_v

@@ -37,8 +37,13 @@ accurate to ~1e-6 per fin period and far inside its stability limit (ω_n h ≈ 
 
 
 def max_fin_step(tc: TailConstants, pes_stiffness: Any) -> Any:
-    """The largest step h = FIN_STEP_LIMIT / ω_n [s] for PES stiffness κ2 [N m] (scalar or array)."""
-    return FIN_STEP_LIMIT / np.sqrt(np.asarray(pes_stiffness, dtype=float) / tc.fin_inertia_o2)
+    """The largest step h = FIN_STEP_LIMIT / ω_n [s] for PES stiffness κ2 [N m] (scalar or array).
+
+    With PES damping c_s the rate c_s/(I2 + M2 l_c2²) counts as a frequency too (RK4's real-axis
+    stability limit is 2.78): h ≤ FIN_STEP_LIMIT / max(ω_n, c_s/(I2 + M2 l_c2²)).
+    """
+    omega_n = np.sqrt(np.asarray(pes_stiffness, dtype=float) / tc.fin_inertia_o2)
+    return FIN_STEP_LIMIT / np.maximum(omega_n, tc.pes_damping / tc.fin_inertia_o2)
 
 
 class TailState(NamedTuple):
@@ -72,6 +77,7 @@ class TailConstants:
     strip_weights: tuple[float, ...]
     trailing_edge: float        # l2f [m]
     half_te_added_mass: float   # ½ m_TE [kg/m]
+    pes_damping: float = 0.0    # c_s [N m s], PES joint torque c_s θ̇s (extension, 0 = the paper's model)
 
     @classmethod
     def from_params(cls, params: FishParams) -> TailConstants:
@@ -104,6 +110,7 @@ class TailConstants:
             strip_weights=wts,
             trailing_edge=edge,
             half_te_added_mass=half_mte,
+            pes_damping=params.spine.pes_damping,
         )
 
 
@@ -169,14 +176,15 @@ def fin_drag_rate(tc: TailConstants, fd: FinDrive, q2: float, q2_rate: float) ->
     rate = 0.0
     for s_k, w_k in zip(tc.strip_points, tc.strip_weights, strict=True):
         rate += 2.0 * tc.fin_normal_drag * w_k * s_k * s_k * abs(float(k.v_n0 + s_k * k.theta2_rate))
-    return rate / tc.fin_inertia_o2
+    return (rate + tc.pes_damping) / tc.fin_inertia_o2
 
 
 def _theta2_acc(tc: TailConstants, pes_stiffness: ArrayLike, fd: FinDrive, q2: ArrayLike,
                 k: _FinKinematics, drag_moment: ArrayLike) -> ArrayLike:
     # M7 as the fin's moment balance about O2: (I2 + M2 l_c2²) θ̈2 + M2 l_c2 a_O2·n2 = Q2 − κ2 θs.
     # Tangential drag and the Lighthill force act along e2, through O2: no moment here (§9).
-    return (drag_moment - pes_stiffness * (q2 - fd.q1)
+    # PES damping (extension): −c_s θ̇s with θ̇s = q̇2 − q̇1 = θ̇2 − 2 q̇1, like the spring's −κ2 θs.
+    return (drag_moment - pes_stiffness * (q2 - fd.q1) - tc.pes_damping * (k.theta2_rate - 2.0 * fd.q1_rate)
             - tc.fin_mass * tc.fin_com * k.a_o2_n) / tc.fin_inertia_o2
 
 
@@ -228,7 +236,7 @@ class TailLoads(NamedTuple):
     force_y : lateral hydrodynamic force [N]
     moment_z : hydrodynamic moment about O [N m]
     fin_axial_force : x-component in frame 1 of F_ad,2 [N] (its peak |·| is F_cr, M18)
-    drag_power : power of all drag forces [W] (≤ 0)
+    drag_power : power of all drag forces and of the PES damping (extension) [W] (≤ 0)
     kinetic_energy : E_k (M4) [J];  potential_energy : E_p = ½ κ2 θs² (M5) [J]
     """
 
@@ -280,7 +288,9 @@ def tail_loads(tc: TailConstants, pes_stiffness: ArrayLike, drive: Drive,
     v1 = tc.link1_com * w1
     f1_drag = -tc.link1_normal_drag * signed_square(v1)
     q1_drag = tc.link1_com * f1_drag + f_t * ct + f_n * cn + drag_moment
-    joint_torque = inertial - pes_stiffness * theta_s - q1_drag
+    theta_s_rate = q2_rate - w1
+    # The PES spring and damper act on q1 through θs = q2 − q1: generalised force +κ2 θs + c_s θ̇s.
+    joint_torque = inertial - pes_stiffness * theta_s - tc.pes_damping * theta_s_rate - q1_drag
 
     # Hydrodynamic force on each link: added mass at the centre of mass plus drag (§3).
     fin_t = -tc.fin_added_mass * a2_t + f_t
@@ -306,12 +316,12 @@ def tail_loads(tc: TailConstants, pes_stiffness: ArrayLike, drive: Drive,
         theta_s=theta_s,
         theta1_rate=w1,
         theta2_rate=k.theta2_rate,
-        theta_s_rate=q2_rate - w1,
+        theta_s_rate=theta_s_rate,
         force_x=fx1 * cq1 - fy1 * sq1,
         force_y=fx1 * sq1 + fy1 * cq1,
         moment_z=moment_z,
         fin_axial_force=fin_x1,
-        drag_power=f1_drag * v1 + drag_power,
+        drag_power=f1_drag * v1 + drag_power - tc.pes_damping * theta_s_rate * theta_s_rate,
         kinetic_energy=kinetic,
         potential_energy=0.5 * pes_stiffness * theta_s * theta_s,
     )

@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-design bench-sim bench-wall-ab clean
+.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-wall-ab clean
 
 install: $(STAMP)
 
@@ -74,7 +74,7 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-design bench-streams bench-graph bench-sim bench-bags bench-faults bench-calibrate
+bench: bench-model bench-design bench-streams bench-graph bench-sim bench-bags bench-faults bench-calibrate bench-cv
 
 bench-model: install
 	@mkdir -p bench/results
@@ -99,6 +99,10 @@ bench-faults: install
 bench-calibrate: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_calibrate.py --json bench/results/calibrate.json
+
+bench-cv: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_cv.py --json bench/results/cv.json
 
 bench-design: install
 	@mkdir -p bench/results

@@ -19,4 +19,4 @@ prior:
   width: 0.7
   widths:
     transmission.eccentric_ratio: 0.15
-  strengths: [0, 0.03, 0.3, 3]
+  strengths: [0, 0.3, 3, 30, .inf]   # .inf: keep the start (no fit)

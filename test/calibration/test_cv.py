@@ -73,8 +73,15 @@ def test_cv_regularised_fit_predicts_kept_back_items_better_and_keeps_the_rest_a
     w = world
     folds = make_splits(w["units"], 5, seed=0)
     cv = cross_validate(w["train"], w["u0"], w["units"], folds, M, prior=w["prior"],
-                        strengths=(0.0, 0.03, 0.3, 3.0))
+                        strengths=(0.0, 0.03, 0.3, 3.0, math.inf))
     best = cv.best
+    # The start (no fit) is the baseline, and λ = ∞ reproduces it exactly.
+    r0, _ = w["train"](w["u0"])
+    assert cv.start is not None and cv.start.cv_error == pytest.approx(float(np.sqrt(np.mean(r0 * r0))), rel=1e-12)
+    assert cv.scores[-1].strength == math.inf and cv.scores[-1].cv_error == pytest.approx(cv.start.cv_error)
+    assert best.cv_error < 0.5 * cv.start.cv_error           # the strong directions start 0.3 off: fitting helps
+    kept = fit_problem(w["train"], w["u0"], prior=w["prior"].with_strength(math.inf))
+    assert np.array_equal(kept.u, w["u0"]) and all(p.kept_at_prior for p in kept.parameters)
     assert best.strength > 0, [(s.strength, s.cv_error) for s in cv.scores]
     plain = next(s for s in cv.scores if s.strength == 0.0)
     assert best.cv_error < plain.cv_error
@@ -153,7 +160,7 @@ def test_too_many_folds_or_one_group_is_refused() -> None:
     ({"centres": {"fin_link.mass": 5.0}}, "outside the bounds"),
     ({"centres": {"fin_link.colour": 1.0}}, "is not a free parameter"),
     ({"spread": 1.0}, "unknown key"),
-    ({"strengths": [-1.0]}, "not a finite number >= 0"),
+    ({"strengths": [-1.0]}, "not a number >= 0"),
 ])
 def test_bad_prior_exits_2_with_a_message(tmp_path: Path, capsys, prior: dict[str, Any], message: str) -> None:
     free_file = tmp_path / "free.yaml"

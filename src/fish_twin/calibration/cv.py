@@ -8,6 +8,9 @@ a recording's bag), and splits are made of units:
   ``seed`` (deterministic, disjoint, every unit held out exactly once);
 - ``groups``: leave one group out, one fold per group (sorted by name).
 
+λ = ∞ keeps the start (no fit); the start's own error on every unit is always reported as the
+baseline a calibration has to beat (it needs no fold: nothing was fitted).
+
 For each prior strength λ (:mod:`prior`) and fold, the free parameters are fitted to the other
 folds' units and the held-out units are predicted. A unit's *error* is its unweighted residual:
 ln(model/target) for a target (η_r through 1 − η_r, thrust by magnitude; the fit's residual
@@ -159,6 +162,8 @@ class CrossValidation:
     folds: tuple[Fold, ...]
     scores: tuple[StrengthScore, ...]
     wall_s: float
+    start: StrengthScore | None = None
+    """The start itself as the prediction of every unit (no fit, λ = ∞): the baseline to beat."""
 
     @property
     def best(self) -> StrengthScore:
@@ -169,13 +174,23 @@ class CrossValidation:
         """What the written parameter file records (provenance)."""
         best = self.best
         worst, worst_err = best.worst_group(self.units)
-        return {"scheme": self.scheme, "folds": len(self.folds), "units": len(self.units),
+        start = {} if self.start is None else {
+            "start_error": round(self.start.cv_error, 6),
+            "start_worst_group": "{} ({:.3f})".format(*self.start.worst_group(self.units))}
+        return {"scheme": self.scheme, "folds": len(self.folds), "units": len(self.units), **start,
                 "strengths": [s.strength for s in self.scores], "chosen_strength": best.strength,
                 "cv_error": {f"{s.strength:g}": round(s.cv_error, 6) for s in self.scores},
                 "train_error": {f"{s.strength:g}": round(s.train_error, 6) for s in self.scores},
                 "worst_group": f"{worst} ({worst_err:.3f})",
                 "held_out_errors": {u.label: round(e, 6) for u, e in zip(self.units, best.unit_errors,
                                                                           strict=True)}}
+
+
+def _mask(size: int, units: Sequence[Unit], fold: Fold) -> np.ndarray:
+    mask = np.ones(size, dtype=bool)
+    for i in fold.held_out:
+        mask[list(units[i].index)] = False
+    return mask
 
 
 def _fold_fit(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray, prior: Prior | None,
@@ -201,16 +216,20 @@ def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Uni
         raise CalibrationError("prior strengths > 0 need a prior (a 'prior:' section or --prior-width)")
     if not strengths:
         raise CalibrationError("no prior strengths to cross-validate")
+    r0, _ = problem(u0, None)
     owned = worker_pool(jobs) if pool is None else None
     run = pool or owned
     jobs_list: list[tuple[float, int, Future[tuple[np.ndarray, float, int]] | tuple[np.ndarray, float, int]]] = []
     try:
         for s in strengths:
             p = prior.with_strength(s) if prior is not None and s > 0 else None
+            if p is not None and p.keeps_start:       # no fit: every fold predicts with the start
+                for k, fold in enumerate(folds):
+                    sel = r0[_mask(size, units, fold)]
+                    jobs_list.append((s, k, (r0, 0.5 * float(sel @ sel), 0)))
+                continue
             for k, fold in enumerate(folds):
-                mask = np.ones(size, dtype=bool)
-                for i in fold.held_out:
-                    mask[list(units[i].index)] = False
+                mask = _mask(size, units, fold)
                 if run is not None:
                     jobs_list.append((s, k, run.submit(_fold_fit, problem, u0, mask, p, max_nfev, tolerance)))
                 else:
@@ -241,5 +260,9 @@ def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Uni
             strength=float(s), cv_error=float(np.sqrt(np.mean(np.square(errors)))),
             train_error=float(np.sqrt(np.mean(train_sq))) if train_sq else math.nan,
             validation_cost=tuple(vcost), train_cost=tuple(tcost), unit_errors=tuple(errors), evaluations=evals))
+    start_errors = tuple(u.error(r0) for u in units)
+    start = StrengthScore(strength=math.inf, cv_error=float(np.sqrt(np.mean(np.square(start_errors)))),
+                          train_error=float(np.sqrt(np.mean(np.square(start_errors)))),
+                          validation_cost=(), train_cost=(), unit_errors=start_errors, evaluations=1)
     return CrossValidation(scheme=scheme, units=tuple(units), folds=tuple(folds), scores=tuple(scores),
-                           wall_s=time.perf_counter() - t0)
+                           wall_s=time.perf_counter() - t0, start=start)

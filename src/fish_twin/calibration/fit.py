@@ -7,11 +7,17 @@ the targets' w·ln(model/target) (:mod:`targets`) followed by the recordings' re
 errors (:mod:`observations`); cost = ½ Σ r². The Jacobian is by forward differences, each
 column warm-started from the base point's steady states, optionally on several processes.
 
-Uncertainty: cov = s² (JᵀJ)⁺ with s² = 2 cost/(m − n) (the residual scatter; 1 if m ≤ n),
+Uncertainty: cov = s² (JᵀJ + P)⁻¹ (P the prior's precision, 0 without; pseudo-inverse then) with
+s² = 2 cost/(m − n_eff), n_eff the trace of the resolution matrix (1 if m ≤ n_eff),
 propagated to each parameter's unit. A parameter is *not identifiable* if it ends at a bound,
 if its relative sensitivity ‖∂r/∂ln x‖ is below 1e-3 of the largest, if it carries weight in a
 near-null direction of the scaled Jacobian (singular value below 1e-3 of the largest), or if
 its 1σ uncertainty exceeds its value (the data do not pin it down).
+
+Priors (:mod:`prior`) append √λ (g(x) − g(c))/w per parameter (MAP fitting), and ``mask``
+fits a subset of the data residuals (cross-validation, :mod:`cv`); λ = ∞ keeps the start. Each
+parameter's *data share* is the diagonal of the resolution matrix (JᵀJ + P)⁻¹JᵀJ in the fitting
+scale (g = ln x or x): below ½ with a prior, the parameter is reported *kept at its prior*.
 
 Parameters for which the model has no steady state (a trial step into an unstable fin) get a
 penalty residual, so the optimiser rejects the step instead of the start failing.
@@ -19,6 +25,7 @@ penalty residual, so the optimiser rejects the step instead of the start failing
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -370,6 +377,8 @@ def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | 
     The first start is ``u0``; the others spread over the bounds; the lowest total cost wins.
     """
     free = problem.free
+    if prior is not None and prior.keeps_start:
+        return _at_start(problem, u0, mask, prior, pool)
     runs: list[dict[str, Any]] = []
     best: tuple[float, np.ndarray, _Objective] | None = None
     evaluations = 0
@@ -412,6 +421,28 @@ def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | 
     return FitOutcome(u=u_fit, cost=cost, prior_cost=0.5 * float(r_prior @ r_prior), residual=r_all,
                       parameters=tuple(reports), singular_values=sv, covariance=cov, starts=tuple(runs),
                       evaluations=evaluations)
+
+
+def _at_start(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray | None, prior: Prior,
+              pool: Executor | None) -> FitOutcome:
+    """λ = ∞: no fit. The start's residuals and the data's verdict on each parameter.
+
+    The covariance is the Laplace approximation at the start with the prior as written (λ = 1):
+    s² (JᵀJ + diag(1/w²))⁻¹ in the fitting scale, so the data still narrow what they pin down.
+    """
+    obj = _Objective(problem, pool, mask, None)
+    jac_all = obj.data_jac(u0)
+    r_all = obj.r_data
+    sel = r_all if mask is None else r_all[mask]
+    cost = 0.5 * float(sel @ sel)
+    reports, sv, cov = _identifiability(problem.free, u0, jac_all if mask is None else jac_all[mask], cost,
+                                        sel.size, prior.with_strength(1.0))
+    kept = tuple(dataclasses.replace(r, kept_at_prior=True) for r in reports)
+    run = {"start": 0, "cost": cost, "evaluations": obj.evaluations, "status": "kept at the start (λ = ∞)",
+           "rejected_without_steady_state": 0,
+           "values": {p.name: float(p.value(ui)) for p, ui in zip(problem.free, u0, strict=True)}}
+    return FitOutcome(u=u0.copy(), cost=cost, prior_cost=0.0, residual=r_all, parameters=kept, singular_values=sv,
+                      covariance=cov, starts=(run,), evaluations=obj.evaluations)
 
 
 def calibrate(params: FishParams, free: Sequence[FreeParameter], data: CalibrationData, *,

@@ -9,6 +9,9 @@ with centre ``c`` (default: the start value), width ``w`` (ln units for log para
 0.7 ≈ a factor 2 at 1σ; the parameter's unit otherwise) and the global strength λ ≥ 0 chosen
 by cross-validation (:mod:`cv`). λ = 0 is the unregularised least-squares fit. Appended to the
 data residuals, ½Σr² is then the negative log posterior: the fit is the MAP estimate.
+λ = ∞ (``inf``) keeps every parameter at its centre: no fit, the start as it is. Cross-validation
+compares it like any other strength, so a calibration that does not predict better than its
+start is not chosen.
 
 A prior file section (``prior:`` in ``config/calibrate_*.yaml``)::
 
@@ -50,9 +53,14 @@ class Prior:
 
     def with_strength(self, strength: float) -> Prior:
         """The same prior with global strength λ ≥ 0."""
-        if not (math.isfinite(strength) and strength >= 0):
-            raise CalibrationError(f"prior strength {strength!r}: must be a finite number >= 0")
+        if math.isnan(strength) or strength < 0:
+            raise CalibrationError(f"prior strength {strength!r}: must be a number >= 0 (or inf)")
         return Prior(self.free, self.centres, self.widths, float(strength))
+
+    @property
+    def keeps_start(self) -> bool:
+        """λ = ∞: every parameter stays at its centre (no fit)."""
+        return math.isinf(self.strength)
 
     def _scale(self, x: np.ndarray) -> np.ndarray:
         return np.array([math.log(v) if p.log else v for p, v in zip(self.free, x, strict=True)])
@@ -128,13 +136,13 @@ def parse_prior(raw: Any, free: Sequence[FreeParameter], starts: Sequence[float]
 
 
 def parse_strengths(raw: Any, *, source: str = "prior strengths") -> tuple[float, ...]:
-    """A non-empty list of finite strengths λ ≥ 0 (a comma list on the command line, or YAML)."""
+    """A non-empty list of strengths λ ≥ 0 or inf (a comma list on the command line, or YAML)."""
     if isinstance(raw, str):
         parts: list[Any] = [s.strip() for s in raw.split(",") if s.strip()]
         try:
             values = [float(s) for s in parts]
         except ValueError:
-            raise CalibrationError(f"{source} {raw!r}: expected numbers >= 0 separated by commas") from None
+            raise CalibrationError(f"{source} {raw!r}: expected numbers >= 0 (or inf) separated by commas") from None
     elif isinstance(raw, (list, tuple)):
         values = list(raw)
     else:
@@ -142,6 +150,6 @@ def parse_strengths(raw: Any, *, source: str = "prior strengths") -> tuple[float
     if not values:
         raise CalibrationError(f"{source}: empty")
     for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise CalibrationError(f"{source}: {v!r} is not a finite number >= 0")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or v < 0:
+            raise CalibrationError(f"{source}: {v!r} is not a number >= 0 (or inf)")
     return tuple(sorted({float(v) for v in values}))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from typing import Any
 
@@ -27,8 +28,8 @@ def add_cv_options(p: argparse.ArgumentParser) -> None:
                    help="cross-validate: K folds of target items / bag blocks, or 'groups' (leave one group "
                         "out: a target family, a recording); chooses the prior strength")
     p.add_argument("--prior-strength", metavar="S[,S...]",
-                   help="prior strength λ >= 0 (0: plain least squares); several are compared by --cv "
-                        "(default with --cv: the free file's prior.strengths, else 0,0.03,0.3,3)")
+                   help="prior strength λ >= 0 (0: plain least squares; inf: keep the start); several are "
+                        "compared by --cv (default with --cv: the free file's prior.strengths, else 0,0.03,0.3,3)")
     p.add_argument("--prior-width", type=float, metavar="W",
                    help="prior width for every free parameter without its own (ln units for log parameters)")
     p.add_argument("--bag-block-s", type=float, metavar="S",
@@ -63,7 +64,9 @@ def fit_with_cv(args: argparse.Namespace, params: FishParams, free: list[FreePar
     """Cross-validate (when ``--cv``), then fit all data at the chosen strength."""
     cv: CrossValidation | None = None
     strength = strengths[0]
-    progress = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+
+    def progress(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
     if args.cv is not None:
         scheme = parse_cv(args.cv)
         units = data_units(data)
@@ -76,6 +79,13 @@ def fit_with_cv(args: argparse.Namespace, params: FishParams, free: list[FreePar
                             scheme=f"{len(folds)}-fold" if scheme != "groups" else "leave one group out",
                             progress=progress)
         strength = cv.best.strength
+        if math.isinf(strength):
+            progress(f"cross-validation keeps the start (λ = inf): no fit predicts the held-out items better than "
+                     f"it does (held-out error {cv.best.cv_error:.4f})")
+        elif cv.start is not None and cv.best.cv_error >= cv.start.cv_error:
+            progress(f"WARNING: the best held-out error ({cv.best.cv_error:.4f} at λ = {strength:g}) is not below "
+                     f"the start's own ({cv.start.cv_error:.4f}): this calibration does not predict better than "
+                     "its start; add inf to --prior-strength to keep it")
     use = prior.with_strength(strength) if prior is not None and strength > 0 else None
     result = calibrate(params, free, data, prior=use, starts=args.starts, seed=args.seed, jobs=jobs,
                        max_nfev=args.max_evaluations, tolerance=args.tolerance, progress=progress)
@@ -90,6 +100,9 @@ def cv_table(cv: CrossValidation) -> str:
     out = [f"cross-validation: {cv.scheme}, {len(cv.folds)} folds over {len(cv.units)} units "
            f"({cv.wall_s:.0f} s)",
            f"{'prior strength λ':>17} {'train rms':>10} {'CV rms':>9}  worst group (CV rms)"]
+    if cv.start is not None:
+        g, e = cv.start.worst_group(cv.units)
+        out.append(f"{'start, no fit':>17} {'':>10} {cv.start.cv_error:>9.4f}  {g} ({e:.3f})")
     for s in cv.scores:
         g, e = s.worst_group(cv.units)
         mark = "  <- chosen" if s is cv.best else ""

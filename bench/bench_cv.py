@@ -1,11 +1,12 @@
 """Benchmark of cross-validated calibration (issue 12): a 5-fold calibration of the default variant.
 
-The shipped default's own recipe, read from its provenance: start file, free parameters (the
-``config/calibrate_<hydrodynamics>.yaml`` of its variant), prior and the chosen strength λ. One
-run measures, side by side:
-- the 5 fold fits with folds on 2 processes (one fit each), then the final fit of all data with
-  its Jacobian on 2 processes: the "5-fold calibration" (target: < 5 min on 2 cores);
-- the same 5 folds one after another on 1 process, unless ``--skip-serial``;
+The shipped default's own recipe: its start file (provenance), the free parameters and prior of
+its variant's ``config/calibrate_<variant>.yaml`` and that file's grid of prior strengths — what
+``fish-twin calibrate --cv 5`` runs. One run measures, side by side:
+- the 5 folds × every strength, folds on 2 processes (one fit each), then the final fit of all
+  data at the chosen λ with its Jacobian on 2 processes: the "5-fold calibration" (target:
+  < 5 min on 2 cores);
+- the same folds one after another on 1 process, unless ``--skip-serial``;
 - peak memory: max RSS of this process and of the workers.
 
 Usage: python bench/bench_cv.py [--json FILE] [--skip-serial] [--folds K]
@@ -27,7 +28,7 @@ from bench_common import save_report
 from fish_twin.calibration.cv import cross_validate, data_units, make_splits
 from fish_twin.calibration.fit import CalibrationData, FishProblem, calibrate, parse_free
 from fish_twin.calibration.free import current_value
-from fish_twin.calibration.prior import parse_prior
+from fish_twin.calibration.prior import parse_prior, parse_strengths
 from fish_twin.calibration.targets import load_targets
 from fish_twin.model.params import load_params
 
@@ -46,7 +47,7 @@ def main() -> int:
     variant = "reactive" if default.model.hydrodynamics.value == "morison_reactive" else "morison"
     recipe = yaml.safe_load((ROOT / "config" / f"calibrate_{variant}.yaml").read_text(encoding="utf-8"))
     free = parse_free(recipe["free"], start)
-    strength = float(prov.get("prior_strength", "0"))
+    strengths = parse_strengths(recipe["prior"]["strengths"])
     prior = parse_prior(recipe.get("prior"), free, [current_value(start, p.name) for p in free])
     targets = load_targets(ROOT / "config" / "targets" / "paper_targets.yaml")
     data = CalibrationData(targets=targets)
@@ -55,17 +56,19 @@ def main() -> int:
     problem = FishProblem(start, free, data)
     u0 = np.array([p.coordinate(current_value(start, p.name)) for p in free])
     report: dict[str, Any] = {"variant": variant, "start": prov["start_parameters"], "free_parameters": len(free),
-                              "prior_strength": strength, "folds": len(folds), "units": len(units)}
+                              "strengths": list(strengths), "folds": len(folds), "units": len(units)}
 
     runs = [2] if args.skip_serial else [2, 1]
     for jobs in runs:
         t0 = time.perf_counter()
-        cv = cross_validate(problem, u0, units, folds, len(data.labels()), prior=prior, strengths=(strength,),
+        cv = cross_validate(problem, u0, units, folds, len(data.labels()), prior=prior, strengths=strengths,
                             jobs=jobs)
         wall = time.perf_counter() - t0
-        score = cv.scores[0]
-        report[f"folds_jobs{jobs}"] = {"wall_s": wall, "evaluations": score.evaluations,
-                                       "cv_error": score.cv_error, "train_error": score.train_error}
+        report[f"folds_jobs{jobs}"] = {
+            "wall_s": wall, "evaluations": sum(s.evaluations for s in cv.scores),
+            "chosen_strength": cv.best.strength, "start_error": cv.start.cv_error if cv.start else None,
+            "cv_error": {f"{s.strength:g}": s.cv_error for s in cv.scores}}
+        strength = cv.best.strength
     t0 = time.perf_counter()
     final = calibrate(start, free, data, prior=prior.with_strength(strength) if strength > 0 else None, jobs=2)
     report["final_fit_jobs2"] = {"wall_s": time.perf_counter() - t0, "evaluations": final.evaluations,

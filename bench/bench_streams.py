@@ -23,6 +23,7 @@ from fish_twin.live.power_window import PowerWindow
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.params import load_params
 from fish_twin.model.stiffness import aes_stiffness, pes_stiffness
+from fish_twin.paths import config_file
 
 
 def stream(rate_hz: float, seconds: float, jitter_s: float) -> list[Command]:
@@ -39,17 +40,13 @@ def per_message_us(fn: Any, commands: list[Command]) -> float:
     return 1e6 * (time.perf_counter() - t0) / len(commands)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--json")
-    args = ap.parse_args()
-    params = load_params()
+def run_streams(params: Any, seconds: float) -> dict[str, Any]:
+    """Per-message cost of the three streams for one parameter file."""
     k2, k1 = float(pes_stiffness(params, 0.8e-3)), float(aes_stiffness(params, 0.4e-3))
     report: dict[str, Any] = {}
     for name, rate, jitter in (("1 kHz clean", 1000.0, 0.0), ("1 kHz ±0.3 ms", 1000.0, 3e-4),
                                ("100 Hz ±3 ms", 100.0, 3e-3)):
-        cmds = stream(rate, args.seconds, jitter)
+        cmds = stream(rate, seconds, jitter)
         track = DriveTrack(params)
         integ = TailIntegrator(params, k2)
         motor, window = MotorFromTail(params), PowerWindow(6, aes_stiffness=k1, pes_stiffness=k2)
@@ -68,6 +65,22 @@ def main() -> None:
         print(f"{name:>14}: estimator {row['estimator_us']:6.1f} µs/msg   tail integrator (incl. estimator) "
               f"{row['tail_integrator_us']:6.1f} µs/msg   + motor power and window "
               f"{row['tail_and_motor_power_us']:6.1f} µs/msg")
+    return report
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    report: dict[str, Any] = {}
+    files = (("default", config_file("fish.yaml")), ("printed model", config_file("fish_printed_model.yaml")))
+    for label, path in files:
+        params = load_params(path)
+        print(f"{label}: {path.name} (hydrodynamics {params.model.hydrodynamics.value})")
+        report[label] = run_streams(params, args.seconds)
+    params = load_params()
+    k2 = float(pes_stiffness(params, 0.8e-3))
     tracemalloc.start()
     integ = TailIntegrator(params, k2)
     for c in stream(1000.0, 2.0, 3e-4):

@@ -30,7 +30,16 @@ def params() -> FishParams:
 
 @pytest.fixture(scope="session")
 def reactive_params() -> FishParams:
-    return load_params(CONFIG / "fish_reactive.yaml")
+    """The shipped default is the morison_reactive variant (chosen by cross-validation)."""
+    p = load_params(CONFIG / "fish.yaml")
+    assert p.model.hydrodynamics.value == "morison_reactive"
+    return p
+
+
+@pytest.fixture(scope="session")
+def morison_params() -> FishParams:
+    """The printed model (hydrodynamics: morison), shipped as an option."""
+    return load_params(CONFIG / "fish_printed_model.yaml")
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,4 @@
-# MODEL.md §8 start values (printed model) — the start of the shipped calibration of config/fish.yaml.
+# MODEL.md §8 start values (printed model) — the start of config/fish_printed_model.yaml (kept by cross-validation).
 # fish_twin physical parameters — SI units throughout (m, kg, kg m^2, Pa, N m, W).
 #
 # Provenance

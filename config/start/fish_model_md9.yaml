@@ -1,4 +1,4 @@
-# MODEL.md §9 start values (morison_reactive) — the start of the shipped calibration of config/fish_reactive.yaml.
+# MODEL.md §9 start values (morison_reactive) — the start of config/fish.yaml, the shipped default (kept by cross-validation).
 # fish_twin physical parameters — SI units throughout (m, kg, kg m^2, Pa, N m, W).
 #
 # Provenance

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from fish_twin.calibration.cv import data_units
+from fish_twin.calibration.fit import CalibrationData
 from fish_twin.calibration.targets import evaluate, load_targets, resolve_pes_stiffness, targets_from_mapping
 from fish_twin.model.analysis import from_rest_amplitudes
 from fish_twin.model.errors import TargetError
@@ -41,16 +44,19 @@ def test_reactive_thrust_at_4hz_is_the_papers(md8_params: FishParams, md9_params
     assert evaluate(md9_params, targets).model[i] == pytest.approx(-0.525, rel=0.01)
 
 
-def test_shipped_calibrations_improve_on_their_starts(params: FishParams, reactive_params: FishParams,
-                                                      md8_params: FishParams, md9_params: FishParams) -> None:
-    """config/fish.yaml and config/fish_reactive.yaml are calibrated: lower cost than MODEL.md's."""
+def test_shipped_files_reproduce_their_recorded_costs_and_held_out_errors(params: FishParams,
+                                                                        morison_params: FishParams) -> None:
+    """Each shipped file's provenance holds its cost and CV table; the model gives them back."""
     targets = load_targets(PAPER)
-    for shipped, start in ((params, md8_params), (reactive_params, md9_params)):
-        assert shipped.model.hydrodynamics == start.model.hydrodynamics
-        assert shipped.provenance["source"] == "fish-twin calibrate"
-        cost = evaluate(shipped, targets).cost
-        assert cost < 0.95 * evaluate(start, targets).cost
-        assert cost == pytest.approx(float(shipped.provenance["cost"]), rel=1e-4)
+    for shipped in (params, morison_params):
+        ev = evaluate(shipped, targets)
+        assert ev.cost == pytest.approx(float(shipped.provenance["cost"]), rel=1e-4)
+        cv = json.loads(shipped.provenance["cross_validation"])
+        units = data_units(CalibrationData(targets=targets))
+        start_error = float(np.sqrt(np.mean([u.error(ev.residual) ** 2 for u in units])))
+        if cv["chosen_strength"] == float("inf"):           # kept at the start: its own error is the CV's
+            assert start_error == pytest.approx(cv["start_error"], rel=1e-4)
+        assert set(cv["held_out_errors"]) == {u.label for u in units}
 
 
 def test_stock_thickness_stiffness_is_resolved(params: FishParams) -> None:

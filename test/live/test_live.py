@@ -41,10 +41,9 @@ def commands(params: FishParams, mode: str, seconds: float, jitter: float = 0.2)
 @pytest.mark.parametrize(("mode", "tol", "hydro"), [
     ("motor", 1e-4, "morison"), ("motor_no_speed", 1e-3, "morison"), ("reel", 1e-4, "morison"),
     ("reel_no_rate", 2e-3, "morison"), ("motor", 1e-4, "morison_reactive")])
-def test_live_path_matches_steady_state(params: FishParams, reactive_params: FishParams, mode: str, tol: float,
-                                        hydro: str) -> None:
-    if hydro == "morison_reactive":
-        params = reactive_params
+def test_live_path_matches_steady_state(morison_params: FishParams, reactive_params: FishParams, mode: str,
+                                        tol: float, hydro: str) -> None:
+    params = reactive_params if hydro == "morison_reactive" else morison_params
     k2, k1 = params.pes_stiffness, params.aes_stiffness
     integ = TailIntegrator(params, k2)
     window = PowerWindow(6, aes_stiffness=k1, pes_stiffness=k2)

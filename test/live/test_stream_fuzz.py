@@ -32,9 +32,9 @@ def random_walk_commands(rng: np.random.Generator, a: float) -> list[Command]:
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 @pytest.mark.parametrize("hydro", ["morison", "morison_reactive"])
-def test_random_walk_streams_keep_the_tail_bounded(params: FishParams, reactive_params: FishParams, seed: int,
-                                                   hydro: str) -> None:
-    p = reactive_params if hydro == "morison_reactive" else params
+def test_random_walk_streams_keep_the_tail_bounded(morison_params: FishParams, reactive_params: FishParams,
+                                                   seed: int, hydro: str) -> None:
+    p = reactive_params if hydro == "morison_reactive" else morison_params
     integ = TailIntegrator(p, p.pes_stiffness)
     accepted, peak = 0, 0.0
     for cmd in random_walk_commands(np.random.default_rng(seed), p.transmission.eccentric_ratio):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -21,13 +22,27 @@ from fish_twin.model.params import (
 from ..conftest import CONFIG
 
 
-def test_shipped_default_is_the_calibrated_printed_model(params: FishParams, md8_params: FishParams) -> None:
-    """config/fish.yaml: the printed model calibrated from MODEL.md §8; paper Table 1 values untouched."""
-    assert params.model == md8_params.model
-    for section in ("spine", "motor", "fluid"):
-        assert getattr(params, section) == getattr(md8_params, section)
-    for key in ("reel_inertia", "slide_inertia", "pendulum_inertia"):
-        assert getattr(params.transmission, key) == getattr(md8_params.transmission, key)
+def _cv(p: FishParams) -> dict:
+    cv = json.loads(p.provenance["cross_validation"])
+    cv["best"] = cv["cv_error"][f"{cv['chosen_strength']:g}"]
+    return cv
+
+
+def test_shipped_default_is_the_variant_with_the_lowest_cv_error(params: FishParams, md9_params: FishParams,
+                                                                 morison_params: FishParams,
+                                                                 md8_params: FishParams) -> None:
+    """config/fish.yaml: morison_reactive from MODEL.md §9, chosen by held-out error (issue 12); the
+    printed model ships as config/fish_printed_model.yaml. Paper Table 1 values untouched."""
+    assert params.model.hydrodynamics is Hydrodynamics.MORISON_REACTIVE and params.model == md9_params.model
+    assert morison_params.model == md8_params.model
+    for shipped, start in ((params, md9_params), (morison_params, md8_params)):
+        for section in ("spine", "motor", "fluid"):
+            assert getattr(shipped, section) == getattr(start, section)
+        assert shipped.provenance["source"] == "fish-twin calibrate" and shipped.uncertainty is not None
+    default, printed = _cv(params), _cv(morison_params)
+    assert default["scheme"] == "leave one group out" and default["folds"] == 6
+    assert default["best"] < printed["best"] and default["best"] < printed["start_error"]
+    assert default["best"] <= default["start_error"] + 1e-12
 
 
 def test_start_values_are_model_md_section_8(md8_params: FishParams) -> None:

@@ -91,9 +91,10 @@ def test_stiffness_bounds_batched_equal_one_at_a_time(params: FishParams) -> Non
 
 
 @pytest.fixture(scope="module", params=["morison", "morison_reactive"])
-def splits(request, params: FishParams, reactive_params: FishParams) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def splits(request, morison_params: FishParams, reactive_params: FishParams
+           ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """A, B and P_m(κ1 = 0) per condition, for each hydrodynamics option (MODEL.md §9)."""
-    fish = params if request.param == "morison" else reactive_params
+    fish = morison_params if request.param == "morison" else reactive_params
     traj = periodic_steady_state(fish, [c[0] for c in CONDITIONS], [c[1] for c in CONDITIONS])
     a, b = traj.power_split()
     return [(a[i], b[i], traj.motor_power(0.0)[i]) for i in range(len(CONDITIONS))]

@@ -49,7 +49,8 @@ def _printed_model(p: FishParams, k2: float, q1, w1, a1, q2, w2):
 
 @pytest.mark.parametrize("phi_m", [0.0, 0.7, 2.0, 4.1])
 @pytest.mark.parametrize(("q2", "w2"), [(0.0, 0.0), (0.4, -7.0), (-0.9, 12.0)])
-def test_matches_printed_m7_m8(params: FishParams, phi_m: float, q2: float, w2: float) -> None:
+def test_matches_printed_m7_m8(morison_params: FishParams, phi_m: float, q2: float, w2: float) -> None:
+    params = morison_params                     # the printed model (hydrodynamics: morison)
     omega, k2 = 2 * np.pi * 5.0, 2.57
     drive = drive_from_motor(phi_m, omega, params)
     tc = TailConstants.from_params(params)
@@ -60,8 +61,9 @@ def test_matches_printed_m7_m8(params: FishParams, phi_m: float, q2: float, w2: 
     assert float(loads.q2_acc) == pytest.approx(q2_acc, rel=1e-12)
 
 
-def test_reactive_with_one_point_at_com_and_no_reactive_force_is_morison(params: FishParams) -> None:
+def test_reactive_with_one_point_at_com_and_no_reactive_force_is_morison(morison_params: FishParams) -> None:
     """§9 with n = 1 (Gauss point at l2f/2 = l_c2) and m_TE = 0 reduces to the printed model."""
+    params = morison_params
     lc2 = params.fin_link.com_distance
     reactive = params.replace(**{"model.hydrodynamics": "morison_reactive", "reactive.gauss_points": 1,
                                  "reactive.fin_length": 2 * lc2, "reactive.trailing_edge_added_mass": 0.0})

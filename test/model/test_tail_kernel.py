@@ -9,16 +9,15 @@ import pytest
 
 from fish_twin.model import steady_state, tail_kernel
 from fish_twin.model.design import Mission, design
-from fish_twin.model.params import FishParams, Hydrodynamics, load_params
+from fish_twin.model.params import FishParams, Hydrodynamics
 from fish_twin.model.tail import TailConstants
-
-from ..conftest import CONFIG
 
 
 @pytest.mark.skipif(not tail_kernel.AVAILABLE, reason="numba not installed")
 @pytest.mark.parametrize("reactive", [False, True])
-def test_the_kernel_integrates_as_the_numpy_path(params: FishParams, reactive: bool) -> None:
-    p = load_params(CONFIG / "fish_reactive.yaml") if reactive else params
+def test_the_kernel_integrates_as_the_numpy_path(morison_params: FishParams, reactive_params: FishParams,
+                                                 reactive: bool) -> None:
+    p = reactive_params if reactive else morison_params
     assert (p.model.hydrodynamics is Hydrodynamics.MORISON_REACTIVE) == reactive
     rng = np.random.default_rng(7)
     f = rng.uniform(0.5, 10.0, 40)

@@ -77,7 +77,7 @@ def test_tune_intervals_report_stock_range_and_max_frequency(params: FishParams)
     assert out["max_frequency_hz"]["low_95"] <= out["max_frequency_hz"]["value"] <= out["max_frequency_hz"]["high_95"]
 
 
-def test_uncertainty_section_round_trips_and_bad_ones_are_refused(params: FishParams, tmp_path: Path) -> None:
+def test_uncertainty_section_round_trips_and_bad_ones_are_refused(params: FishParams, md8_params: FishParams) -> None:
     p = with_cov(params, [[0.01, 0.002], [0.002, 0.04]])
     data = params_to_mapping(p)
     again = params_from_mapping(yaml.safe_load(yaml.safe_dump(data)))
@@ -92,8 +92,9 @@ def test_uncertainty_section_round_trips_and_bad_ones_are_refused(params: FishPa
     for section, message in bad:
         with pytest.raises(ParameterError, match=message):
             params_from_mapping({**data, "uncertainty": section})
+    assert md8_params.uncertainty is None                   # a start file has none
     with pytest.raises(ParameterError, match="no uncertainty section"):
-        propagate(params, lambda q: {"k": 1.0})
+        propagate(md8_params, lambda q: {"k": 1.0})
 
 
 def test_tune_interval_cli_refuses_a_file_without_covariance(capsys) -> None:

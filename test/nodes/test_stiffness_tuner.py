@@ -95,3 +95,21 @@ def test_model_source_and_failures(params, graph) -> None:
     assert spin_until(executor, lambda: tuner.diagnostics.refused["bad_stats"] == 1)
     assert not tuner.set_parameters([Parameter("source", value="oracle")])[0].successful
     assert tuner.get_parameter("source").value == "live"
+
+
+def test_tune_service_reports_the_model_intervals(params, graph) -> None:
+    """``interval: true``: ~/tune adds the 95 % intervals tune_intervals gives for the same condition."""
+    from fish_twin.model.tune_interval import tune_intervals
+
+    tuner, _, _, _, call, _ = graph
+    tuner.set_parameters([Parameter("source", value="model"), Parameter("frequency_hz", value=6.0),
+                          Parameter("pes_stiffness", value=10.51), Parameter("interval", value=True)])
+    response = call("tune")
+    assert response.success, response.message
+    got = yaml.safe_load(response.message)["interval_95"]
+    want = tune_intervals(params, 6.0, 10.51)
+    assert got["of"] == "model"
+    for key in ("aes_stiffness_optimal", "max_frequency_hz"):
+        assert got[key]["low_95"] == pytest.approx(want[key]["low_95"], rel=1e-9)
+        assert got[key]["low_95"] < got[key]["value"] < got[key]["high_95"]
+    assert got["stock_thickness_mm_range"] == want["stock_thickness_mm_range"]

@@ -47,15 +47,17 @@ def graph(request):
         yield node, pub, received, executor
 
 
-REACTIVE = [Parameter("params_file", value=str(CONFIG / "fish_reactive.yaml"))]
+MORISON = [Parameter("params_file", value=str(CONFIG / "fish_printed_model.yaml"))]
 
 
-@pytest.mark.parametrize("graph", [[], REACTIVE], ids=["morison", "morison_reactive"], indirect=True)
-def test_publishes_the_model_integration(params, reactive_params, graph) -> None:
+@pytest.mark.parametrize("graph", [MORISON, []], ids=["morison", "morison_reactive (default)"], indirect=True)
+def test_publishes_the_model_integration(params, morison_params, graph) -> None:
     """The node is a thin adapter: with either hydrodynamics file it publishes the model's numbers."""
     node, pub, received, executor = graph
     if node.get_parameter("params_file").value:
-        params = reactive_params
+        params = morison_params
+        assert node.fish.model.hydrodynamics.value == "morison"
+    else:
         assert node.fish.model.hydrodynamics.value == "morison_reactive"
     stamps = [1.0 + k * 1e-3 for k in range(300)]
     for t in stamps:

@@ -427,17 +427,31 @@ def _at_start(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray | None,
               pool: Executor | None) -> FitOutcome:
     """λ = ∞: no fit. The start's residuals and the data's verdict on each parameter.
 
-    The covariance is the Laplace approximation at the start with the prior as written (λ = 1):
-    s² (JᵀJ + diag(1/w²))⁻¹ in the fitting scale, so the data still narrow what they pin down.
+    The covariance is the Laplace approximation at the start with the prior's widths as stated and
+    the data at their own scatter s²: (JᵀJ/s² + diag(1/w²))⁻¹ in the fitting scale, so the data
+    still narrow what they pin down.
     """
     obj = _Objective(problem, pool, mask, None)
     jac_all = obj.data_jac(u0)
     r_all = obj.r_data
     sel = r_all if mask is None else r_all[mask]
     cost = 0.5 * float(sel @ sel)
-    reports, sv, cov = _identifiability(problem.free, u0, jac_all if mask is None else jac_all[mask], cost,
-                                        sel.size, prior.with_strength(1.0))
-    kept = tuple(dataclasses.replace(r, kept_at_prior=True) for r in reports)
+    jac = jac_all if mask is None else jac_all[mask]
+    reports, sv, _ = _identifiability(problem.free, u0, jac, cost, sel.size, None)
+    # Posterior with the prior's widths as stated and the data at their own scatter s².
+    jac_g = jac / np.array([p.scale_derivative() for p in problem.free])[None, :]
+    info, prec = jac_g.T @ jac_g, np.diag(1.0 / np.array(prior.widths) ** 2)
+    s2 = 2.0 * cost / max(sel.size, 1)
+    for _ in range(3):
+        cov = np.linalg.inv(info / s2 + prec)
+        n_eff = float(np.trace(cov @ info) / s2)
+        s2 = 2.0 * cost / (sel.size - n_eff) if sel.size > n_eff + 0.5 else 1.0
+    cov = np.linalg.inv(info / s2 + prec)
+    share = np.clip(np.diag(cov @ info) / s2, 0.0, 1.0)
+    sigma = np.sqrt(np.diag(cov))
+    kept = tuple(dataclasses.replace(r, sigma=float(sg * (r.value if p.log else 1.0)), data_share=float(sh),
+                                     kept_at_prior=True)
+                 for r, p, sg, sh in zip(reports, problem.free, sigma, share, strict=True))
     run = {"start": 0, "cost": cost, "evaluations": obj.evaluations, "status": "kept at the start (λ = ∞)",
            "rejected_without_steady_state": 0,
            "values": {p.name: float(p.value(ui)) for p, ui in zip(problem.free, u0, strict=True)}}

@@ -23,9 +23,11 @@ from typing import Any
 from bench_common import cpu_seconds, running_graph, save_report
 
 
-def run(seconds: float, record: bool, factor: str) -> dict[str, Any]:
+def run(seconds: float, record: bool, factor: str, params: Path | None = None) -> dict[str, Any]:
     domain = random.randint(120, 200)
     args = ["--sim", "--real-time-factor", factor, "--sim-duration", str(seconds)]
+    if params is not None:
+        args += ["--fish-params", str(params)]
     bag = Path(tempfile.mkdtemp()) / "bag"
     if record:
         args += ["--record", str(bag)]
@@ -57,11 +59,17 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per run")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--ab-printed", action="store_true",
+                    help="also run config/fish_printed_model.yaml, interleaved with the default")
     args = ap.parse_args()
     report: dict[str, Any] = {"seconds": args.seconds, "runs": {}}
-    for record in (False, True):
-        name = "max, with recorder" if record else "max"
-        runs = [run(args.seconds, record, "max") for _ in range(args.repeats)]
+    printed = Path(__file__).resolve().parents[1] / "config" / "fish_printed_model.yaml"
+    cases = [(False, None), (True, None)]
+    if args.ab_printed:
+        cases = [(False, None), (False, printed), (True, None), (True, printed)]
+    for record, params in cases:
+        name = ("max, with recorder" if record else "max") + (", printed model" if params else "")
+        runs = [run(args.seconds, record, "max", params) for _ in range(args.repeats)]
         report["runs"][name] = runs
         factors = [r["factor"] for r in runs]
         cpu = {k: statistics.median(r["cpu"][k] for r in runs) for k in runs[0]["cpu"]}

@@ -106,7 +106,8 @@ SIM_ACK = Topic("sim/ack", "std_msgs/msg/Header", QosKind.STREAM)
 stamp it has handled); the commander stays within ``lockstep_window_s`` of the slowest one."""
 SIM_RESUME = Topic("sim/resume", "std_msgs/msg/Header", QosKind.LATCHED)
 """Sim mode: published by the commander when a consumer falls silent (frame_id = its name, stamp =
-its last ack); the consumer respawned in its place resumes after that stamp."""
+the older of its last ack and every live consumer's); the consumer respawned in its place resumes
+after that stamp."""
 SIM_DONE = "[fish_twin] sim run complete:"
 """The line the commander prints once every consumer has acked the last command of a sim run."""
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.DIAGNOSTICS)

@@ -68,3 +68,23 @@ def test_the_first_command_waits_for_discovery_to_settle() -> None:
     g.ack("motor", 0, 1.0)
     assert g.limit_ns(1.1) == -math.inf and g.started_s is None
     assert g.limit_ns(1.31) == 200 * MS and g.started_s == 1.31
+
+
+def test_a_replacement_resumes_after_the_slowest_ack_so_nothing_in_flight_is_lost() -> None:
+    """motor_power acked 400 ms but the recorder downstream had only 390 ms of its output when
+    kill -9 dropped the rest: the replacement must redo (390, 400]. A consumer lost long ago
+    (continue mode) does not drag the point back."""
+    g = gate(pause_on_loss=False)
+    for name, ack in (("tail", 0), ("motor", 0), ("recorder", 0), ("old", 0)):
+        g.ack(name, ack, 0.0)
+    g.check(5.0)                                        # everybody silent: all lost
+    for name, ack in (("tail", 500 * MS), ("motor", 400 * MS), ("recorder", 390 * MS)):
+        g.ack(name, 0, 5.0)                             # rejoin ...
+        g.ack(name, ack, 5.1)                           # ... and run on; "old" stays lost at 0
+    assert g.check(5.2) == []
+    g.ack("tail", 500 * MS, 6.4)
+    g.ack("recorder", 390 * MS, 6.4)                    # motor_power falls silent after 5.1 s
+    assert g.check(6.5) == ["motor"]
+    assert g.resume_ns("motor") == 390 * MS
+    g.ack("recorder", 395 * MS, 6.6)
+    assert g.resume_ns("motor") == 395 * MS

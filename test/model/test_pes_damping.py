@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from fish_twin.model import steady_state, tail_kernel
 from fish_twin.model.kinematics import Drive, ReelMotion
 from fish_twin.model.params import FishParams, params_from_mapping, params_to_mapping
 from fish_twin.model.steady_state import periodic_steady_state, simulate_from_rest
@@ -70,24 +69,6 @@ def test_damping_flattens_the_soft_fin_resonance_and_costs_power(params: FishPar
         power.append(float(traj.motor_power(0.0).mean()))
     assert peaks[0] > peaks[1] > peaks[2]
     assert power[0] < power[1] < power[2]
-
-
-@pytest.mark.skipif(not tail_kernel.AVAILABLE, reason="numba not installed")
-def test_the_kernel_damps_as_the_numpy_path(params: FishParams) -> None:
-    p = params.replace(**{"spine.pes_damping": C_S})
-    rng = np.random.default_rng(3)
-    f, k2 = rng.uniform(0.5, 8.0, 20), rng.uniform(0.1, 10.0, 20)
-    steps = 512
-    tc = TailConstants.from_params(p)
-    omega = 2 * math.pi * f
-    h = (2 * math.pi / steps) / omega
-    _, stages = steady_state._stage_drives(p, omega, steps)
-    unit = steady_state._unit_stages(p, steps)
-    q0, v0 = rng.normal(0, 0.5, 20), rng.normal(0, 20.0, 20)
-    a = steady_state._integrate(tc, k2, q0, v0, h, stages, 200)
-    b = steady_state._integrate(tc, k2, q0, v0, h, stages, 200, unit=unit, omega=omega)
-    for x, y in zip(a[:2], b[:2], strict=True):
-        np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12)
 
 
 def test_the_step_limit_respects_a_strong_damper(params: FishParams) -> None:

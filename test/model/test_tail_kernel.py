@@ -14,10 +14,11 @@ from fish_twin.model.tail import TailConstants
 
 
 @pytest.mark.skipif(not tail_kernel.AVAILABLE, reason="numba not installed")
-@pytest.mark.parametrize("reactive", [False, True])
+@pytest.mark.parametrize(("reactive", "pes_damping"), [(False, 0.0), (True, 0.0), (True, 2e-3)])
 def test_the_kernel_integrates_as_the_numpy_path(morison_params: FishParams, reactive_params: FishParams,
-                                                 reactive: bool) -> None:
-    p = reactive_params if reactive else morison_params
+                                                 reactive: bool, pes_damping: float) -> None:
+    """Both hydrodynamics options, and the PES damping extension (c_s [N m s])."""
+    p = (reactive_params if reactive else morison_params).replace(**{"spine.pes_damping": pes_damping})
     assert (p.model.hydrodynamics is Hydrodynamics.MORISON_REACTIVE) == reactive
     rng = np.random.default_rng(7)
     f = rng.uniform(0.5, 10.0, 40)

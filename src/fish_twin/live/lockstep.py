@@ -5,8 +5,8 @@ command stamped t only if t ≤ (slowest live consumer's ack) + ``window_ns``, a
 factor F > 0, only if t ≤ F × (wall time since the start): so the graph never loses a command,
 and goes as fast as its slowest consumer when F = 0 ("max"). It starts once every required
 consumer has been heard (and ``settle_s`` more). A consumer silent for ``silence_s`` of wall time is lost: with
-``pause`` the graph waits until it is back (a respawned consumer resumes from the newest
-command), with ``continue`` it goes on without it. Any other node that acks joins. Times:
+``pause`` the graph waits until it is back (a respawned consumer resumes after the slowest ack,
+:meth:`LockstepGate.resume_ns`), with ``continue`` it goes on without it. Any other node that acks joins. Times:
 stamps in integer ns, wall time in s (monotonic).
 """
 
@@ -89,6 +89,17 @@ class LockstepGate:
         if self.real_time_factor > 0:
             limit = min(limit, self.real_time_factor * (now_s - self.started_s) * 1e9)
         return limit
+
+    def resume_ns(self, name: str) -> int:
+        """Where a replacement of the lost consumer ``name`` resumes [ns]: the oldest of its acks and the live ones.
+
+        A killed consumer may have acked stamps whose outputs never reached the consumers
+        downstream of it (kill -9 drops what its writers still held); those downstream ack what
+        they received (the recorder acks motor/state), so resuming after the slowest ack leaves
+        no gap, and repeats only what was in flight.
+        """
+        acks = [c.ack_ns for n, c in self.consumers.items() if n == name or not c.lost]
+        return min(acks) if acks else self.newest_ns
 
     def slowest_ns(self) -> int:
         """The slowest live consumer's ack [ns] (the newest stamp if there is none)."""

@@ -74,7 +74,7 @@ class SimDriver:
         for name in self.gate.check(now):
             self.lost_events += 1
             resume = Header(frame_id=name)
-            set_stamp(resume.stamp, self.gate.consumers[name].ack_ns)
+            set_stamp(resume.stamp, self.gate.resume_ns(name))
             self._resume_pub.publish(resume)
             self._node.get_logger().warning(
                 f"lockstep consumer {name} silent for {self.gate.silence_s:g} s: "

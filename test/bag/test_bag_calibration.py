@@ -21,6 +21,17 @@ def value(params: FishParams, name: str) -> float:
     section, key = name.split(".")
     return float(params_to_mapping(params)[section][key])
 
+def write_start(tmp_path: Path, params: FishParams, factors: dict[str, float]) -> Path:
+    """A start file: ``params`` with each named parameter multiplied by its factor."""
+    data = params_to_mapping(params)
+    for name, factor in factors.items():
+        section, key = name.split(".")
+        data[section][key] *= factor
+    start = tmp_path / "start.yaml"
+    start.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return start
+
+
 NAMES = ("fin_link.normal_drag_area", "fin_link.added_mass_coefficient", "fin_link.com_distance",
          "transmission.reel_ratio")
 FREE = ["fin_link.normal_drag_area=1e-4:0.02:log", "fin_link.added_mass_coefficient=0.5:20:log",
@@ -74,10 +85,7 @@ def test_calibration_from_bags_recovers_the_parameters(bags: list[Path], params:
 
 def test_calibrate_cli_writes_a_loadable_file_with_provenance_and_never_overwrites(
         bags: list[Path], tmp_path: Path, params: FishParams, capsys) -> None:
-    start = tmp_path / "start.yaml"
-    data = params_to_mapping(params)
-    data["fin_link"]["normal_drag_area"] *= 1.3
-    start.write_text(yaml.safe_dump(data), encoding="utf-8")
+    start = write_start(tmp_path, params, {"fin_link.normal_drag_area": 1.3})
     out = tmp_path / "fitted.yaml"
     argv = ["calibrate", "--params", str(start), "--bag", str(bags[0]), "--bag", str(bags[1]),
             "--free", "fin_link.normal_drag_area=1e-4:0.02:log", "--jobs", "1", "--out", str(out)]
@@ -102,12 +110,7 @@ def test_cross_validated_calibration_from_bags_recovers_the_parameters(
     The bags are exact, so held-out blocks are predicted best without a prior: CV must choose
     λ = 0, and the final fit recovers the truth within 2 % as the fit without CV does.
     """
-    start = tmp_path / "start.yaml"
-    data = params_to_mapping(params)
-    for name in NAMES:
-        section, key = name.split(".")
-        data[section][key] *= 1.25
-    start.write_text(yaml.safe_dump(data), encoding="utf-8")
+    start = write_start(tmp_path, params, dict.fromkeys(NAMES, 1.25))
     out = tmp_path / "cv.yaml"
     argv = ["calibrate", "--params", str(start), "--bag", str(bags[0]), "--bag", str(bags[1]),
             *(a for spec in FREE for a in ("--free", spec)), "--cv", "groups", "--bag-block-s", "2",

@@ -72,7 +72,8 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
             fresh = [v for stamp, _, v in twin.node_status("bag_recorder") if stamp > killed_recorder_at]
             return int(fresh[-1].get("count /fish/reel/command", 0)) if fresh else 0
         assert twin.spin_until(lambda: recorded_commands() > 1000, 60), \
-            (recorded_commands(), [line for line in graph.output().splitlines() if "bag_recorder" in line])
+            (recorded_commands(), twin.node_status("bag_recorder")[-3:], killed_recorder_at,
+             [line for line in graph.output().splitlines() if "bag_recorder" in line])
         assert graph.stop() == 0
     print(f"recovery after kill -9 (s): {[round(r, 2) for r in recoveries]}, "
           f"median {statistics.median(recoveries):.2f}")
@@ -81,5 +82,9 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
     summary = recover_bag(bag)
     assert summary["messages"] > 1000
     assert "exists: recording into" in graph.output()
-    with AnyReader([bag.with_name(bag.name + ".1")]) as reader:
+    # A respawned recorder that Fast DDS left deaf after the kill stops itself (its watchdog) and
+    # the next one continues in DIR.2, …: the newest part is the complete one.
+    parts = sorted(tmp_path.glob("bag.*"), key=lambda p: int(p.name.split(".")[1]))
+    assert parts and (len(parts) == 1 or "bag_recorder deaf: stopping" in graph.output()), parts
+    with AnyReader([parts[-1]]) as reader:
         assert sum(c.msgcount for c in reader.connections if c.topic == "/fish/reel/command") > 1000

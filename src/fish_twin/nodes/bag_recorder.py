@@ -28,6 +28,7 @@ from rclpy.serialization import deserialize_message
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from std_msgs.msg import Float64MultiArray
 
+from fish_twin.bag.deaf import DeafWatch
 from fish_twin.bag.writer import BagWriter
 from fish_twin.interfaces import (
     MOTOR_POWER_STATS,
@@ -132,33 +133,31 @@ class BagRecorder(TwinNode):
         chain = [t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE)]
         self.lockstep = LockstepAck(self, ready=lambda: self._matched(chain))
         self._commands_topic = chain[0]
-        self._deaf_since = time.monotonic()
+        self._chain = chain
+        self._deaf = DeafWatch(self.param("deaf_timeout_s"))
         self._tail_accepted = self._tail_accepted_at_start = -1   # tail_dynamics' count in /diagnostics
         if self.param("deaf_timeout_s") > 0:
             self.create_timer(1.0, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(self.param("discovery_period_s"), self._discover)
 
     def _watchdog(self) -> None:
-        """Stop if this process hears nothing of a graph that runs (a transport left broken by a kill).
+        """Stop if this process hears nothing of a graph that runs (:class:`~fish_twin.bag.deaf.DeafWatch`).
 
-        Deaf: nothing at all recorded for ``deaf_timeout_s`` although /diagnostics has publishers
-        (every node reports at 1 Hz), or no command recorded although tail_dynamics reports (in
-        the /diagnostics recorded here) that it accepts commands. Not in sim mode (lockstep).
+        Not in sim mode (lockstep holds the graph there, and a deaf recorder holds it too).
         """
-        now = time.monotonic()
         counts = self.writer.counts()
-        commands = counts.get(self._commands_topic, 0)
-        if commands or self.lockstep.enabled:
-            self._deaf_since = now
+        if self.lockstep.enabled:
+            self._deaf.reset()
             return
-        flowing = self._tail_accepted > self._tail_accepted_at_start
-        silent = sum(counts.values()) == 0 and self.count_publishers("/diagnostics") > 0
-        if not (flowing or silent):
-            self._deaf_since = now
-            return
-        if now - self._deaf_since >= self.param("deaf_timeout_s"):
-            self.get_logger().error(f"heard nothing of {self._commands_topic} for {self.param('deaf_timeout_s'):g} s "
-                                    "while the graph runs: stopping (a respawn starts afresh)")
+        deaf = self._deaf.tick(
+            time.monotonic(), chain_counts=[counts.get(t, 0) for t in self._chain],
+            chain_published=[self.count_publishers(t) > 0 for t in self._chain], total=sum(counts.values()),
+            diagnostics_published=self.count_publishers("/diagnostics") > 0,
+            tail_accepting=self._tail_accepted > self._tail_accepted_at_start)
+        if deaf:
+            self.get_logger().error(f"heard nothing of {self._commands_topic} or the chain after it for "
+                                    f"{self.param('deaf_timeout_s'):g} s while the graph runs: stopping "
+                                    "(a respawn starts afresh)")
             print("[fish_twin] bag_recorder deaf: stopping", flush=True)
             self.context.try_shutdown()
 

@@ -5,15 +5,22 @@ the factor the commander reports (simulated seconds per wall second from its fir
 the last), each node's CPU over the run (from /proc, read before the graph stops), and the
 final counters (every command handled by tail_dynamics and motor_power, and recorded).
 
-Usage: python bench/bench_sim.py [--seconds S] [--repeats N] [--json FILE]
+With ``--base COMMIT`` the same cases run from a git worktree of that commit and from this tree,
+interleaved (base, this, base, this), each in its own process with its tree's package first on
+``PYTHONPATH``: a speed-up measured side by side in one run.
+
+Usage: python bench/bench_sim.py [--seconds S] [--repeats N] [--ab-printed] [--base COMMIT] [--json FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import random
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -22,8 +29,24 @@ from typing import Any
 
 from bench_common import cpu_seconds, running_graph, save_report
 
+ROOT = Path(__file__).resolve().parents[1]
+DRIVER = ("import json, sys; sys.path.insert(0, {bench!r}); import bench_sim; "
+          "print('RESULT ' + json.dumps(bench_sim.run({seconds}, {record}, 'max', {params})))")
 
-def run(seconds: float, record: bool, factor: str, params: Path | None = None) -> dict[str, Any]:
+
+def run_in(tree: Path, seconds: float, record: bool, params: Path | None) -> dict[str, Any]:
+    """:func:`run` from another source tree (its package first on PYTHONPATH), in a fresh process."""
+    env = dict(os.environ, PYTHONPATH=str(tree / "src"))
+    code = DRIVER.format(bench=str(tree / "bench"), seconds=seconds, record=record,
+                         params=repr(str(params)) if params else None)
+    out = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True,
+                         timeout=seconds + 400, check=True).stdout
+    line = next(x for x in out.splitlines() if x.startswith("RESULT "))
+    result: dict[str, Any] = json.loads(line[len("RESULT "):])
+    return result
+
+
+def run(seconds: float, record: bool, factor: str, params: Path | str | None = None) -> dict[str, Any]:
     domain = random.randint(120, 200)
     args = ["--sim", "--real-time-factor", factor, "--sim-duration", str(seconds)]
     if params is not None:
@@ -61,7 +84,10 @@ def main() -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--ab-printed", action="store_true",
                     help="also run config/fish_printed_model.yaml, interleaved with the default")
+    ap.add_argument("--base", help="also run each case from this commit, interleaved (before/after)")
     args = ap.parse_args()
+    if args.base:
+        return compare(args)
     report: dict[str, Any] = {"seconds": args.seconds, "runs": {}}
     printed = Path(__file__).resolve().parents[1] / "config" / "fish_printed_model.yaml"
     cases = [(False, None), (True, None)]
@@ -76,6 +102,36 @@ def main() -> int:
         print(f"{name:20s} ×{min(factors):.2f}–{max(factors):.2f} real time, lossless "
               f"{sum(r['lossless'] for r in runs)}/{len(runs)}; CPU "
               + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(cpu.items())))
+    if args.json:
+        save_report(report, str(args.json))
+    return 0
+
+
+def compare(args: argparse.Namespace) -> int:
+    """Each case from ``--base`` and from this tree, interleaved; factors and CPU side by side."""
+    base = Path(tempfile.mkdtemp(prefix="fish_twin_base_")) / "tree"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.base], check=True,
+                   capture_output=True)
+    report: dict[str, Any] = {"seconds": args.seconds, "base": args.base, "runs": {}}
+    try:
+        for record in (False, True):
+            name = "max, with recorder" if record else "max"
+            for _ in range(args.repeats):
+                for label, tree in (("before", base), ("after", ROOT)):
+                    report["runs"].setdefault(f"{name} {label}", []).append(
+                        run_in(tree, args.seconds, record, None))
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
+    for key, runs in report["runs"].items():
+        factors = [r["factor"] for r in runs]
+        cpu = {k: statistics.median(r["cpu"][k] for r in runs) for k in runs[0]["cpu"]}
+        print(f"{key:27s} ×{min(factors):.2f}–{max(factors):.2f}, lossless {sum(r['lossless'] for r in runs)}/"
+              f"{len(runs)}; CPU " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(cpu.items()))
+              + f"; total {100 * statistics.median(r['cpu_total'] for r in runs):.0f} %")
+    for name in ("max", "max, with recorder"):
+        pairs = zip(report["runs"][f"{name} before"], report["runs"][f"{name} after"], strict=True)
+        ratios = [a["factor"] / b["factor"] for b, a in pairs]
+        print(f"{name}: after/before factor, per interleaved pair: " + ", ".join(f"×{r:.2f}" for r in ratios))
     if args.json:
         save_report(report, str(args.json))
     return 0

@@ -121,6 +121,8 @@ def test_a_killed_consumer_pauses_the_graph_and_its_replacement_resumes_without_
         assert twin.spin_until(lambda: len(graph.pids["motor_power"]) == 2, 20), graph.output()[-2000:]
         assert graph.wait_for_line(r"resuming after", 30), graph.output()[-2000:]
         assert graph.wait_for_line(r"sim run complete", 120), graph.output()[-3000:]
+        twin.spin_until(lambda: False, 1.5)          # the recorder's last report
+        twin_status = twin.node_status("bag_recorder")
         assert graph.proc.wait(60) == 0, graph.output()[-3000:]
     assert not alive(victim)
     reader, _ = open_reader(bag)
@@ -135,4 +137,8 @@ def test_a_killed_consumer_pauses_the_graph_and_its_replacement_resumes_without_
     n = round(seconds * 1000)
     unique = sorted(set(stamps))
     assert unique == [k * 1_000_000 for k in range(1, n + 1)], "a gap in motor/state"
-    assert len(stamps) - len(unique) <= 1            # at most the one published but not yet acked
+    # The replacement repeats what was published but not acked (at most one burst); the
+    # recorder drops those repeats, so the bag has each stamp once.
+    assert len(stamps) == len(unique)
+    repeats = [int(v.get("sim_repeats_dropped", 0)) for _, _, v in twin_status]
+    print(f"repeats dropped by the recorder: {max(repeats, default=0)}")

@@ -7,14 +7,16 @@ QoS their publishers offer. Messages are stored as received (raw CDR, no re-seri
 with the receive time as the log time. The bag carries the twin's parameters in its metadata
 (``custom_data``: both parameter files and the installed κ1). SIGINT/SIGTERM close the bag;
 after a SIGKILL at most ``flush_period_s`` of data is lost and ``fish-twin bag recover``
-rebuilds the bag.
+rebuilds the bag. In sim mode the recorder is a lockstep consumer (it acks ``motor/state``),
+and a message on a stamped topic of the chain (reel/command, tail/joint_states, tail/wrench,
+motor/state) not stamped after the last one recorded there is a respawned node repeating its
+predecessor's output: it is dropped (``sim_repeats_dropped`` in /diagnostics).
 """
 
 from __future__ import annotations
 
 import importlib
 import re
-import struct
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,14 +31,15 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from std_msgs.msg import Float64MultiArray
 
 from fish_twin.bag.deaf import DeafWatch
+from fish_twin.bag.repeats import RepeatFilter
 from fish_twin.bag.writer import BagWriter
 from fish_twin.interfaces import (
     MOTOR_POWER_STATS,
     MOTOR_STATE,
-    NS_PER_S,
     RECORDED_ABSOLUTE,
     REEL_COMMAND,
     TAIL_JOINT_STATES,
+    TAIL_WRENCH,
     TWIN_TOPICS,
     QosKind,
     topic_by_name,
@@ -133,6 +136,10 @@ class BagRecorder(TwinNode):
         chain = [t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE)]
         self.lockstep = LockstepAck(self, ready=lambda: self._matched(chain))
         self._commands_topic = chain[0]
+        # Sim mode: stamps on these topics rise by construction (the lockstep grid); one not after
+        # the last recorded is a respawned node repeating what its predecessor published.
+        self._repeats = RepeatFilter(t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH,
+                                                              MOTOR_STATE))
         self._chain = chain
         self._deaf = DeafWatch(self.param("deaf_timeout_s"))
         self._tail_accepted = self._tail_accepted_at_start = -1   # tail_dynamics' count in /diagnostics
@@ -221,11 +228,13 @@ class BagRecorder(TwinNode):
                 self._subscribe(topic, types[0], self._qos_for(topic, types[0]))
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        if self.lockstep.enabled:
+            keep, stamp = self._repeats.keep(topic, data)
+            if not keep:
+                return
+            if topic == self._ack_topic and stamp is not None:
+                self.lockstep.handled(stamp)
         self.writer.write(topic, self.get_clock().now().nanoseconds, data)
-        if topic == self._ack_topic and self.lockstep.enabled and len(data) >= 12:
-            # CDR: a 4-byte encapsulation header (byte 1: 1 = little endian), then header.stamp
-            sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-            self.lockstep.handled(sec * NS_PER_S + nanosec)
         if topic == "/diagnostics" and self.param("deaf_timeout_s") > 0:
             self._note_tail(deserialize_message(data, DiagnosticArray))
         if topic == self._stats_topic:
@@ -236,6 +245,7 @@ class BagRecorder(TwinNode):
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""
         values: dict[str, Any] = {"written": self.writer.written, "topics": len(self._subs),
+                                  "sim_repeats_dropped": self._repeats.dropped,
                                   "parts": len(self.writer.parts), "unknown_types": len(self.bad_types)}
         values.update({f"count {t}": n for t, n in self.writer.counts().items()})
         level = WARN if self.bad_types else OK

@@ -11,6 +11,10 @@ A consumer with a resume point (motor_power) opens its data subscription only on
 whether it replaces a killed one: the commander publishes ``sim/resume`` (the silent consumer's
 last ack), and the respawned node skips what was handled before; the tail states it missed
 meanwhile are kept for it (transient-local in sim mode). Nothing is sent in wall-time mode.
+
+:class:`Outbox`: in sim mode a node's outputs for one drained burst of input go out together at
+its end, then one ack: the next node gets a burst it drains in one wake-up, and a consumer
+that acks every input acks once per burst. In wall-time mode they go out at once (latency).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from std_msgs.msg import Header
 from fish_twin.interfaces import SIM_ACK, SIM_RESUME, set_stamp, stamp_ns
 from fish_twin.nodes.qos import qos_profile
 
-__all__ = ["HEARTBEAT_S", "RESUME_WAIT_S", "LockstepAck"]
+__all__ = ["HEARTBEAT_S", "RESUME_WAIT_S", "LockstepAck", "Outbox"]
 
 HEARTBEAT_S = 0.25
 """Wall seconds between heartbeat acks (the commander's silence limit is 1 s)."""
@@ -101,3 +105,41 @@ class LockstepAck:
         set_stamp(msg.stamp, self._handled_ns)
         self._sent_ns = self._handled_ns
         self._pub.publish(msg)
+
+
+class Outbox:
+    """A node's outputs in sim mode: held for the burst being drained, then published and acked.
+
+    ``publish`` and ``handled`` during a burst; ``flush`` at its end (the draining subscription's
+    ``on_drained``) publishes in order, then acks the newest stamp handled. With the lockstep
+    disabled (wall-time mode) ``publish`` publishes at once and ``flush`` has nothing to do.
+    """
+
+    def __init__(self, lockstep: LockstepAck) -> None:
+        self._lockstep = lockstep
+        self.batched = lockstep.enabled
+        self._pending: list[tuple[Any, Any]] = []
+        self._handled_ns: int | None = None
+
+    def publish(self, publisher: Any, msg: Any) -> None:
+        """Publish ``msg`` (sim mode: at the end of the burst)."""
+        if self.batched:
+            self._pending.append((publisher, msg))
+        else:
+            publisher.publish(msg)
+
+    def handled(self, stamp_ns: int) -> None:
+        """The input stamped ``stamp_ns`` [ns] is handled (acked after its outputs are out)."""
+        if not self.batched:
+            self._lockstep.handled(stamp_ns)
+        elif self._handled_ns is None or stamp_ns > self._handled_ns:
+            self._handled_ns = stamp_ns
+
+    def flush(self) -> None:
+        """The burst is over: its outputs go out, oldest first, then the ack."""
+        pending, self._pending = self._pending, []
+        for publisher, msg in pending:
+            publisher.publish(msg)
+        if self._handled_ns is not None:
+            handled, self._handled_ns = self._handled_ns, None
+            self._lockstep.handled(handled)

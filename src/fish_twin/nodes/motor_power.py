@@ -41,7 +41,7 @@ from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerSt
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
-from fish_twin.nodes.lockstep import LockstepAck
+from fish_twin.nodes.lockstep import LockstepAck, Outbox
 from fish_twin.nodes.messages import joint_map
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
@@ -99,13 +99,15 @@ class MotorPower(TwinNode):
         self._stats_pub = self.publisher(Float64MultiArray, MOTOR_POWER_STATS)
         self._tail_sub: Any = None
         # In sim mode the tail subscription opens once the resume point is known (lockstep.py);
-        # motor_power acks every sample there, so a replacement resumes exactly after it.
+        # motor_power acks every burst of samples there (after publishing them), so a replacement
+        # resumes after the last burst it acked.
         self.lockstep = LockstepAck(
             self, ready=lambda: self._tail_sub is not None and self._tail_sub.get_publisher_count() > 0,
             ack_period_s=0.0, resume=self._open_tail)
+        self._out = Outbox(self.lockstep)
         self._measured = self._make_measured()
-        self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state)
-        self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power)
+        self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state, on_drained=self._out.flush)
+        self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power, on_drained=self._out.flush)
         self.setpoints = 0
         if self.param("follow_aes_stiffness_command"):
             self.subscribe(Float64, TUNER_AES_COMMAND, self.on_aes_command)
@@ -138,7 +140,8 @@ class MotorPower(TwinNode):
                                    "statistics restart at the next cycle")
 
     def _open_tail(self) -> None:
-        self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state)
+        self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state,
+                                        on_drained=lambda: self._out.flush())
 
     def on_tail_state(self, msg: JointState) -> None:
         """One tail state → T_m, P_m, E_aes, statistics (:class:`MotorFromTail`, M1–M12)."""
@@ -147,7 +150,7 @@ class MotorPower(TwinNode):
         try:
             self._on_tail_state(msg)
         finally:
-            self.lockstep.handled(stamp_ns(msg.header.stamp))
+            self._out.handled(stamp_ns(msg.header.stamp))
 
     def _on_tail_state(self, msg: JointState) -> None:
         try:
@@ -177,12 +180,12 @@ class MotorPower(TwinNode):
         state.position = [s.phase]
         state.velocity = [s.omega]
         state.effort = [s.torque]
-        self._state_pub.publish(state)
-        self._power_pub.publish(Float64(data=s.power))
+        self._out.publish(self._state_pub, state)
+        self._out.publish(self._power_pub, Float64(data=s.power))
         latency = (self.get_clock().now().nanoseconds - stamp_ns(msg.header.stamp)) * 1e-9
         self.latency.add(latency)
         self.latency_recent.add(latency)
-        self._energy_pub.publish(Float64(data=s.energy))
+        self._out.publish(self._energy_pub, Float64(data=s.energy))
         self.samples += 1
         stats = self._window.add(t, s.phase, s.a, s.b, s.power, s.omega)
         measured = self._measured.add_tail(t, s.phase, s.omega, s.b)
@@ -209,7 +212,7 @@ class MotorPower(TwinNode):
         stats = dataclasses.replace(stats, window_start_s=self._origin.absolute(stats.window_start_s))
         self.windows += 1
         self.last_stats = stats
-        self._stats_pub.publish(stats_message(stats))
+        self._out.publish(self._stats_pub, stats_message(stats))
 
     def on_measured_state(self, msg: JointState) -> None:
         """Measured motor state (joint ``motor``: effort T_m [N m] × velocity ω [rad/s] = P [W])."""

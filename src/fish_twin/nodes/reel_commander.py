@@ -83,6 +83,7 @@ class ReelCommander(TwinNode):
         self._omega = 2.0 * math.pi * self.param("frequency_hz")
         self._period_ns = 1e9 / self.param("rate_hz")       # cached: used at every tick
         self._burst = self.param("burst")
+        self._joints = self.param("joints")             # cached: read at every command
         self._phase0 = self.param("start_phase")
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
         self._profile = self._parse_profile(self.param("frequency_profile"))
@@ -181,6 +182,8 @@ class ReelCommander(TwinNode):
             self._profile = self._parse_profile(self.param("frequency_profile"))
         if "burst" in names:
             self._burst = self.param("burst")
+        if "joints" in names:
+            self._joints = self.param("joints")
         if self._driver is not None and "real_time_factor" in names:
             gate, factor = self._driver.gate, self.param("real_time_factor")
             if factor > 0 and gate.started_s is not None:    # continue from here at the new pace
@@ -224,7 +227,7 @@ class ReelCommander(TwinNode):
         reel = reel_from_motor(phi, omega, self.fish.transmission.eccentric_ratio)
         msg = JointState()
         set_stamp(msg.header.stamp, t_ns)
-        joints = self.param("joints")
+        joints = self._joints
         if joints in ("both", "motor"):
             msg.name.append("motor")
             msg.position.append(phi)

@@ -4,8 +4,10 @@ Commands are stamped on the ``rate_hz`` grid of simulated time from its first st
 when :class:`fish_twin.live.lockstep.LockstepGate` allows it (within ``lockstep_window_s`` of
 the slowest consumer's ack on ``sim/ack``, and no faster than ``real_time_factor``; 0 = as fast
 as they allow). ``/clock`` follows at fixed steps of simulated time (1/``clock_rate_hz``), so
-every run with the same parameters publishes the same messages. A wall timer (5 ms) and each
-ack move the stream on. After ``sim_duration_s`` the commander stops, and once every consumer
+every run with the same parameters publishes the same messages. A wall timer (every
+``TICK_S``) takes the acks that have arrived and publishes every command they allow, in one
+burst: acks never wake the executor (motor_power acks every sample), and consumers get the
+commands in bursts they drain in one wake-up each. After ``sim_duration_s`` the commander stops, and once every consumer
 has acked the last command it prints ``SIM_DONE`` (the launcher then stops the graph).
 """
 
@@ -15,6 +17,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.node import Node
@@ -26,9 +29,27 @@ from fish_twin.interfaces import SIM_ACK, SIM_DONE, SIM_RESUME, set_stamp, stamp
 from fish_twin.live.lockstep import LockstepGate
 from fish_twin.nodes.qos import qos_profile
 
-__all__ = ["SIM_DONE", "SimDriver"]
+__all__ = ["SIM_DONE", "TICK_S", "SimDriver"]
 
-_MAX_PER_WAKE = 400           # commands per callback at most (the executor stays responsive)
+TICK_S = 0.005
+"""Wall seconds between the driver's wake-ups (acks taken, commands published)."""
+_MAX_PER_WAKE = 2000          # commands per wake-up at most (the executor stays responsive)
+_MAX_ACKS_PER_WAKE = 5000     # acks taken per wake-up at most
+
+
+class _Polled(CallbackGroup):
+    """A callback group the executor never waits on or runs: its subscription is taken by hand."""
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: the entity stays out of the executor's wait set (no wake-up per message)."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to release."""
 
 
 class SimDriver:
@@ -52,14 +73,27 @@ class SimDriver:
         self.lost_events = 0
         self._clock_pub = node.create_publisher(ClockMsg, "/clock",
                                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        node.create_subscription(Header, SIM_ACK.name, self._on_ack, qos_profile(SIM_ACK))
+        self._ack_sub = node.create_subscription(Header, SIM_ACK.name, self._on_ack, qos_profile(SIM_ACK),
+                                                 callback_group=_Polled())
         self._resume_pub = node.create_publisher(Header, SIM_RESUME.name, qos_profile(SIM_RESUME))
-        node.create_timer(0.005, self._advance, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        node.create_timer(TICK_S, self._advance, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._clock(0)
 
     def _on_ack(self, msg: Header) -> None:
         self.gate.ack(msg.frame_id, stamp_ns(msg.stamp), time.monotonic())
-        self._advance()
+
+    def _take_acks(self) -> None:
+        """Every ack that has arrived since the last wake-up, oldest first."""
+        sub = self._ack_sub
+        for _ in range(_MAX_ACKS_PER_WAKE):
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:          # the node is shutting down
+                return
+            if taken is None:
+                return
+            self._on_ack(taken[0])
 
     def _clock(self, t_ns: int) -> None:
         msg = ClockMsg()
@@ -70,6 +104,7 @@ class SimDriver:
         return round(k * self.period_ns)
 
     def _advance(self) -> None:
+        self._take_acks()
         now = time.monotonic()
         for name in self.gate.check(now):
             self.lost_events += 1

@@ -21,7 +21,7 @@ from fish_twin.live.command import CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
-from fish_twin.nodes.lockstep import LockstepAck
+from fish_twin.nodes.lockstep import LockstepAck, Outbox
 from fish_twin.nodes.messages import command_from_joint_state
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
@@ -55,8 +55,10 @@ class TailDynamics(TwinNode):
         self._integrator = self._make_integrator()
         self._origin = StampOrigin()
         self.stream = StreamMonitor()
-        commands = self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command)
-        self.lockstep = LockstepAck(self, ready=lambda: commands.get_publisher_count() > 0)
+        self._commands: Any = None
+        self.lockstep = LockstepAck(self, ready=lambda: self._commands.get_publisher_count() > 0)
+        self._out = Outbox(self.lockstep)       # sim mode: the states of a burst go out together
+        self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command, on_drained=self._out.flush)
         self.accepted = 0
         self.diverged = 0
         self.holding = False
@@ -90,7 +92,7 @@ class TailDynamics(TwinNode):
         try:
             self._on_command(msg)
         finally:
-            self.lockstep.handled(stamp_ns(msg.header.stamp))
+            self._out.handled(stamp_ns(msg.header.stamp))
 
     def _on_command(self, msg: JointState) -> None:
         try:
@@ -125,14 +127,14 @@ class TailDynamics(TwinNode):
         out.position = [float(ld.theta1), float(ld.theta_s)]
         out.velocity = [float(ld.theta1_rate), float(ld.theta_s_rate)]
         out.effort = [float(ld.joint_torque), float(k2 * ld.theta_s)]
-        self._state_pub.publish(out)
+        self._out.publish(self._state_pub, out)
         wrench = WrenchStamped()
         wrench.header.stamp = cmd.header.stamp
         wrench.header.frame_id = "tail_base"
         wrench.wrench.force.x = float(ld.force_x)
         wrench.wrench.force.y = float(ld.force_y)
         wrench.wrench.torque.z = float(ld.moment_z)
-        self._wrench_pub.publish(wrench)
+        self._out.publish(self._wrench_pub, wrench)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""

@@ -85,20 +85,27 @@ def _failed_response(args: tuple[Any, ...], exc: Exception) -> Any:
 
 
 def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                                 qos: QoSProfile, max_batch: int = 50, raw: bool = False, **kwargs: Any) -> Any:
+                                 qos: QoSProfile, max_batch: int = 50, raw: bool = False,
+                                 on_drained: Callable[[], None] | None = None, **kwargs: Any) -> Any:
     """A guarded subscription whose callback also takes every message already queued behind the first.
 
     Each executor wake-up costs far more than handling a message here (~0.5 ms on a busy
     2-core machine); when messages queue up, one wake-up serves up to ``max_batch`` of them, so
     a node keeps up at 1 kHz instead of falling behind, and a node with two busy subscriptions
     still alternates between them. Order within a topic is preserved. Each message is handled
-    through :func:`guarded`.
+    through :func:`guarded`; ``on_drained`` (guarded too) runs once after each burst.
     """
     holder: list[Any] = []
     guarded_callback = guarded(node, callback)
+    drained = guarded(node, on_drained) if on_drained is not None else None
 
     def on_message(msg: Any) -> None:
         guarded_callback(msg)
+        drain()
+        if drained is not None:
+            drained()
+
+    def drain() -> None:
         sub = holder[0]
         for _ in range(max_batch):
             try:
@@ -174,13 +181,14 @@ class TwinNode(Node):
         return self.create_publisher(msg_type, topic.name, qos_profile(topic),
                                      qos_overriding_options=_overridable())
 
-    def subscribe(self, msg_type: Any, topic: Topic, callback: Callable[[Any], None]) -> Any:
+    def subscribe(self, msg_type: Any, topic: Topic, callback: Callable[[Any], None],
+                  on_drained: Callable[[], None] | None = None) -> Any:
         """A draining, guarded subscription to a topic of the table (:func:`create_draining_subscription`).
 
         The table's QoS applies, overridable by ``qos_overrides``.
         """
         return create_draining_subscription(
-            self, msg_type, topic.name, callback, qos_profile(topic),
+            self, msg_type, topic.name, callback, qos_profile(topic), on_drained=on_drained,
             qos_overriding_options=_overridable(),
             event_callbacks=self._subscription_events(topic.name))
 

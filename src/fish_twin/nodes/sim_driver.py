@@ -6,9 +6,9 @@ the slowest consumer's ack on ``sim/ack``, and no faster than ``real_time_factor
 as they allow). ``/clock`` follows at fixed steps of simulated time (1/``clock_rate_hz``), so
 every run with the same parameters publishes the same messages. A wall timer (every
 ``TICK_S``) takes the acks that have arrived and publishes every command they allow, in one
-burst: acks never wake the executor (motor_power acks every sample), and consumers get the
-commands in bursts they drain in one wake-up each. After ``sim_duration_s`` the commander stops, and once every consumer
-has acked the last command it prints ``SIM_DONE`` (the launcher then stops the graph).
+burst: acks never wake the executor, and consumers get the commands in bursts they drain in one
+wake-up each. After ``sim_duration_s`` the commander stops, and once every consumer has acked
+the last command it prints ``SIM_DONE`` (the launcher then stops the graph).
 """
 
 from __future__ import annotations

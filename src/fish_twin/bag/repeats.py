@@ -13,6 +13,8 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterable
 
+from fish_twin.interfaces import NS_PER_S
+
 __all__ = ["RepeatFilter", "header_stamp_ns"]
 
 
@@ -21,7 +23,7 @@ def header_stamp_ns(data: bytes) -> int | None:
     if len(data) < 12:
         return None
     sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    return int(sec) * 1_000_000_000 + int(nanosec)
+    return int(sec) * NS_PER_S + int(nanosec)
 
 
 class RepeatFilter:

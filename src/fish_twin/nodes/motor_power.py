@@ -140,6 +140,7 @@ class MotorPower(TwinNode):
                                    "statistics restart at the next cycle")
 
     def _open_tail(self) -> None:
+        # A lambda: in wall-time mode this runs inside LockstepAck's constructor, before _out exists.
         self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state,
                                         on_drained=lambda: self._out.flush())
 

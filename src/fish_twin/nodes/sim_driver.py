@@ -28,6 +28,7 @@ from std_msgs.msg import Header
 from fish_twin.interfaces import SIM_ACK, SIM_DONE, SIM_RESUME, set_stamp, stamp_ns
 from fish_twin.live.lockstep import LockstepGate
 from fish_twin.nodes.qos import qos_profile
+from fish_twin.nodes.twin_node import take_queued
 
 __all__ = ["SIM_DONE", "TICK_S", "SimDriver"]
 
@@ -84,16 +85,7 @@ class SimDriver:
 
     def _take_acks(self) -> None:
         """Every ack that has arrived since the last wake-up, oldest first."""
-        sub = self._ack_sub
-        for _ in range(_MAX_ACKS_PER_WAKE):
-            try:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            except Exception:          # the node is shutting down
-                return
-            if taken is None:
-                return
-            self._on_ack(taken[0])
+        take_queued(self._ack_sub, self._on_ack, _MAX_ACKS_PER_WAKE)
 
     def _clock(self, t_ns: int) -> None:
         msg = ClockMsg()

@@ -28,7 +28,7 @@ from fish_twin.nodes.diagnostics import OK, Diagnostics, Report
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.qos import qos_profile
 
-__all__ = ["TwinNode", "create_draining_subscription", "guarded"]
+__all__ = ["TwinNode", "create_draining_subscription", "guarded", "take_queued"]
 
 
 def _overridable() -> QoSOverridingOptions:
@@ -84,6 +84,23 @@ def _failed_response(args: tuple[Any, ...], exc: Exception) -> Any:
     return response
 
 
+def take_queued(sub: Any, callback: Callable[[Any], None], limit: int) -> int:
+    """Take up to ``limit`` messages already queued on subscription ``sub``, oldest first, into ``callback``.
+
+    No executor wake-up; stops at an empty queue (or when the node is shutting down). How many were taken.
+    """
+    for n in range(limit):
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        except Exception:          # the node is shutting down
+            return n
+        if taken is None:
+            return n
+        callback(taken[0])
+    return limit
+
+
 def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
                                  qos: QoSProfile, max_batch: int = 50, raw: bool = False,
                                  on_drained: Callable[[], None] | None = None, **kwargs: Any) -> Any:
@@ -106,16 +123,7 @@ def create_draining_subscription(node: Node, msg_type: Any, topic: str, callback
             drained()
 
     def drain() -> None:
-        sub = holder[0]
-        for _ in range(max_batch):
-            try:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            except Exception:
-                return
-            if taken is None:
-                return
-            guarded_callback(taken[0])
+        take_queued(holder[0], guarded_callback, max_batch)
 
     # Node's own create_subscription: on_message guards each message itself.
     if isinstance(node, TwinNode):

@@ -34,8 +34,12 @@ __all__ = ["HEARTBEAT_S", "RESUME_WAIT_S", "LockstepAck", "Outbox"]
 
 HEARTBEAT_S = 0.25
 """Wall seconds between heartbeat acks (the commander's silence limit is 1 s)."""
-RESUME_WAIT_S = 0.5
-"""Wall seconds a consumer with a resume point waits for ``sim/resume`` at start (none: a first start)."""
+RESUME_WAIT_S = 1.5
+"""Wall seconds a consumer with a resume point waits for ``sim/resume`` at start (none: a first start).
+
+Longer than the commander's silence limit (1 s) plus a heartbeat: a replacement can be up
+before the commander has noticed its predecessor's death (a 0.5 s wait lost that race once in
+a clean CI run), and a ``sim/resume`` that still comes later is taken all the same."""
 
 
 class LockstepAck:
@@ -65,7 +69,9 @@ class LockstepAck:
             resume()
 
     def _on_resume(self, msg: Header) -> None:
-        if msg.frame_id == self._node.get_name() and self._resume is not None:
+        # Taken even after the wait (the data subscription already open): skip() then drops
+        # what the predecessor had handled.
+        if msg.frame_id == self._node.get_name():
             self.resume_ns = stamp_ns(msg.stamp)
             self._node.get_logger().info(f"resuming after {self.resume_ns * 1e-9:.6f} s (respawned in sim mode)")
             self._resumed()

@@ -70,6 +70,8 @@ def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: i
     assert counter(output, r"motor_power published (\d+) samples") == n
     factor_seen = float(re.search(r"×([\d.]+) \(requested", output).group(1))
     print(f"achieved ×{factor_seen:.2f} (requested {factor})")
+    if factor != "max" and factor_seen < 0.9 * float(factor):   # out of reach: said once, in the log
+        assert output.count(f"below the requested ×{factor}") == 1, output[-3000:]
     recorded = messages(tmp_path / "bag")
     for topic in ("/fish/reel/command", "/fish/tail/joint_states", "/fish/motor/state", "/fish/motor/power"):
         assert len(recorded[topic]) == n, (topic, len(recorded[topic]))

@@ -250,7 +250,7 @@ class ReelCommander(TwinNode):
             factor = self._driver.gate.real_time_factor
             if values["waiting_for"]:
                 level, note = WARN, f"; waiting for {values['waiting_for']}"
-            elif factor > 0 and self.sent > 1000 and values["achieved_factor"] < 0.9 * factor:
+            elif self._driver.behind:
                 level, note = WARN, f"; ×{values['achieved_factor']:.2f} achieved of ×{factor:g} requested"
         return level, f"commanding {frequency:g} Hz" + (" (profile)" if self._profile else "") + note, {**values,
             "frequency_hz": frequency, "rate_hz": self.param("rate_hz"),

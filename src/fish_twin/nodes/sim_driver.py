@@ -78,6 +78,8 @@ class SimDriver:
                                                  callback_group=_Polled())
         self._resume_pub = node.create_publisher(Header, SIM_RESUME.name, qos_profile(SIM_RESUME))
         node.create_timer(TICK_S, self._advance, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._was_behind = False
+        node.create_timer(1.0, self._check_pace, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._clock(0)
 
     def _on_ack(self, msg: Header) -> None:
@@ -135,12 +137,32 @@ class SimDriver:
             return 0.0
         return self.gate.newest_ns * 1e-9 / max(time.monotonic() - self.wall_start, 1e-9)
 
+    @property
+    def behind(self) -> bool:
+        """Whether a requested factor is out of reach: after 1000 commands, under 90 % of it achieved."""
+        factor = self.gate.real_time_factor
+        return factor > 0 and self.sent > 1000 and self.achieved_factor < 0.9 * factor
+
+    def _check_pace(self) -> None:
+        # Once per change: the graph is slower than asked (a WARN, not a loss: lockstep holds it).
+        behind = self.behind
+        if behind and not self._was_behind:
+            self._node.get_logger().warning(
+                f"sim time runs at ×{self.achieved_factor:.2f}, below the requested "
+                f"×{self.gate.real_time_factor:g}: the slowest consumer sets the pace, nothing is lost")
+        elif self._was_behind and not behind:
+            self._node.get_logger().info(f"sim time back at the requested ×{self.gate.real_time_factor:g}")
+        self._was_behind = behind
+
     def summary(self) -> str:
-        """``sim S s in W s wall: ×F (requested R)`` for logs."""
+        """``sim S s in W s wall: ×F (requested R)`` for logs, and the commands still in flight."""
         wall = time.monotonic() - self.wall_start if self.wall_start is not None else 0.0
         requested = self.gate.real_time_factor
+        in_flight = round((self.gate.newest_ns - self.gate.slowest_ns()) / self.period_ns)
         return (f"sim {self.gate.newest_ns * 1e-9:.3f} s in {wall:.3f} s wall: ×{self.achieved_factor:.2f} "
-                f"(requested {'max' if requested == 0 else f'{requested:g}'})")
+                f"(requested {'max' if requested == 0 else f'{requested:g}'})"
+                + (f"; {in_flight} commands in flight at stop (published, not yet acked by every consumer)"
+                   if in_flight > 0 else ""))
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Values for the commander's ``/diagnostics``."""

@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-wall-ab clean
+.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
 
 install: $(STAMP)
 
@@ -74,7 +74,7 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-design bench-streams bench-graph bench-sim bench-publish bench-bags bench-faults bench-calibrate bench-cv
+bench: bench-model bench-design bench-streams bench-graph bench-sim bench-publish bench-chain bench-bags bench-faults bench-calibrate bench-cv
 
 bench-model: install
 	@mkdir -p bench/results
@@ -120,6 +120,11 @@ bench-sim-ab: install
 bench-publish: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_publish.py --json bench/results/publish.json
+
+# the sim graph's messages with no physics: the transport's ceiling on the sim factor
+bench-chain: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_chain.py --json bench/results/chain.json
 
 # wall mode before/after a change, interleaved: make bench-wall-ab BASE=<commit>
 bench-wall-ab: install

@@ -10,7 +10,8 @@ The installed AES is set by ``aes_stiffness`` [N m] or ``aes_thickness_mm``; the
 wins. A change drops the open statistics window (its P_m would mix two stiffnesses). With
 ``follow_aes_stiffness_command`` true the AES is a variable-stiffness one: each setpoint on
 ``tuner/aes_stiffness_command`` (Float64 [N m], from stiffness_scheduler) is installed from the
-next tail state on, and the windows go on (their P_m is that of the varying AES).
+tail state that was current when it arrived (:class:`~fish_twin.live.setpoint_timing.SetpointTiming`:
+not on a backlog of older states), and the windows go on (their P_m is that of the varying AES).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from fish_twin.live.command import CommandRejected
 from fish_twin.live.measured import MeasuredPower
 from fish_twin.live.motor_from_tail import MAX_GAP_S, MotorFromTail
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerStats, PowerWindow
+from fish_twin.live.setpoint_timing import SetpointTiming
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
@@ -109,7 +111,10 @@ class MotorPower(TwinNode):
         self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state, on_drained=self._out.flush)
         self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power, on_drained=self._out.flush)
         self.setpoints = 0
+        self._timing: SetpointTiming | None = None     # wall time: setpoints wait for their tail state
         if self.param("follow_aes_stiffness_command"):
+            if not self.lockstep.enabled:
+                self._timing = SetpointTiming()
             self.subscribe(Float64, TUNER_AES_COMMAND, self.on_aes_command)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
@@ -122,6 +127,8 @@ class MotorPower(TwinNode):
 
     def _on_parameters_set(self, params: list[Any]) -> None:
         names = [p.name for p in params]
+        if self._timing is not None and {"aes_thickness_mm", "aes_stiffness"} & set(names):
+            self._timing.clear()                  # the last one set wins over setpoints held before
         if "aes_thickness_mm" in names:
             self.installed = float(aes_stiffness(self.fish, self.param("aes_thickness_mm") * 1e-3))
         if "aes_stiffness" in names:
@@ -171,7 +178,13 @@ class MotorPower(TwinNode):
             return
         if self.stream.last_stamp is not None and t - self.stream.last_stamp > MAX_GAP_S:
             self.stream.reset()
+            if self._timing is not None:
+                self._timing.restart()
         self.stream.add(t)
+        if self._timing is not None:
+            due = self._timing.state(stamp_ns(msg.header.stamp), self.get_clock().now().nanoseconds)
+            if due is not None:
+                self.installed = self._window.aes_stiffness = due
         s = self._motor.sample(t, theta1, rate1, tau, self.installed, self._convention)
         self.peak_torque = max(self.peak_torque, abs(s.torque))
         self.peak_power = max(self.peak_power, s.power)
@@ -202,8 +215,12 @@ class MotorPower(TwinNode):
         if not (math.isfinite(kappa) and 0.0 <= kappa <= 100.0):
             self.diagnostics.refuse("bad_aes_command", f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
             return
-        self.installed = self._window.aes_stiffness = kappa
         self.setpoints += 1
+        if self._timing is not None:
+            due = self._timing.setpoint(kappa, self.get_clock().now().nanoseconds)
+            if due is None:
+                return                            # installed with the tail state it belongs to
+        self.installed = self._window.aes_stiffness = kappa
 
     def _make_measured(self) -> MeasuredPower:
         return MeasuredPower(self.param("window_cycles"), aes_stiffness=self.installed,
@@ -247,7 +264,8 @@ class MotorPower(TwinNode):
         """The node's status for ``/diagnostics``: (level, message, values)."""
         limits = self.fish.motor
         values: dict[str, Any] = {
-            "aes_stiffness": self.installed, "aes_setpoints": self.setpoints, "samples": self.samples,
+            "aes_stiffness": self.installed, "aes_setpoints": self.setpoints,
+            "aes_setpoints_waiting": self._timing.pending if self._timing is not None else 0, "samples": self.samples,
             "windows": self.windows,
             "tail_states_missing": self.stream.missing, "tail_state_rate_hz": self.stream.rate_hz,
             "peak_torque": self.peak_torque, "torque_max": limits.torque_max,

@@ -6,20 +6,32 @@ respawned in their place may then fail to open its port ("open_and_lock_file fai
 receive nothing. This is the rule of eProsima's own ``fastdds shm clean`` (which needs psutil):
 a lock file that can be locked belongs to a dead process, and its files go. Both Fast DDS
 generations' names are handled (``fastrtps_`` 2.x, ``fastdds_`` 3.x).
+
+A port also has a mutex, the POSIX named semaphore ``sem.<port>_mutex``, which a participant
+holds while it opens the port. A process killed inside that moment leaves it held, and every
+later participant given that port (one domain, one participant index) blocks in its creation
+forever: seen in CI, where a Jazzy graph on domain 45 never got its third node ready, because
+``sem.fastrtps_port18665_mutex`` stayed locked from a kill -9 hours before (its port had no
+lock file left, so the rule above did not see it). A port mutex still held after
+``stuck_wait_s`` (opening a port holds it for microseconds) whose port no living process owns
+is removed with its port file; the next participant creates both afresh.
 """
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import os
 import re
+import time
 from pathlib import Path
 
-__all__ = ["SHM_DIR", "clean_zombie_shm"]
+__all__ = ["SHM_DIR", "clean_stuck_port_mutexes", "clean_zombie_shm"]
 
 SHM_DIR = Path("/dev/shm")
 _SEGMENT_LOCK = re.compile(r"^(fastdds|fastrtps)_[0-9a-z]{16}(_el|_sl)$")
 _PORT_LOCK = re.compile(r"^(fastdds|fastrtps)_port\d{1,5}(_el|_sl)$")
+_PORT_MUTEX = re.compile(r"^sem\.((fastdds|fastrtps)_port\d{1,5})_mutex$")
 
 
 def _locked(path: Path) -> bool:
@@ -39,8 +51,65 @@ def _remove(path: Path) -> bool:
         return False
 
 
+class _Semaphores:
+    """POSIX named semaphores through libc (ctypes): whether one is held right now."""
+
+    def __init__(self) -> None:
+        libc = ctypes.CDLL(None, use_errno=True)
+        self._open, self._trywait = libc.sem_open, libc.sem_trywait
+        self._post, self._close = libc.sem_post, libc.sem_close
+        self._open.restype, self._open.argtypes = ctypes.c_void_p, [ctypes.c_char_p, ctypes.c_int]
+        for fn in (self._trywait, self._post, self._close):
+            fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p]
+
+    def held(self, name: str) -> bool:
+        """Whether semaphore ``name`` (``/dev/shm/sem.<name>``) exists with a count of 0.
+
+        A free one is taken and given back at once (as a participant opening the port does).
+        """
+        sem = self._open(("/" + name).encode(), 0)
+        if sem is None or sem == ctypes.c_void_p(-1).value:           # SEM_FAILED: gone meanwhile
+            return False
+        try:
+            if self._trywait(sem) == 0:
+                self._post(sem)
+                return False
+            return True
+        finally:
+            self._close(sem)
+
+
+def _owned(shm_dir: Path, port: str) -> bool:
+    """Whether a living process holds one of the lock files of ``port``."""
+    return any((shm_dir / f"{port}{suffix}").exists() and _locked(shm_dir / f"{port}{suffix}")
+               for suffix in ("_el", "_sl"))
+
+
+def clean_stuck_port_mutexes(shm_dir: Path = SHM_DIR, stuck_wait_s: float = 0.5) -> int:
+    """Remove the port mutexes held by dead processes, and their ports; the number of files removed.
+
+    Only in the system's ``/dev/shm`` (where libc keeps named semaphores); a mutex counts as stuck
+    when it is held now and still after ``stuck_wait_s`` [s], and no living process owns its port.
+    """
+    try:
+        names = os.listdir(shm_dir)
+        semaphores = _Semaphores()
+    except (OSError, AttributeError):
+        return 0
+    ports = [m.group(1) for m in map(_PORT_MUTEX.match, names) if m]
+    held = [p for p in ports if semaphores.held(f"{p}_mutex") and not _owned(shm_dir, p)]
+    if not held:
+        return 0
+    time.sleep(stuck_wait_s)
+    stuck = [p for p in held if semaphores.held(f"{p}_mutex") and not _owned(shm_dir, p)]
+    return sum(_remove(shm_dir / f"sem.{p}_mutex") + _remove(shm_dir / p) for p in stuck)
+
+
 def clean_zombie_shm(shm_dir: Path = SHM_DIR) -> int:
-    """Remove the Fast DDS segments and ports no living process holds; the number of files removed."""
+    """Remove the Fast DDS segments and ports no living process holds; the number of files removed.
+
+    In the system's ``/dev/shm`` also the port mutexes left held (:func:`clean_stuck_port_mutexes`).
+    """
     try:
         names = os.listdir(shm_dir)
     except OSError:
@@ -53,4 +122,6 @@ def clean_zombie_shm(shm_dir: Path = SHM_DIR) -> int:
         base = name[:-3]
         files = [shm_dir / name, shm_dir / base] + ([shm_dir / f"sem.{base}_mutex"] if port else [])
         removed += sum(_remove(f) for f in files)
+    if shm_dir == SHM_DIR:
+        removed += clean_stuck_port_mutexes(shm_dir)
     return removed

@@ -53,9 +53,7 @@ PROFILE_RATE ?= 500
 demo-schedule: install
 	rm -rf out/schedule_bag out/profile.png
 	$(BIN)/python launch_scripts/run_twin.py --schedule --profile $(PROFILE) --record out/schedule_bag \
-		--duration 26 --param reel_commander:rate_hz:=$(PROFILE_RATE) \
-		--param tail_dynamics:qos_overrides./fish/reel/command.subscription.reliability:=reliable \
-		--param stiffness_scheduler:qos_overrides./fish/reel/command.subscription.reliability:=reliable
+		--duration 26 --param reel_commander:rate_hz:=$(PROFILE_RATE)
 	$(BIN)/fish-twin profile --profile $(PROFILE) --rate $(PROFILE_RATE) --skip 4 --bag out/schedule_bag \
 		--out out/profile.png
 

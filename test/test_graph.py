@@ -3,6 +3,7 @@ offline model, tune and apply, refused parameters, clean shutdown with no orphan
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 
@@ -48,7 +49,11 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         s0 = stamps[-1] + 500_000_000
         assert twin.spin_until(lambda: bool(stamps) and stamps[-1] > s0 + 2_100_000_000, 20)
         span = [s for s in stamps if s0 <= s < s0 + 2_000_000_000]
-        assert len(span) == pytest.approx(2000, abs=2), len(span)
+        where = {"commands lost before tail_dynamics": twin.node_status("tail_dynamics")[-1][2]["commands_missing"],
+                 "tail states lost before motor_power": twin.node_status("motor_power")[-1][2]["tail_states_missing"],
+                 "gaps here [ms]": [round((b - a) * 1e-6) for a, b in itertools.pairwise(span)
+                                    if b - a > 1_500_000][:10]}
+        assert len(span) == pytest.approx(2000, abs=2), (len(span), where)
         twin.node.destroy_subscription(sub)
 
         # Live statistics against the offline model at the same parameters.

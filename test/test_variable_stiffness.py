@@ -36,12 +36,10 @@ GRID = [1.0 + 0.25 * k for k in range(37)]          # stiffness_scheduler's defa
 def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "profile_bag"
-    # Reliable command subscriptions: a command lost on the step to 8 Hz changes the drive
-    # estimate's transient there (peak power 188 W instead of 208 W in one CI run).
-    reliable = [arg for node in ("tail_dynamics", "stiffness_scheduler") for arg in (
-        "--param", f"{node}:qos_overrides./fish/reel/command.subscription.reliability:=reliable")]
+    # The launcher subscribes reliably to its own commander: a command lost on the step to 8 Hz
+    # changes the drive estimate's transient there (peak power 188 W instead of 208 W in a CI run).
     with running_graph(domain, "--schedule", "--profile", PROFILE, "--record", str(bag), "--duration", "20",
-                       "--param", f"reel_commander:rate_hz:={RATE_HZ}", *reliable) as graph:
+                       "--param", f"reel_commander:rate_hz:={RATE_HZ}") as graph:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
         assert graph.proc.wait(60) == 0, graph.output()
     live = read_profile_run(bag)

@@ -243,6 +243,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append(f"reel_commander:frequency_profile:='{args.profile}'")
     if args.schedule:
         overrides.append("motor_power:follow_aes_stiffness_command:=true")
+    ns = args.namespace.rstrip("/")
+    if args.sim or not args.no_commander:
+        # Our own commander publishes reliably: its consumers subscribe reliably too (the default,
+        # best effort, matches any real controller), so a stall of the host (seen in CI: 0.1-0.5 s
+        # of a vCPU) delays commands instead of dropping them; lockstep needs it to be lossless.
+        for node in ("tail_dynamics", "stiffness_scheduler"):
+            overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
     if args.sim:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:
@@ -251,11 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             overrides.append(f"reel_commander:sim_duration_s:={float(args.sim_duration)}")
         consumers = ["tail_dynamics", "motor_power"] + (["bag_recorder"] if args.record is not None else [])
         overrides.append(f"reel_commander:lockstep_consumers:={','.join(consumers)}")
-        # lockstep is lossless by construction only over reliable subscriptions; the tail states
-        # are kept (transient-local) for a motor_power respawned after a kill
-        ns = args.namespace.rstrip("/")
-        for node in ("tail_dynamics", "stiffness_scheduler"):
-            overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
+        # the tail states are kept (transient-local) for a motor_power respawned after a kill
         overrides += [f"tail_dynamics:qos_overrides.{ns}/tail/joint_states.publisher.durability:=transient_local",
                       f"motor_power:qos_overrides.{ns}/tail/joint_states.subscription.durability:=transient_local"]
     if args.record is not None:

@@ -246,8 +246,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ns = args.namespace.rstrip("/")
     if args.sim or not args.no_commander:
         # Our own commander publishes reliably: its consumers subscribe reliably too (the default,
-        # best effort, matches any real controller), so a stall of the host (seen in CI: 0.1-0.5 s
-        # of a vCPU) delays commands instead of dropping them; lockstep needs it to be lossless.
+        # best effort, matches any real controller), so a consumer that falls behind gets its
+        # commands late instead of never (CI lost some: 244 of 2000 motor/state stamps once, a
+        # command on a frequency step another time); lockstep needs it to be lossless.
         for node in ("tail_dynamics", "stiffness_scheduler"):
             overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
     if args.sim:

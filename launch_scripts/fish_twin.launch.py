@@ -21,11 +21,12 @@ from launch_ros.actions import Node
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import use_fast_discovery
 from fish_twin.runtime.node_list import NODES, NodeRole
-from fish_twin.runtime.shm_clean import clean_zombie_shm
+from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
 
 
 def generate_launch_description() -> LaunchDescription:
     clean_zombie_shm()         # what killed processes left in /dev/shm (as run_twin.py does)
+    clean_stuck_port_mutexes()
     namespace = LaunchConfiguration("namespace")
     fish_params = LaunchConfiguration("fish_params")
     args = [

@@ -14,7 +14,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from fish_twin.runtime.discovery import use_fast_discovery
-from fish_twin.runtime.shm_clean import clean_zombie_shm
+from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
 
 
 def private_domain() -> int:
@@ -33,6 +33,7 @@ def ros_context(domain: int | None = None) -> Iterator[tuple[Context, SingleThre
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     use_fast_discovery(os.environ)
     clean_zombie_shm()         # a port left locked by a killed process would block this participant
+    clean_stuck_port_mutexes()
     context = Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)

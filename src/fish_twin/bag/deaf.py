@@ -6,7 +6,9 @@ graph reports that; only the recorder can see it, from what it has recorded. Eac
 gives :meth:`DeafWatch.tick` the counts so far; it answers True once the recorder has been deaf
 for ``timeout_s`` without a break. Deaf means any of:
 
-- nothing recorded at all although /diagnostics has publishers (every node reports at 1 Hz);
+- nothing recorded from other processes although /diagnostics has other publishers (every node
+  reports at 1 Hz; the recorder's own status reaches it in-process, so it does not count: a CI
+  run had a respawned recorder that heard only itself for 60 s);
 - no command recorded although tail_dynamics reports (in the recorded /diagnostics) that it
   accepts commands;
 - one topic of the chain reel/command → tail/joint_states → motor/state got nothing since the
@@ -35,8 +37,9 @@ class DeafWatch:
         """Whether the recorder has now been deaf for ``timeout_s``.
 
         ``chain_counts``: messages recorded so far per chain topic; ``chain_published``: whether
-        each has publishers in the graph; ``total``: messages recorded on all topics;
-        ``tail_accepting``: tail_dynamics' accepted-command count grew since the recorder started.
+        each has publishers in the graph; ``total``: messages recorded from other processes;
+        ``diagnostics_published``: another node publishes /diagnostics; ``tail_accepting``:
+        tail_dynamics' accepted-command count grew since the recorder started.
         """
         last = self.chain_counts or [0] * len(chain_counts)
         grew = [n > m for n, m in zip(chain_counts, last, strict=True)]

@@ -143,6 +143,9 @@ class BagRecorder(TwinNode):
         self._chain = chain
         self._deaf = DeafWatch(self.param("deaf_timeout_s"))
         self._tail_accepted = self._tail_accepted_at_start = -1   # tail_dynamics' count in /diagnostics
+        # Its own /diagnostics reaches it in-process even when it hears no other process.
+        self._own_status = f"{self.get_namespace().rstrip('/')}/{self.get_name()}"
+        self._own_diagnostics = 0
         if self.param("deaf_timeout_s") > 0:
             self.create_timer(1.0, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(self.param("discovery_period_s"), self._discover)
@@ -158,8 +161,9 @@ class BagRecorder(TwinNode):
             return
         deaf = self._deaf.tick(
             time.monotonic(), chain_counts=[counts.get(t, 0) for t in self._chain],
-            chain_published=[self.count_publishers(t) > 0 for t in self._chain], total=sum(counts.values()),
-            diagnostics_published=self.count_publishers("/diagnostics") > 0,
+            chain_published=[self.count_publishers(t) > 0 for t in self._chain],
+            total=sum(counts.values()) - self._own_diagnostics,     # its own status arrives in-process
+            diagnostics_published=self.count_publishers("/diagnostics") > 1,
             tail_accepting=self._tail_accepted > self._tail_accepted_at_start)
         if deaf:
             self.get_logger().error(f"heard nothing of {self._commands_topic} or the chain after it for "
@@ -169,6 +173,8 @@ class BagRecorder(TwinNode):
             self.context.try_shutdown()
 
     def _note_tail(self, msg: DiagnosticArray) -> None:
+        if all(status.name == self._own_status for status in msg.status):
+            self._own_diagnostics += 1
         for status in msg.status:
             if status.name.endswith("/tail_dynamics"):
                 for kv in status.values:

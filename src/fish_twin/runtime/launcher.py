@@ -26,7 +26,7 @@ from fish_twin.interfaces import SIM_DONE
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
-from fish_twin.runtime.shm_clean import clean_zombie_shm
+from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
 
 __all__ = ["Launcher", "main"]
 
@@ -84,8 +84,13 @@ class Launcher:
         self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})")
 
     def start_all(self) -> None:
-        """Start every node (after removing shared-memory files of killed processes)."""
+        """Start every node (after removing shared-memory files of killed processes).
+
+        Held port mutexes are looked for here only, before the graph runs: the scan takes each
+        free one for a moment, which a running graph's participants need not share.
+        """
         clean_zombie_shm()
+        clean_stuck_port_mutexes()
         for child in self.children:
             self.start(child)
 

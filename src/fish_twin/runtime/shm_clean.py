@@ -106,10 +106,7 @@ def clean_stuck_port_mutexes(shm_dir: Path = SHM_DIR, stuck_wait_s: float = 0.5)
 
 
 def clean_zombie_shm(shm_dir: Path = SHM_DIR) -> int:
-    """Remove the Fast DDS segments and ports no living process holds; the number of files removed.
-
-    In the system's ``/dev/shm`` also the port mutexes left held (:func:`clean_stuck_port_mutexes`).
-    """
+    """Remove the Fast DDS segments and ports no living process holds; the number of files removed."""
     try:
         names = os.listdir(shm_dir)
     except OSError:
@@ -122,6 +119,4 @@ def clean_zombie_shm(shm_dir: Path = SHM_DIR) -> int:
         base = name[:-3]
         files = [shm_dir / name, shm_dir / base] + ([shm_dir / f"sem.{base}_mutex"] if port else [])
         removed += sum(_remove(f) for f in files)
-    if shm_dir == SHM_DIR:
-        removed += clean_stuck_port_mutexes(shm_dir)
     return removed

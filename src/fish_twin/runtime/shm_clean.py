@@ -19,7 +19,6 @@ is removed with its port file; the next participant creates both afresh.
 
 from __future__ import annotations
 
-import ctypes
 import fcntl
 import os
 import re
@@ -51,32 +50,18 @@ def _remove(path: Path) -> bool:
         return False
 
 
-class _Semaphores:
-    """POSIX named semaphores through libc (ctypes): whether one is held right now."""
+def _held(path: Path) -> bool:
+    """Whether the POSIX named semaphore in file ``path`` has a count of 0 (is held).
 
-    def __init__(self) -> None:
-        libc = ctypes.CDLL(None, use_errno=True)
-        self._open, self._trywait = libc.sem_open, libc.sem_trywait
-        self._post, self._close = libc.sem_post, libc.sem_close
-        self._open.restype, self._open.argtypes = ctypes.c_void_p, [ctypes.c_char_p, ctypes.c_int]
-        for fn in (self._trywait, self._post, self._close):
-            fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p]
-
-    def held(self, name: str) -> bool:
-        """Whether semaphore ``name`` (``/dev/shm/sem.<name>``) exists with a count of 0.
-
-        A free one is taken and given back at once (as a participant opening the port does).
-        """
-        sem = self._open(("/" + name).encode(), 0)
-        if sem is None or sem == ctypes.c_void_p(-1).value:           # SEM_FAILED: gone meanwhile
-            return False
-        try:
-            if self._trywait(sem) == 0:
-                self._post(sem)
-                return False
-            return True
-        finally:
-            self._close(sem)
+    Read, never taken: glibc keeps the count in the first 32-bit word of the file (little
+    endian on x86-64 and aarch64); a scan that took each free mutex for a moment disturbed
+    the participants of a running graph (kill -9 test: 2 failures in 7 runs).
+    """
+    try:
+        head = path.read_bytes()[:4]
+    except OSError:
+        return False
+    return len(head) == 4 and int.from_bytes(head, "little") == 0
 
 
 def _owned(shm_dir: Path, port: str) -> bool:
@@ -88,20 +73,19 @@ def _owned(shm_dir: Path, port: str) -> bool:
 def clean_stuck_port_mutexes(shm_dir: Path = SHM_DIR, stuck_wait_s: float = 0.5) -> int:
     """Remove the port mutexes held by dead processes, and their ports; the number of files removed.
 
-    Only in the system's ``/dev/shm`` (where libc keeps named semaphores); a mutex counts as stuck
-    when it is held now and still after ``stuck_wait_s`` [s], and no living process owns its port.
+    A mutex counts as stuck when it is held now and still after ``stuck_wait_s`` [s], and no
+    living process owns its port.
     """
     try:
         names = os.listdir(shm_dir)
-        semaphores = _Semaphores()
-    except (OSError, AttributeError):
+    except OSError:
         return 0
     ports = [m.group(1) for m in map(_PORT_MUTEX.match, names) if m]
-    held = [p for p in ports if semaphores.held(f"{p}_mutex") and not _owned(shm_dir, p)]
+    held = [p for p in ports if _held(shm_dir / f"sem.{p}_mutex") and not _owned(shm_dir, p)]
     if not held:
         return 0
     time.sleep(stuck_wait_s)
-    stuck = [p for p in held if semaphores.held(f"{p}_mutex") and not _owned(shm_dir, p)]
+    stuck = [p for p in held if _held(shm_dir / f"sem.{p}_mutex") and not _owned(shm_dir, p)]
     return sum(_remove(shm_dir / f"sem.{p}_mutex") + _remove(shm_dir / p) for p in stuck)
 
 

@@ -88,6 +88,12 @@ def running_graph(domain: int, *args: str) -> Iterator[GraphProcess]:
     graph = GraphProcess(domain, args)
     try:
         yield graph
+    except BaseException:
+        # pytest shortens assertion messages; the captured stdout of a failed test is shown whole.
+        graph.stop()
+        graph._reader.join(timeout=2.0)
+        print(f"--- launcher output (domain {domain}), whole ---\n{graph.output()}", flush=True)
+        raise
     finally:
         graph.stop()
         for pids in graph.pids.values():

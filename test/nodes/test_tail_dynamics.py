@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
@@ -13,6 +14,7 @@ from sensor_msgs.msg import JointState
 
 from fish_twin.live.command import Command
 from fish_twin.live.tail_integrator import TailIntegrator
+from fish_twin.nodes import tail_dynamics
 from fish_twin.nodes.stamps import StampOrigin, s_to_stamp
 from fish_twin.nodes.tail_dynamics import TailDynamics
 
@@ -122,3 +124,39 @@ def test_command_qos_matches_best_effort_and_obeys_qos_overrides() -> None:
             assert len(infos) == 1 and infos[0].qos_profile.reliability == expected
             published = node.get_publishers_info_by_topic("/tail/joint_states")
             assert published[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
+
+
+def _run_commands(stamps: list[float]) -> tuple[list[JointState], list[WrenchStamped], bool]:
+    with ros_context() as (context, executor, _):
+        node = TailDynamics(context=context)
+        peer = Node("probe", context=context)
+        states: list[JointState] = []
+        wrenches: list[WrenchStamped] = []
+        pub = peer.create_publisher(JointState, "reel/command", 1000)
+        peer.create_subscription(JointState, "tail/joint_states", states.append, 1000)
+        peer.create_subscription(WrenchStamped, "tail/wrench", wrenches.append, 1000)
+        executor.add_node(node)
+        executor.add_node(peer)
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0
+                          and node.count_subscribers("tail/joint_states") > 0
+                          and node.count_subscribers("tail/wrench") > 0)
+        for t in stamps:
+            pub.publish(command(t))
+        assert spin_until(executor, lambda: len(states) == len(wrenches) == len(stamps))
+        return states, wrenches, node._state_raw is not None and node._wrench_raw is not None
+
+
+def test_packed_and_converted_publishing_give_the_same_messages(monkeypatch) -> None:
+    """Published as packed bytes (raw_layout.py) or, when a shape cannot be packed, as messages: the same."""
+    stamps = [2.0 + k * 1e-3 for k in range(100)]
+    packed = _run_commands(stamps)
+
+    def refuse(*_: object, **__: object) -> None:
+        raise ValueError("test: no packing")
+    monkeypatch.setattr(tail_dynamics, "joint_state_layout", refuse)
+    monkeypatch.setattr(tail_dynamics, "wrench_layout", refuse)
+    converted = _run_commands(stamps)
+    assert packed[2] and not converted[2]
+    assert packed[0] == converted[0]
+    assert packed[1] == converted[1]
+    assert packed[1][5].header.frame_id == "tail_base" and packed[1][5].wrench.torque.z != 0.0

@@ -46,6 +46,13 @@ from fish_twin.nodes.diagnostics import ERROR, OK, WARN
 from fish_twin.nodes.lockstep import LockstepAck, Outbox
 from fish_twin.nodes.messages import joint_map
 from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.raw_layout import (
+    JointStateDecoder,
+    JointStateView,
+    RawLayout,
+    joint_state_layout,
+    layout_or_none,
+)
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.telemetry.latency import LatencyHistogram
@@ -96,6 +103,8 @@ class MotorPower(TwinNode):
         self._window = PowerWindow(self.param("window_cycles"), aes_stiffness=self.installed,
                                    pes_stiffness=self.param("pes_stiffness"))
         self._state_pub = self.publisher(JointState, MOTOR_STATE)
+        self._state_raw = layout_or_none(lambda: joint_state_layout(("motor",)), self.get_logger())
+        self._float_raw = layout_or_none(lambda: RawLayout(Float64, Float64(), [("data", "d")]), self.get_logger())
         self._power_pub = self.publisher(Float64, MOTOR_POWER)
         self._energy_pub = self.publisher(Float64, AES_ENERGY)
         self._stats_pub = self.publisher(Float64MultiArray, MOTOR_POWER_STATS)
@@ -148,10 +157,16 @@ class MotorPower(TwinNode):
 
     def _open_tail(self) -> None:
         # A lambda: in wall-time mode this runs inside LockstepAck's constructor, before _out exists.
-        self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, self.on_tail_state,
-                                        on_drained=lambda: self._out.flush())
+        # Taken serialized: tail_dynamics' shape is unpacked by struct, any other deserialized.
+        decode = JointStateDecoder(("aes", "pes"))
+        self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, lambda data: self.on_tail_state(decode(data)),
+                                        on_drained=lambda: self._out.flush(), raw=True)
 
-    def on_tail_state(self, msg: JointState) -> None:
+    def _float64(self, value: float) -> Float64 | bytes:
+        """std_msgs/Float64 ``value``, packed (raw_layout.py) when it can be."""
+        return self._float_raw.pack(float(value)) if self._float_raw is not None else Float64(data=float(value))
+
+    def on_tail_state(self, msg: JointState | JointStateView) -> None:
         """One tail state → T_m, P_m, E_aes, statistics (:class:`MotorFromTail`, M1–M12)."""
         if self.lockstep.skip(stamp_ns(msg.header.stamp)):
             return
@@ -160,7 +175,7 @@ class MotorPower(TwinNode):
         finally:
             self._out.handled(stamp_ns(msg.header.stamp))
 
-    def _on_tail_state(self, msg: JointState) -> None:
+    def _on_tail_state(self, msg: JointState | JointStateView) -> None:
         try:
             theta1, rate1, tau = joint_map(msg, ("aes", "pes"))["aes"]
         except KeyError:
@@ -188,18 +203,18 @@ class MotorPower(TwinNode):
         s = self._motor.sample(t, theta1, rate1, tau, self.installed, self._convention)
         self.peak_torque = max(self.peak_torque, abs(s.torque))
         self.peak_power = max(self.peak_power, s.power)
-        state = JointState()
-        state.header.stamp = msg.header.stamp
-        state.name = ["motor"]
-        state.position = [s.phase]
-        state.velocity = [s.omega]
-        state.effort = [s.torque]
-        self._out.publish(self._state_pub, state)
-        self._out.publish(self._power_pub, Float64(data=s.power))
+        if self._state_raw is not None:         # packed CDR bytes (raw_layout.py)
+            self._out.publish(self._state_pub, self._state_raw.pack(
+                msg.header.stamp.sec, msg.header.stamp.nanosec, float(s.phase), float(s.omega), float(s.torque)))
+        else:
+            state = JointState(name=["motor"], position=[s.phase], velocity=[s.omega], effort=[s.torque])
+            state.header.stamp.sec, state.header.stamp.nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+            self._out.publish(self._state_pub, state)
+        self._out.publish(self._power_pub, self._float64(s.power))
         latency = (self.get_clock().now().nanoseconds - stamp_ns(msg.header.stamp)) * 1e-9
         self.latency.add(latency)
         self.latency_recent.add(latency)
-        self._out.publish(self._energy_pub, Float64(data=s.energy))
+        self._out.publish(self._energy_pub, self._float64(s.energy))
         self.samples += 1
         stats = self._window.add(t, s.phase, s.a, s.b, s.power, s.omega)
         measured = self._measured.add_tail(t, s.phase, s.omega, s.b)

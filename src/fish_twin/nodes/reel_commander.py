@@ -10,6 +10,7 @@ and steps through its knots and then holds, φm the exact integral of 2π f(t).
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -20,12 +21,13 @@ from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from sensor_msgs.msg import JointState
 
-from fish_twin.interfaces import REEL_COMMAND, set_stamp
+from fish_twin.interfaces import NS_PER_S, REEL_COMMAND, set_stamp
 from fish_twin.model.design import MissionError
 from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.mission_profile import FrequencyProfile
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.raw_layout import joint_state_layout, layout_or_none
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.sim_driver import SimDriver
 from fish_twin.nodes.twin_node import TwinNode, guarded
@@ -68,6 +70,9 @@ SPECS = (
               read_only=True),
 )
 
+JOINT_NAMES: dict[str, tuple[str, ...]] = {"both": ("motor", "reel"), "motor": ("motor",), "reel": ("reel",)}
+"""The command's joint names per ``joints`` setting."""
+
 # Wall mode: ticks published late at most (a longer stall restarts the tick grid).
 _MAX_CATCH_UP = 200
 
@@ -84,6 +89,10 @@ class ReelCommander(TwinNode):
         self._period_ns = 1e9 / self.param("rate_hz")       # cached: used at every tick
         self._burst = self.param("burst")
         self._joints = self.param("joints")             # cached: read at every command
+        # Commands go out as packed CDR bytes (raw_layout.py), one layout per joints setting.
+        self._raw = {joints: layout_or_none(functools.partial(joint_state_layout, names, "", ("position", "velocity")),
+                                            self.get_logger())
+                     for joints, names in JOINT_NAMES.items()}
         self._phase0 = self.param("start_phase")
         self._t_ref_ns: int | None = None         # time at which φm = _phase0
         self._profile = self._parse_profile(self.param("frequency_profile"))
@@ -225,18 +234,18 @@ class ReelCommander(TwinNode):
         phi = self.motor_angle(t_ns) % (2.0 * math.pi)
         omega = self.motor_speed(t_ns)
         reel = reel_from_motor(phi, omega, self.fish.transmission.eccentric_ratio)
-        msg = JointState()
-        set_stamp(msg.header.stamp, t_ns)
         joints = self._joints
-        if joints in ("both", "motor"):
-            msg.name.append("motor")
-            msg.position.append(phi)
-            msg.velocity.append(omega)
-        if joints in ("both", "reel"):
-            msg.name.append("reel")
-            msg.position.append(float(reel.angle))
-            msg.velocity.append(float(reel.rate))
-        self._pub.publish(msg)
+        names = JOINT_NAMES[joints]
+        values = {"motor": (phi, omega), "reel": (float(reel.angle), float(reel.rate))}
+        positions = [values[name][0] for name in names]
+        velocities = [values[name][1] for name in names]
+        layout = self._raw.get(joints)
+        if layout is not None:
+            self._pub.publish(layout.pack(*divmod(int(t_ns), NS_PER_S), *positions, *velocities))
+        else:
+            msg = JointState(name=list(names), position=positions, velocity=velocities)
+            set_stamp(msg.header.stamp, t_ns)
+            self._pub.publish(msg)
         self.sent += 1
         self.last_sent_ns = t_ns
 

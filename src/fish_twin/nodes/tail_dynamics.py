@@ -22,8 +22,15 @@ from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
 from fish_twin.nodes.lockstep import LockstepAck, Outbox
-from fish_twin.nodes.messages import command_from_joint_state
+from fish_twin.nodes.messages import COMMAND_JOINTS, command_from_joint_state
 from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.raw_layout import (
+    JointStateDecoder,
+    JointStateView,
+    joint_state_layout,
+    layout_or_none,
+    wrench_layout,
+)
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.telemetry.stream import StreamMonitor
@@ -45,6 +52,10 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
     )
 
 
+TAIL_JOINTS = ("aes", "pes")
+TAIL_FRAME = "tail_base"
+
+
 class TailDynamics(TwinNode):
     """The ``tail_dynamics`` node (see the module docstring)."""
 
@@ -52,13 +63,20 @@ class TailDynamics(TwinNode):
         super().__init__("tail_dynamics", specs, **kwargs)
         self._state_pub = self.publisher(JointState, TAIL_JOINT_STATES)
         self._wrench_pub = self.publisher(WrenchStamped, TAIL_WRENCH)
+        # Both published as packed CDR bytes (raw_layout.py: half the CPU of a message publish).
+        self._state_raw = layout_or_none(lambda: joint_state_layout(TAIL_JOINTS), self.get_logger())
+        self._wrench_raw = layout_or_none(lambda: wrench_layout(TAIL_FRAME), self.get_logger())
         self._integrator = self._make_integrator()
         self._origin = StampOrigin()
         self.stream = StreamMonitor()
         self._commands: Any = None
         self.lockstep = LockstepAck(self, ready=lambda: self._commands.get_publisher_count() > 0)
         self._out = Outbox(self.lockstep)       # sim mode: the states of a burst go out together
-        self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command, on_drained=self._out.flush)
+        # Taken serialized: our commander's shape is unpacked by struct, any other deserialized.
+        self._decode = JointStateDecoder(COMMAND_JOINTS, ("position", "velocity"))
+        self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT,
+                                        lambda data: self.on_command(self._decode(data)),
+                                        on_drained=self._out.flush, raw=True)
         self.accepted = 0
         self.diverged = 0
         self.holding = False
@@ -87,14 +105,14 @@ class TailDynamics(TwinNode):
             self._integrator.reset()
             self.get_logger().warning(f"no command for {idle:.2f} s: hold (next command restarts from rest)")
 
-    def on_command(self, msg: JointState) -> None:
+    def on_command(self, msg: JointState | JointStateView) -> None:
         """One ``reel/command``: integrate the tail to its stamp and publish, or refuse it."""
         try:
             self._on_command(msg)
         finally:
             self._out.handled(stamp_ns(msg.header.stamp))
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: JointState | JointStateView) -> None:
         try:
             command = command_from_joint_state(msg, self._origin)
             sample = self._integrator.push(command)
@@ -118,23 +136,26 @@ class TailDynamics(TwinNode):
         self.accepted += 1
         self._publish(msg, sample)
 
-    def _publish(self, cmd: JointState, s: TailSample) -> None:
+    def _publish(self, cmd: JointState | JointStateView, s: TailSample) -> None:
         ld = s.loads
         k2 = self._integrator.pes_stiffness
-        out = JointState()
-        out.header.stamp = cmd.header.stamp
-        out.name = ["aes", "pes"]
-        out.position = [float(ld.theta1), float(ld.theta_s)]
-        out.velocity = [float(ld.theta1_rate), float(ld.theta_s_rate)]
-        out.effort = [float(ld.joint_torque), float(k2 * ld.theta_s)]
+        sec, nanosec = cmd.header.stamp.sec, cmd.header.stamp.nanosec
+        state = (float(ld.theta1), float(ld.theta_s), float(ld.theta1_rate), float(ld.theta_s_rate),
+                 float(ld.joint_torque), float(k2 * ld.theta_s))
+        wrench = (float(ld.force_x), float(ld.force_y), 0.0, 0.0, 0.0, float(ld.moment_z))
+        if self._state_raw is not None and self._wrench_raw is not None:
+            self._out.publish(self._state_pub, self._state_raw.pack(sec, nanosec, *state))
+            self._out.publish(self._wrench_pub, self._wrench_raw.pack(sec, nanosec, *wrench))
+            return
+        out = JointState(name=list(TAIL_JOINTS), position=list(state[0:2]), velocity=list(state[2:4]),
+                         effort=list(state[4:6]))
+        out.header.stamp.sec, out.header.stamp.nanosec = sec, nanosec
         self._out.publish(self._state_pub, out)
-        wrench = WrenchStamped()
-        wrench.header.stamp = cmd.header.stamp
-        wrench.header.frame_id = "tail_base"
-        wrench.wrench.force.x = float(ld.force_x)
-        wrench.wrench.force.y = float(ld.force_y)
-        wrench.wrench.torque.z = float(ld.moment_z)
-        self._out.publish(self._wrench_pub, wrench)
+        msg = WrenchStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        msg.header.frame_id = TAIL_FRAME
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z = wrench[0], wrench[1], wrench[5]
+        self._out.publish(self._wrench_pub, msg)
 
     def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
         """The node's status for ``/diagnostics``: (level, message, values)."""

@@ -190,13 +190,14 @@ class TwinNode(Node):
                                      qos_overriding_options=_overridable())
 
     def subscribe(self, msg_type: Any, topic: Topic, callback: Callable[[Any], None],
-                  on_drained: Callable[[], None] | None = None) -> Any:
+                  on_drained: Callable[[], None] | None = None, raw: bool = False) -> Any:
         """A draining, guarded subscription to a topic of the table (:func:`create_draining_subscription`).
 
-        The table's QoS applies, overridable by ``qos_overrides``.
+        The table's QoS applies, overridable by ``qos_overrides``. ``raw``: ``callback`` gets the
+        serialized bytes (a :class:`~fish_twin.nodes.raw_layout.JointStateDecoder` decodes them).
         """
         return create_draining_subscription(
-            self, msg_type, topic.name, callback, qos_profile(topic), on_drained=on_drained,
+            self, msg_type, topic.name, callback, qos_profile(topic), on_drained=on_drained, raw=raw,
             qos_overriding_options=_overridable(),
             event_callbacks=self._subscription_events(topic.name))
 

@@ -16,6 +16,10 @@ the rate reached, divided by 1000, is the real-time factor the graph could reach
 did no work of their own: the upper bound for ``run_twin.py --sim --real-time-factor max``.
 Each role reports its CPU per message over the run.
 
+Two modes, interleaved: ``messages`` (every message built and converted by rclpy) and
+``packed`` (the twin's way since raw_layout.py: published as packed CDR bytes, taken serialized
+and unpacked by struct).
+
 Usage: python bench/bench_chain.py [--count N] [--repeats R] [--json FILE]
 """
 
@@ -47,7 +51,8 @@ from std_msgs.msg import Float64, Header
 sys.path.insert(0, {src!r})
 from fish_twin.nodes.qos import reliable_qos
 from fish_twin.nodes.twin_node import create_draining_subscription
-role, n = sys.argv[1], int(sys.argv[2])
+from fish_twin.nodes.raw_layout import JointStateDecoder, RawLayout, joint_state_layout, wrench_layout
+role, n, PACKED = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "packed"
 WINDOW = 200
 rclpy.init()
 node = Node("bench_chain_" + role)
@@ -76,10 +81,15 @@ if role == "source":
     while not matched() and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
     ex.spin_once(timeout_sec=0.5)   # the relay's writer and the sink's reader match meanwhile
+    cmd_raw = joint_state_layout(("motor", "reel"), "", ("position", "velocity"))
     def tick():
         limit = min(n, acked[0] + WINDOW)
         while sent[0] < limit:
             sent[0] += 1
+            if PACKED:
+                pub.publish(cmd_raw.pack(0, sent[0], 0.001 * sent[0], 0.002 * sent[0], 37.7, 12.0))
+                mark()
+                continue
             msg = JointState()
             msg.header.stamp.sec, msg.header.stamp.nanosec = 0, sent[0]
             msg.name = ["motor", "reel"]
@@ -97,8 +107,16 @@ else:
     if role == "relay":
         state_pub = node.create_publisher(JointState, "chain_state", qos)
         wrench_pub = node.create_publisher(WrenchStamped, "chain_wrench", qos)
+        state_raw, wrench_raw = joint_state_layout(("aes", "pes")), wrench_layout("tail_base")
+        decode = JointStateDecoder(("motor", "reel"), ("position", "velocity"))
         def on_msg(cmd):
             mark()
+            if PACKED:
+                cmd = decode(cmd)
+                sec, nsec = cmd.header.stamp.sec, cmd.header.stamp.nanosec
+                pending.append((state_pub, state_raw.pack(sec, nsec, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)))
+                pending.append((wrench_pub, wrench_raw.pack(sec, nsec, 0.1, 0.2, 0.0, 0.0, 0.0, 0.3)))
+                return
             out = JointState()
             out.header.stamp = cmd.header.stamp
             out.name = ["aes", "pes"]
@@ -115,15 +133,25 @@ else:
             for p, m in pending:
                 p.publish(m)
             pending.clear()
-        create_draining_subscription(node, JointState, "chain_cmd", on_msg, qos, on_drained=flush)
+        create_draining_subscription(node, JointState, "chain_cmd", on_msg, qos, on_drained=flush, raw=PACKED)
     else:
         out_pub = node.create_publisher(JointState, "chain_out", qos)
         power_pub = node.create_publisher(Float64, "chain_power", qos)
         energy_pub = node.create_publisher(Float64, "chain_energy", qos)
         ack_pub = node.create_publisher(Header, "chain_ack", qos)
         newest = [0]
+        out_raw, float_raw = joint_state_layout(("motor",)), RawLayout(Float64, Float64(), [("data", "d")])
+        decode = JointStateDecoder(("aes", "pes"))
         def on_msg(st):
             mark()
+            if PACKED:
+                st = decode(st)
+                sec, nsec = st.header.stamp.sec, st.header.stamp.nanosec
+                pending.append((out_pub, out_raw.pack(sec, nsec, 0.1, 37.7, 0.05)))
+                pending.append((power_pub, float_raw.pack(1.0)))
+                pending.append((energy_pub, float_raw.pack(0.01)))
+                newest[0] = max(newest[0], nsec)
+                return
             out = JointState()
             out.header.stamp = st.header.stamp
             out.name = ["motor"]
@@ -138,7 +166,7 @@ else:
             pending.clear()
             ack = Header(); ack.stamp.nanosec = newest[0]
             ack_pub.publish(ack)
-        create_draining_subscription(node, JointState, "chain_state", on_msg, qos, on_drained=flush)
+        create_draining_subscription(node, JointState, "chain_state", on_msg, qos, on_drained=flush, raw=PACKED)
     last = time.monotonic() + 60.0
     while span["count"] < n and time.monotonic() < last:
         ex.spin_once(timeout_sec=0.5)
@@ -148,14 +176,14 @@ rclpy.try_shutdown()
 '''
 
 
-def one(count: int) -> dict[str, Any]:
+def one(count: int, mode: str) -> dict[str, Any]:
     """One run of the chain: per role, messages handled, wall span [s] and CPU [s] over it."""
     src = str(Path(__file__).resolve().parents[1] / "src")
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     use_fast_discovery(env)
     code = ROLE.format(src=src)
-    procs = {role: subprocess.Popen([sys.executable, "-c", code, role, str(count)], env=env, stdout=subprocess.PIPE,
-                                    text=True) for role in ("sink", "relay", "source")}
+    procs = {role: subprocess.Popen([sys.executable, "-c", code, role, str(count), mode], env=env,
+                                    stdout=subprocess.PIPE, text=True) for role in ("sink", "relay", "source")}
     out: dict[str, Any] = {}
     try:
         for role, proc in procs.items():
@@ -180,10 +208,11 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    runs = [one(args.count) for _ in range(args.repeats)]
+    runs = [dict(one(args.count, mode), mode=mode) for _ in range(args.repeats) for mode in ("messages", "packed")]
     for r in runs:
         wall = r["source"]["wall_s"]
-        print(f"chain, no physics: ×{r['factor_at_1khz']:.2f} of a 1 kHz stream, lossless {r['lossless']}; CPU "
+        print(f"chain, no physics, {r['mode']:8s}: ×{r['factor_at_1khz']:.2f} of a 1 kHz stream, "
+              f"lossless {r['lossless']}; CPU "
               + ", ".join(f"{role} {100 * r[role]['cpu_s'] / wall:.0f} % "
                           f"({1e6 * r[role]['cpu_s'] / args.count:.0f} µs/command)"
                           for role in ("source", "relay", "sink")))

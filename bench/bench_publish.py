@@ -3,7 +3,8 @@
 The sim graph's busiest node pays two publishes and one take per command; this measures the
 publish alone, with the twin's transport (localhost profile: shared memory and loopback UDP),
 reliable and volatile (depth 5000, as the twin's streams), in the default synchronous
-publication mode and with ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``. The publisher sends
+publication mode, with ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``, and as packed bytes
+(``nodes/raw_layout.py``, what the twin's nodes publish). The publisher sends
 ``--count`` messages in bursts of 50 (a short sleep between bursts lets the reader keep up) and
 reports its CPU and wall time per message; the subscriber drains its queue per wake-up (as the
 twin's nodes do) and reports how many arrived.
@@ -35,6 +36,7 @@ from sensor_msgs.msg import JointState
 sys.path.insert(0, {src!r})
 from fish_twin.nodes.qos import reliable_qos
 from fish_twin.nodes.twin_node import create_draining_subscription
+from fish_twin.nodes.raw_layout import joint_state_layout
 role, n = sys.argv[1], int(sys.argv[2])
 rclpy.init()
 node = Node("bench_publish_" + role)
@@ -57,10 +59,14 @@ else:
         time.sleep(0.02)
     time.sleep(0.5)
     msg = JointState(name=["aes", "pes"], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.5, 0.6])
+    layout = joint_state_layout(("aes", "pes"))
     c0, t0 = time.process_time(), time.perf_counter()
     for i in range(n):
-        msg.header.stamp.nanosec = i
-        pub.publish(msg)
+        if role == "packed":        # the twin's way (raw_layout.py): packed bytes, no conversion
+            pub.publish(layout.pack(0, i, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6))
+        else:
+            msg.header.stamp.nanosec = i
+            pub.publish(msg)
         if i % 50 == 49:
             time.sleep(0.002)
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0 - 0.002 * (n // 50)
@@ -70,7 +76,7 @@ rclpy.try_shutdown()
 '''
 
 
-def one(count: int, extra_env: dict[str, str]) -> dict[str, Any]:
+def one(count: int, extra_env: dict[str, str], role: str = "pub") -> dict[str, Any]:
     src = str(Path(__file__).resolve().parents[1] / "src")
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                **extra_env)
@@ -79,7 +85,7 @@ def one(count: int, extra_env: dict[str, str]) -> dict[str, Any]:
     sub = subprocess.Popen([sys.executable, "-c", code, "sub", str(count)], env=env, stdout=subprocess.PIPE,
                            text=True)
     try:
-        pub = subprocess.run([sys.executable, "-c", code, "pub", str(count)], env=env, capture_output=True,
+        pub = subprocess.run([sys.executable, "-c", code, role, str(count)], env=env, capture_output=True,
                              text=True, timeout=120, check=True).stdout
         sub_out, _ = sub.communicate(timeout=60)
     finally:
@@ -96,11 +102,13 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    modes = {"synchronous (default)": {}, "asynchronous": {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}}
+    modes = {"synchronous (default)": ({}, "pub"),
+             "asynchronous": ({"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}, "pub"),
+             "packed bytes": ({}, "packed")}
     report: dict[str, Any] = {"count": args.count, "runs": {m: [] for m in modes}}
     for _ in range(args.repeats):
-        for mode, extra in modes.items():          # interleaved
-            report["runs"][mode].append(one(args.count, extra))
+        for mode, (extra, role) in modes.items():          # interleaved
+            report["runs"][mode].append(one(args.count, extra, role))
     for mode, runs in report["runs"].items():
         print(f"{mode:22s} CPU per publish " + ", ".join(f"{r['cpu_us']:.1f}" for r in runs) + " µs; wall "
               + ", ".join(f"{r['wall_us']:.1f}" for r in runs) + " µs; received "

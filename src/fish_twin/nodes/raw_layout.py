@@ -3,7 +3,8 @@
 A node that publishes the same message shape at 1 kHz (tail_dynamics' ``tail/joint_states``
 and wrench, motor_power's ``motor/state``) spends most of each publish converting the
 Python message to its C form: rclpy's ``publish(bytes)`` skips that and hands the CDR bytes
-to the middleware (``make bench-publish``: about half the CPU per JointState publish).
+to the middleware (``make bench-publish``: about half the CPU per JointState publish, and
+``make bench-chain``: the sim graph's message chain ×2 faster).
 
 :class:`RawLayout` learns a shape's serialized form from rclpy itself, not from a CDR
 implementation of ours: it serializes a prototype with a distinct sentinel in every variable
@@ -31,13 +32,6 @@ from rclpy.serialization import deserialize_message, serialize_message
 __all__ = ["JointStateDecoder", "JointStateView", "RawLayout", "joint_state_layout", "layout_or_none", "wrench_layout"]
 
 _SIZES = {"i": 4, "I": 4, "d": 8}
-
-
-def _get(msg: Any, path: str) -> Any:
-    *parents, last = path.split(".")
-    for part in parents:
-        msg = getattr(msg, part)
-    return msg[int(last)] if last.isdigit() else getattr(msg, last)
 
 
 def _set(msg: Any, path: str, value: Any) -> None:
@@ -74,10 +68,6 @@ def _quiet_stderr() -> Iterator[None]:
     finally:
         os.dup2(saved, 2)
         os.close(saved)
-
-
-def _equal(a: Any, b: Any) -> bool:
-    return bool(a == b)
 
 
 class RawLayout:
@@ -161,7 +151,7 @@ class RawLayout:
             trial = bytearray(data)
             trial[i] ^= 0x5A
             try:
-                same = _equal(deserialize_message(bytes(trial), self.msg_type), proto)
+                same = bool(deserialize_message(bytes(trial), self.msg_type) == proto)
             except Exception:      # the byte matters (a length, say)
                 same = False
             if same:
@@ -176,7 +166,7 @@ class RawLayout:
         got = deserialize_message(self.pack(*values), self.msg_type)
         for (path, _), value in zip(self.fields, values, strict=True):
             _set(proto, path, value)
-        if not _equal(got, proto):
+        if not got == proto:
             raise ValueError(f"packed {self.msg_type.__name__} does not round-trip")
 
     def pack(self, *values: int | float) -> bytes:

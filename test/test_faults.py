@@ -61,12 +61,16 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
                 recoveries.append(first - t_kill)
             elif name == "stiffness_tuner":
                 # The restarted tuner gets the latched statistics again and answers.
-                def tuned() -> bool:
+                errors: list[str] = []
+
+                def tuned(errors: list[str] = errors, t_kill: float = t_kill) -> bool:
                     try:
                         return twin.tune(timeout_s=5)["aes_stiffness_optimal"] > 0
-                    except TwinError:
+                    except TwinError as exc:
+                        errors.append(f"{time.time() - t_kill:.1f} s: {exc}")
                         return False
-                assert twin.spin_until(tuned, 30)
+                assert twin.spin_until(tuned, 30), (errors, [line for line in graph.output().splitlines()
+                                                             if "stiffness_tuner" in line][-20:])
         # The respawned recorder discovers the graph and records (its diagnostics count per topic).
         def recorded_commands() -> int:
             fresh = [v for stamp, _, v in twin.node_status("bag_recorder") if stamp > killed_recorder_at]

@@ -108,7 +108,7 @@ else:
         state_pub = node.create_publisher(JointState, "chain_state", qos)
         wrench_pub = node.create_publisher(WrenchStamped, "chain_wrench", qos)
         state_raw, wrench_raw = joint_state_layout(("aes", "pes")), wrench_layout("tail_base")
-        decode = JointStateDecoder(("motor", "reel"), ("position", "velocity"))
+        decode = JointStateDecoder([(("motor", "reel"), ("position", "velocity"))])
         def on_msg(cmd):
             mark()
             if PACKED:
@@ -141,7 +141,7 @@ else:
         ack_pub = node.create_publisher(Header, "chain_ack", qos)
         newest = [0]
         out_raw, float_raw = joint_state_layout(("motor",)), RawLayout(Float64, Float64(), [("data", "d")])
-        decode = JointStateDecoder(("aes", "pes"))
+        decode = JointStateDecoder([(("aes", "pes"), ("position", "velocity", "effort"))])
         def on_msg(st):
             mark()
             if PACKED:

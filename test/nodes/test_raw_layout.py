@@ -92,7 +92,7 @@ def _fields(msg: object) -> tuple[object, ...]:
 
 
 def test_the_decoder_reads_the_expected_shape_by_struct_and_any_other_as_a_message() -> None:
-    decode = JointStateDecoder(COMMAND_JOINTS, ("position", "velocity"))
+    decode = JointStateDecoder([(COMMAND_JOINTS, ("position", "velocity")), (("motor",), ("position", "velocity"))])
     rng = random.Random(3)
     for _ in range(50):
         msg = JointState(name=list(COMMAND_JOINTS), position=[rng.uniform(-7, 7) for _ in range(2)],
@@ -105,7 +105,11 @@ def test_the_decoder_reads_the_expected_shape_by_struct_and_any_other_as_a_messa
         origin_a, origin_b = StampOrigin(), StampOrigin()
         assert command_from_joint_state(got, origin_a) == command_from_joint_state(msg, origin_b)
     assert (decode.fast, decode.slow) == (50, 0)
-    others = [JointState(name=["motor"], position=[1.0], velocity=[2.0]),                  # one joint
+    one_joint = JointState(name=["motor"], position=[1.0], velocity=[2.0])     # the second shape
+    got = decode(serialize_message(one_joint))
+    assert isinstance(got, JointStateView) and _fields(got) == _fields(one_joint)
+    assert decode.fast == 51
+    others = [JointState(name=["reel"], position=[1.0], velocity=[2.0]),                   # not expected
               JointState(name=["reel", "motor"], position=[1.0, 2.0], velocity=[3.0, 4.0]),   # other order
               JointState(name=list(COMMAND_JOINTS), position=[1.0, 2.0], velocity=[3.0, 4.0], effort=[0.0, 0.0]),
               JointState(name=list(COMMAND_JOINTS), position=[1.0, 2.0])]                  # no velocities
@@ -115,3 +119,15 @@ def test_the_decoder_reads_the_expected_shape_by_struct_and_any_other_as_a_messa
         got = decode(serialize_message(msg))
         assert isinstance(got, JointState) and got == msg
     assert decode.slow == 5
+
+
+def test_a_decoder_whose_shapes_cannot_be_packed_deserializes_everything(monkeypatch) -> None:
+    from fish_twin.nodes import raw_layout
+
+    def refuse(*_: object, **__: object) -> None:
+        raise ValueError("test: no packing")
+    monkeypatch.setattr(raw_layout, "joint_state_layout", refuse)
+    decode = JointStateDecoder([(COMMAND_JOINTS, ("position", "velocity"))])
+    msg = JointState(name=list(COMMAND_JOINTS), position=[1.0, 2.0], velocity=[3.0, 4.0])
+    assert decode(serialize_message(msg)) == msg
+    assert (decode.fast, decode.slow) == (0, 1)

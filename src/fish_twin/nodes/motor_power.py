@@ -158,7 +158,7 @@ class MotorPower(TwinNode):
     def _open_tail(self) -> None:
         # A lambda: in wall-time mode this runs inside LockstepAck's constructor, before _out exists.
         # Taken serialized: tail_dynamics' shape is unpacked by struct, any other deserialized.
-        decode = JointStateDecoder(("aes", "pes"))
+        decode = JointStateDecoder([(("aes", "pes"), ("position", "velocity", "effort"))])
         self._tail_sub = self.subscribe(JointState, TAIL_JOINT_STATES, lambda data: self.on_tail_state(decode(data)),
                                         on_drained=lambda: self._out.flush(), raw=True)
 

@@ -25,7 +25,7 @@ import struct
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, NamedTuple
 
 from rclpy.serialization import deserialize_message, serialize_message
 
@@ -233,33 +233,47 @@ class JointStateView:
         self.position, self.velocity, self.effort = position, velocity, effort
 
 
-class JointStateDecoder:
-    """Serialized JointState → a :class:`JointStateView` (the expected shape: struct unpack) or the message.
+class _Shape(NamedTuple):
+    layout: RawLayout
+    names: tuple[str, ...]
+    slices: tuple[slice | None, ...]     # position, velocity, effort in the unpacked values
 
-    Any other shape (a controller's other joints, a frame_id, an effort array) is deserialized
-    by rclpy as usual; both answer to the same attributes.
+
+class JointStateDecoder:
+    """Serialized JointState → a :class:`JointStateView` (one of the expected shapes: struct unpack) or the message.
+
+    ``shapes``: ``(names, arrays)`` pairs, the joint names and the arrays filled (the others
+    empty), tried in order. Any other shape (other joints, a frame_id, an effort array) is
+    deserialized by rclpy as usual; both answer to the same attributes. A shape that cannot be
+    packed on this middleware is left out (everything is then deserialized).
     """
 
-    def __init__(self, names: Sequence[str], arrays: Sequence[str] = ("position", "velocity", "effort")) -> None:
+    def __init__(self, shapes: Sequence[tuple[Sequence[str], Sequence[str]]]) -> None:
         from sensor_msgs.msg import JointState
         self._type = JointState
-        self._layout = joint_state_layout(names, "", arrays)
-        self._names = list(names)
-        n, order = len(names), list(arrays)
-        self._slices = tuple(slice(2 + order.index(a) * n, 2 + (order.index(a) + 1) * n) if a in order else None
-                             for a in ("position", "velocity", "effort"))
+        self._shapes: list[_Shape] = []
+        for names, arrays in shapes:
+            try:
+                layout = joint_state_layout(names, "", arrays)
+            except ValueError:
+                continue
+            n, order = len(names), list(arrays)
+            slices = tuple(slice(2 + order.index(a) * n, 2 + (order.index(a) + 1) * n) if a in order else None
+                           for a in ("position", "velocity", "effort"))
+            self._shapes.append(_Shape(layout, tuple(names), slices))
         self.fast = 0
         self.slow = 0
 
     def __call__(self, data: bytes) -> Any:
-        """The message of ``data``: a view (the expected shape) or a deserialized JointState."""
-        values = self._layout.unpack(data)
-        if values is None:
-            self.slow += 1
-            return deserialize_message(data, self._type)
-        self.fast += 1
-        arrays = [list(values[sl]) if sl is not None else [] for sl in self._slices]
-        return JointStateView(_Header(_Stamp(values[0], values[1]), ""), list(self._names), *arrays)
+        """The message of ``data``: a view (an expected shape) or a deserialized JointState."""
+        for shape in self._shapes:
+            values = shape.layout.unpack(data)
+            if values is not None:
+                self.fast += 1
+                arrays = [list(values[sl]) if sl is not None else [] for sl in shape.slices]
+                return JointStateView(_Header(_Stamp(values[0], values[1]), ""), list(shape.names), *arrays)
+        self.slow += 1
+        return deserialize_message(data, self._type)
 
 
 def wrench_layout(frame_id: str) -> RawLayout:

@@ -73,7 +73,9 @@ class TailDynamics(TwinNode):
         self.lockstep = LockstepAck(self, ready=lambda: self._commands.get_publisher_count() > 0)
         self._out = Outbox(self.lockstep)       # sim mode: the states of a burst go out together
         # Taken serialized: our commander's shape is unpacked by struct, any other deserialized.
-        self._decode = JointStateDecoder(COMMAND_JOINTS, ("position", "velocity"))
+        # Shapes: our commander's three ``joints`` settings.
+        self._decode = JointStateDecoder([(names, ("position", "velocity")) for names in
+                                          (COMMAND_JOINTS, COMMAND_JOINTS[:1], COMMAND_JOINTS[1:])])
         self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT,
                                         lambda data: self.on_command(self._decode(data)),
                                         on_drained=self._out.flush, raw=True)

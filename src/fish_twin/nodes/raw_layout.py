@@ -166,11 +166,11 @@ class RawLayout:
         got = deserialize_message(self.pack(*values), self.msg_type)
         for (path, _), value in zip(self.fields, values, strict=True):
             _set(proto, path, value)
-        if not got == proto:
+        if got != proto:
             raise ValueError(f"packed {self.msg_type.__name__} does not round-trip")
 
     def pack(self, *values: int | float) -> bytes:
-        """The serialized message with ``values`` in the order of ``fields`` [the fields' units]."""
+        """The serialized message with ``values`` (in the order of ``fields``, in their units)."""
         args = self._args.copy()
         for slot, k in self._slots:
             args[slot] = values[k]

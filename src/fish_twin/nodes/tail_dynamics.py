@@ -72,8 +72,8 @@ class TailDynamics(TwinNode):
         self._commands: Any = None
         self.lockstep = LockstepAck(self, ready=lambda: self._commands.get_publisher_count() > 0)
         self._out = Outbox(self.lockstep)       # sim mode: the states of a burst go out together
-        # Taken serialized: our commander's shape is unpacked by struct, any other deserialized.
-        # Shapes: our commander's three ``joints`` settings.
+        # Taken serialized: the commander's shapes (its three ``joints`` settings) are unpacked by
+        # struct, any other is deserialized.
         self._decode = JointStateDecoder([(names, ("position", "velocity")) for names in
                                           (COMMAND_JOINTS, COMMAND_JOINTS[:1], COMMAND_JOINTS[1:])])
         self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT,

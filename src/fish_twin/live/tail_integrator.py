@@ -2,7 +2,8 @@
 
 :class:`TailIntegrator` consumes reel commands one at a time and integrates the free row M7
 from the previous command's stamp to the new one with RK4 substeps, through the same
-right-hand side as the batch integrator, on the drive estimated from the stream
+right-hand side as the batch integrator (evaluated by :class:`~fish_twin.model.tail_scalar.ScalarTail`,
+the same formulas on floats), on the drive estimated from the stream
 (:class:`~fish_twin.live.command.DriveTrack`). Substeps keep ω_n h ≤ FIN_STEP_LIMIT and the
 fin drag's damping rate × h ≤ ``_DRAG_STEP`` (quadratic drag is stiff at high relative speed),
 so the state stays finite for any stream the track accepts. The tail starts from rest (PES
@@ -22,12 +23,11 @@ from fish_twin.model.tail import (
     TailConstants,
     TailLoads,
     TailState,
-    fin_drag_rate,
     fin_drive,
     max_fin_step,
-    rk4_step,
     tail_loads,
 )
+from fish_twin.model.tail_scalar import ScalarTail
 
 __all__ = ["TailIntegrator", "TailSample"]
 
@@ -69,6 +69,7 @@ class TailIntegrator:
         self.params = params
         self.pes_stiffness = pes_stiffness
         self.tc = TailConstants.from_params(params)
+        self._scalar = ScalarTail(params, self.tc, pes_stiffness)
         self.max_step_s = max_step_s if max_step_s > 0 else float(max_fin_step(self.tc, pes_stiffness))
         self.track = DriveTrack(params, max_gap_s=max_gap_s)
         self.state = TailState(0.0, 0.0)
@@ -111,37 +112,35 @@ class TailIntegrator:
         The drive at t0 is the previous interval's end (so the drive is continuous where the
         estimate moved with the new command); substeps are sized as the module says.
         """
-        state = self.state
-        track, tc, k2 = self.track, self.tc, self.pes_stiffness
+        q2, v2 = float(self.state.q2), float(self.state.q2_rate)
+        track, scalar = self.track, self._scalar
         t = t0
         start = self._end if self._end is not None else fin_drive(track.drive_at(t0))
         substeps = 0
         shrink = 1.0
         drive = track.drive_at(t1)
+        end_of_interval = fin_drive(drive)
         try:
             while t1 - t > 1e-12:
-                v_start = float(state.q2_rate)
-                drag = fin_drag_rate(tc, start, float(state.q2), v_start)
+                drag = scalar.drag_rate(start, q2, v2)
                 h_max = shrink * (min(self.max_step_s, _DRAG_STEP / drag) if drag > 0.0 else self.max_step_s)
                 n = max(1, math.ceil((t1 - t) / h_max - 1e-9))
                 h = (t1 - t) / n
                 end_t = t1 if n == 1 else t + h
-                mid = fin_drive(track.drive_at(t + 0.5 * h))
-                end_drive = drive if n == 1 else track.drive_at(end_t)
-                end = fin_drive(end_drive)
-                trial = rk4_step(tc, k2, state, h, start, mid, end)
-                q2, v2 = float(trial.q2), float(trial.q2_rate)
+                mid = scalar.fin_drive(*track.motion_at(t + 0.5 * h))
+                end = end_of_interval if n == 1 else scalar.fin_drive(*track.motion_at(end_t))
+                q_new, v_new = scalar.rk4(q2, v2, h, start, mid, end)
                 # The drag stiffens within the step when the drive is violent: if the end state is
                 # too stiff for this step (or not finite), redo it smaller. Checked only near the
                 # limit or after a jump of the fin's speed (in normal running neither happens).
-                suspicious = drag * h > 0.2 * _DRAG_STEP or abs(v2) > 4.0 * abs(v_start) + 10.0
-                if not (math.isfinite(q2) and math.isfinite(v2)) or (
-                        suspicious and h > _MIN_STEP_S and fin_drag_rate(tc, end, q2, v2) * h > 4.0 * _DRAG_STEP):
+                suspicious = drag * h > 0.2 * _DRAG_STEP or abs(v_new) > 4.0 * abs(v2) + 10.0
+                if not (math.isfinite(q_new) and math.isfinite(v_new)) or (
+                        suspicious and h > _MIN_STEP_S and scalar.drag_rate(end, q_new, v_new) * h > 4.0 * _DRAG_STEP):
                     if h <= _MIN_STEP_S:
                         raise ValueError(f"no stable step down to {_MIN_STEP_S:g} s")
                     shrink *= 0.25
                     continue
-                state, start, t = trial, end, end_t
+                q2, v2, start, t = q_new, v_new, end, end_t
                 shrink = min(1.0, 2.0 * shrink)
                 substeps += 1
         except (ValueError, OverflowError, ZeroDivisionError) as exc:   # math on a diverged state
@@ -150,4 +149,4 @@ class TailIntegrator:
             raise FloatingPointError(f"tail integration failed ({exc}); restarting from rest") from None
         self._end = start
         self.substeps = substeps
-        return state, drive
+        return TailState(q2, v2), drive

@@ -81,6 +81,7 @@ class DriveTrack:
         self.max_jump_s = max_jump_s
         self.max_angle = max_angle
         self.a = params.transmission.eccentric_ratio
+        self._reach = math.asin(self.a)          # the eccentric's largest reel angle (M1) [rad]
         self.estimator = DriveEstimator(self.a)
         self._last: float | None = None          # stamp of the newest accepted command [s]
         self._previous: float | None = None      # the one before (start of the current interval)
@@ -109,9 +110,10 @@ class DriveTrack:
 
     def _check_values(self, cmd: Command) -> None:
         values = (cmd.stamp_s, cmd.motor_angle, cmd.motor_speed, cmd.reel_angle, cmd.reel_rate)
-        if any(v is not None and not math.isfinite(v) for v in values):
+        given = [v for v in values if v is not None]
+        if not all(map(math.isfinite, given)):
             raise CommandRejected("non_finite", "command holds NaN or inf")
-        if all(v is None for v in values[1:]):
+        if len(given) == 1:                      # the stamp alone
             raise CommandRejected("no_data", "command has neither a motor nor a reel position or rate")
         for rate in (cmd.motor_speed, cmd.reel_rate):
             if rate is not None and abs(rate) > self.max_rate:
@@ -119,7 +121,7 @@ class DriveTrack:
         for angle in (cmd.motor_angle, cmd.reel_angle):
             if angle is not None and abs(angle) > self.max_angle:
                 raise CommandRejected("out_of_range", f"angle {angle:.4g} rad beyond ±{self.max_angle:g}")
-        reach = math.asin(self.a)
+        reach = self._reach
         if cmd.reel_angle is not None and abs(cmd.reel_angle) > reach + 1e-6:
             raise CommandRejected("out_of_range",
                                   f"reel angle {cmd.reel_angle:.4g} rad beyond the eccentric's reach ±{reach:.4g} rad")

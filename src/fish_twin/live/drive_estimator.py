@@ -36,6 +36,13 @@ __all__ = ["DriveEstimate", "DriveEstimator"]
 TWO_PI = 2.0 * math.pi
 
 
+def _times(p: list[list[float]], hrow: tuple[float, float, float]) -> tuple[float, float, float]:
+    """P hᵀ for the 3×3 covariance P and a measurement row h (written out: this runs per command)."""
+    h0, h1, h2 = hrow
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = p
+    return a0 * h0 + a1 * h1 + a2 * h2, b0 * h0 + b1 * h1 + b2 * h2, c0 * h0 + c1 * h1 + c2 * h2
+
+
 @dataclass(frozen=True)
 class DriveEstimate:
     """The motor's estimated motion at ``stamp_s`` [s]: φm unwrapped [rad], ω [rad/s], α [rad/s²]."""
@@ -154,13 +161,13 @@ class DriveEstimator:
         """
         assert self.x is not None
         p = self.p
-        ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
+        ph = _times(p, hrow)
         hph = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2]
         s = hph + noise
         if not s > 0.0 or not math.isfinite(s):
             # Rounding made the covariance indefinite (very precise measurements): re-seed it.
             self.p = p = [[max(abs(p[i][i]), 1e-12) if i == j else 0.0 for j in range(3)] for i in range(3)]
-            ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
+            ph = _times(p, hrow)
             hph = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2]
             s = hph + max(noise, 1e-18)
         outlier = innovation * innovation > self._OUTLIER * s
@@ -183,7 +190,7 @@ class DriveEstimator:
             self._runs[channel] = (0.0, 0)
             self.inflations += 1
             p = self.p
-            ph = [p[i][0] * hrow[0] + p[i][1] * hrow[1] + p[i][2] * hrow[2] for i in range(3)]
+            ph = _times(p, hrow)
             s = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2] + noise
         else:
             # Learn the measurement noise (covariance matching on innovations clipped at 4σ).

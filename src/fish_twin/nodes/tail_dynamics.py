@@ -10,6 +10,7 @@ command restarts the tail from rest.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -78,11 +79,13 @@ class TailDynamics(TwinNode):
                                           (COMMAND_JOINTS, COMMAND_JOINTS[:1], COMMAND_JOINTS[1:])])
         self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT,
                                         lambda data: self.on_command(self._decode(data)),
-                                        on_drained=self._out.flush, raw=True)
+                                        on_drained=self._end_burst, raw=True)
         self.accepted = 0
         self.diverged = 0
         self.holding = False
         self._last_receive_ns: int | None = None
+        self._burst_receive_ns: int | None = None   # the node clock when the burst being drained was taken
+        self._burst_tick_ns = 0
         self._offset_s = 0.0                   # receive time − stamp, averaged [s]
         self.create_timer(0.05, self._check_timeout)
         self.add_post_set_parameters_callback(lambda _: self._rebuild())
@@ -97,6 +100,21 @@ class TailDynamics(TwinNode):
         self._integrator = self._make_integrator()
         self._integrator.track, self._integrator.state = old.track, old.state
         self._integrator.track.max_gap_s = self.param("command_timeout_s")
+
+    def _receive_ns(self) -> int:
+        """The node clock [ns] when the burst being drained was taken.
+
+        Read once per burst (its messages came together; a clock read is ~3 µs, a tenth of a
+        command's work), and again after 2 ms of wall time (a burst handled outside the executor).
+        """
+        tick = time.monotonic_ns()
+        if self._burst_receive_ns is None or tick - self._burst_tick_ns > 2_000_000:
+            self._burst_receive_ns, self._burst_tick_ns = self.get_clock().now().nanoseconds, tick
+        return self._burst_receive_ns
+
+    def _end_burst(self) -> None:
+        self._burst_receive_ns = None
+        self._out.flush()
 
     def _check_timeout(self) -> None:
         if self._last_receive_ns is None or self.holding:
@@ -125,7 +143,7 @@ class TailDynamics(TwinNode):
             self.diverged += 1
             self.diagnostics.refuse("diverged", str(exc))
             return
-        self._last_receive_ns = self.get_clock().now().nanoseconds
+        self._last_receive_ns = self._receive_ns()
         self._offset_s += 0.01 * ((self._last_receive_ns - stamp_ns(msg.header.stamp)) * 1e-9 - self._offset_s)
         if sample is None:                     # a first motor angle without speed: nothing to show yet
             return

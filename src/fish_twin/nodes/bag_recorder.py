@@ -49,6 +49,7 @@ from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.lockstep import LockstepAck
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
+from fish_twin.nodes.stamps import BurstClock
 from fish_twin.nodes.twin_node import TwinNode, create_draining_subscription
 from fish_twin.paths import config_file
 
@@ -125,6 +126,7 @@ class BagRecorder(TwinNode):
                                 split_size_bytes=int(self.param("split_size_mb") * 1e6), custom_data=custom)
         self.bad_types: dict[str, str] = {}
         self._subs: dict[str, Any] = {}
+        self._received = BurstClock(self)          # log time: the receive time of the burst being drained
         ns = self.get_namespace().rstrip("/")
         self._regex = re.compile(self.param("topic_regex")) if self.param("topic_regex") else None
         self._wanted = {self._resolve(t.strip()) for t in self.param("topics").split(",") if t.strip()}
@@ -224,7 +226,8 @@ class BagRecorder(TwinNode):
 
         def on_message(data: bytes) -> None:
             self._on_message(topic, data)
-        self._subs[topic] = create_draining_subscription(self, cls, topic, on_message, profile, raw=True)
+        self._subs[topic] = create_draining_subscription(self, cls, topic, on_message, profile, raw=True,
+                                                         on_drained=self._received.end_burst)
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -240,7 +243,7 @@ class BagRecorder(TwinNode):
                 return
             if topic == self._ack_topic and stamp is not None:
                 self.lockstep.handled(stamp)
-        self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+        self.writer.write(topic, self._received.now_ns(), data)
         if topic == "/diagnostics" and self.param("deaf_timeout_s") > 0:
             self._note_tail(deserialize_message(data, DiagnosticArray))
         if topic == self._stats_topic:

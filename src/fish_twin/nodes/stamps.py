@@ -2,9 +2,40 @@
 
 from __future__ import annotations
 
+import time
+from typing import Any
+
 from fish_twin.interfaces import Stamp, set_stamp, stamp_ns
 
-__all__ = ["StampOrigin", "s_to_stamp"]
+__all__ = ["BurstClock", "StampOrigin", "s_to_stamp"]
+
+
+class BurstClock:
+    """A node's clock read once per drained burst of messages [ns].
+
+    The messages a draining subscription takes in one wake-up arrived together, so they share
+    one receive time; a read of the rclpy clock costs ~3 µs, a tenth of a message's work at
+    max speed in sim mode. :meth:`end_burst` (the subscription's ``on_drained``) ends the burst;
+    a value older than ``max_age_s`` of wall time is read again (messages handled outside
+    the executor, or a long burst).
+    """
+
+    def __init__(self, node: Any, max_age_s: float = 0.002) -> None:
+        self._clock = node.get_clock()
+        self._max_age_ns = round(max_age_s * 1e9)
+        self._now_ns: int | None = None
+        self._read_at_ns = 0
+
+    def now_ns(self) -> int:
+        """The node clock [ns] at the burst being handled."""
+        tick = time.monotonic_ns()
+        if self._now_ns is None or tick - self._read_at_ns > self._max_age_ns:
+            self._now_ns, self._read_at_ns = self._clock.now().nanoseconds, tick
+        return self._now_ns
+
+    def end_burst(self) -> None:
+        """The burst is over: the next message reads the clock again."""
+        self._now_ns = None
 
 
 class StampOrigin:

@@ -10,7 +10,6 @@ command restarts the tail from rest.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,7 +32,7 @@ from fish_twin.nodes.raw_layout import (
     wrench_layout,
 )
 from fish_twin.nodes.run import run_node
-from fish_twin.nodes.stamps import StampOrigin
+from fish_twin.nodes.stamps import BurstClock, StampOrigin
 from fish_twin.nodes.telemetry.stream import StreamMonitor
 from fish_twin.nodes.twin_node import TwinNode
 
@@ -84,8 +83,7 @@ class TailDynamics(TwinNode):
         self.diverged = 0
         self.holding = False
         self._last_receive_ns: int | None = None
-        self._burst_receive_ns: int | None = None   # the node clock when the burst being drained was taken
-        self._burst_tick_ns = 0
+        self._received = BurstClock(self)          # the receive time of the burst being drained
         self._offset_s = 0.0                   # receive time − stamp, averaged [s]
         self.create_timer(0.05, self._check_timeout)
         self.add_post_set_parameters_callback(lambda _: self._rebuild())
@@ -101,19 +99,8 @@ class TailDynamics(TwinNode):
         self._integrator.track, self._integrator.state = old.track, old.state
         self._integrator.track.max_gap_s = self.param("command_timeout_s")
 
-    def _receive_ns(self) -> int:
-        """The node clock [ns] when the burst being drained was taken.
-
-        Read once per burst (its messages came together; a clock read is ~3 µs, a tenth of a
-        command's work), and again after 2 ms of wall time (a burst handled outside the executor).
-        """
-        tick = time.monotonic_ns()
-        if self._burst_receive_ns is None or tick - self._burst_tick_ns > 2_000_000:
-            self._burst_receive_ns, self._burst_tick_ns = self.get_clock().now().nanoseconds, tick
-        return self._burst_receive_ns
-
     def _end_burst(self) -> None:
-        self._burst_receive_ns = None
+        self._received.end_burst()
         self._out.flush()
 
     def _check_timeout(self) -> None:
@@ -143,7 +130,7 @@ class TailDynamics(TwinNode):
             self.diverged += 1
             self.diagnostics.refuse("diverged", str(exc))
             return
-        self._last_receive_ns = self._receive_ns()
+        self._last_receive_ns = self._received.now_ns()
         self._offset_s += 0.01 * ((self._last_receive_ns - stamp_ns(msg.header.stamp)) * 1e-9 - self._offset_s)
         if sample is None:                     # a first motor angle without speed: nothing to show yet
             return

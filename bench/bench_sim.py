@@ -2,7 +2,8 @@
 
 ``run_twin.py --sim --real-time-factor max --sim-duration S`` with and without ``--record``:
 the factor the commander reports (simulated seconds per wall second from its first command to
-the last), each node's CPU over the run (from /proc, read before the graph stops), and the
+the last), each node's CPU over the run (from /proc, read before the graph stops; as a share of the wall
+time from "all nodes ready", which includes the lockstep's start, and per command), and the
 final counters (every command handled by tail_dynamics and motor_power, and recorded).
 
 With ``--base COMMIT`` the same cases run from a git worktree of that commit and from this tree,
@@ -69,12 +70,23 @@ def run(seconds: float, record: bool, factor: str, params: Path | str | None = N
     tail = int(re.search(r"tail_dynamics accepted (\d+) commands, (\d+) missing", out).group(1))
     motor = int(re.search(r"motor_power published (\d+) samples", out).group(1))
     result: dict[str, Any] = {"factor": factor_seen, "sent": sent, "tail": tail, "motor": motor,
-                              "lossless": sent == tail == motor, "cpu": cpu, "cpu_total": sum(cpu.values())}
+                              "lossless": sent == tail == motor, "cpu": cpu, "cpu_total": sum(cpu.values()),
+                              # CPU per command [µs]: what a factor costs, whatever the start-up wait.
+                              "cpu_us_per_command": {name: 1e6 * c * wall / max(sent, 1) for name, c in cpu.items()}}
     if record:
         m = re.search(r"/motor/state=(\d+)", out)
         result["recorded_motor_state"] = int(m.group(1)) if m else 0
         result["lossless"] = result["lossless"] and result["recorded_motor_state"] == sent
     return result
+
+
+def per_command(runs: list[dict[str, Any]]) -> str:
+    """"; per command tail 123 µs, …, total 456 µs" (medians), or "" for runs that do not report it."""
+    if not all("cpu_us_per_command" in r for r in runs):
+        return ""
+    us = {k: statistics.median(r["cpu_us_per_command"][k] for r in runs) for k in runs[0]["cpu_us_per_command"]}
+    total = statistics.median(sum(r["cpu_us_per_command"].values()) for r in runs)
+    return "; per command " + ", ".join(f"{k} {v:.0f} µs" for k, v in sorted(us.items())) + f", total {total:.0f} µs"
 
 
 def main() -> int:
@@ -101,7 +113,7 @@ def main() -> int:
         cpu = {k: statistics.median(r["cpu"][k] for r in runs) for k in runs[0]["cpu"]}
         print(f"{name:20s} ×{min(factors):.2f}–{max(factors):.2f} real time, lossless "
               f"{sum(r['lossless'] for r in runs)}/{len(runs)}; CPU "
-              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(cpu.items())))
+              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(cpu.items())) + per_command(runs))
     if args.json:
         save_report(report, str(args.json))
     return 0
@@ -127,7 +139,7 @@ def compare(args: argparse.Namespace) -> int:
         cpu = {k: statistics.median(r["cpu"][k] for r in runs) for k in runs[0]["cpu"]}
         print(f"{key:27s} ×{min(factors):.2f}–{max(factors):.2f}, lossless {sum(r['lossless'] for r in runs)}/"
               f"{len(runs)}; CPU " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(cpu.items()))
-              + f"; total {100 * statistics.median(r['cpu_total'] for r in runs):.0f} %")
+              + f"; total {100 * statistics.median(r['cpu_total'] for r in runs):.0f} %" + per_command(runs))
     for name in ("max", "max, with recorder"):
         pairs = zip(report["runs"][f"{name} before"], report["runs"][f"{name} after"], strict=True)
         ratios = [a["factor"] / b["factor"] for b, a in pairs]

@@ -73,8 +73,6 @@ def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: i
     if factor != "max" and factor_seen < 0.9 * float(factor):   # out of reach: said once, in the log
         assert output.count(f"below the requested ×{factor}") == 1, output[-3000:]
     recorded = messages(tmp_path / "bag")
-    for topic in ("/fish/reel/command", "/fish/tail/joint_states", "/fish/motor/state", "/fish/motor/power"):
-        assert len(recorded[topic]) == n, (topic, len(recorded[topic]))
     # The graph's numbers are the live layer's, run offline on the same commands (bit for bit).
     integrator, motor = TailIntegrator(params, params.pes_stiffness), MotorFromTail(params)
     window = PowerWindow(6, aes_stiffness=params.aes_stiffness, pes_stiffness=params.pes_stiffness)
@@ -93,6 +91,11 @@ def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: i
         powers.append(m.power)
         window.add(t, m.phase, m.a, m.b, m.power, m.omega)
     live_power = [struct.unpack_from("<d", raw, 4)[0] for raw in recorded["/fish/motor/power"]]
+    for topic in ("/fish/reel/command", "/fish/tail/joint_states", "/fish/motor/state", "/fish/motor/power"):
+        # motor/power has no stamp: where its first and last recorded values sit in the offline
+        # series says whether a shortfall is at the start or at the stop.
+        where = [powers.index(v) if v in powers else -1 for v in live_power[:1] + live_power[-1:]]
+        assert len(recorded[topic]) == n, (topic, len(recorded[topic]), "motor/power first/last at", where)
     assert np.allclose(live_power, powers, rtol=1e-12, atol=1e-12)
 
 

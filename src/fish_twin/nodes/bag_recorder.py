@@ -50,7 +50,7 @@ from fish_twin.nodes.lockstep import LockstepAck
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.stamps import BurstClock
-from fish_twin.nodes.twin_node import TwinNode, create_draining_subscription
+from fish_twin.nodes.twin_node import TwinNode, create_draining_subscription, guarded, take_queued
 from fish_twin.paths import config_file
 
 
@@ -126,6 +126,8 @@ class BagRecorder(TwinNode):
                                 split_size_bytes=int(self.param("split_size_mb") * 1e6), custom_data=custom)
         self.bad_types: dict[str, str] = {}
         self._subs: dict[str, Any] = {}
+        self._handlers: dict[str, Any] = {}           # per topic: the subscription's callback
+        self._stopping = False
         self._received = BurstClock(self)          # log time: the receive time of the burst being drained
         ns = self.get_namespace().rstrip("/")
         self._regex = re.compile(self.param("topic_regex")) if self.param("topic_regex") else None
@@ -226,6 +228,7 @@ class BagRecorder(TwinNode):
 
         def on_message(data: bytes) -> None:
             self._on_message(topic, data)
+        self._handlers[topic] = on_message
         self._subs[topic] = create_draining_subscription(self, cls, topic, on_message, profile, raw=True,
                                                          on_drained=self._received.end_burst)
 
@@ -241,7 +244,7 @@ class BagRecorder(TwinNode):
             keep, stamp = self._repeats.keep(topic, data)
             if not keep:
                 return
-            if topic == self._ack_topic and stamp is not None:
+            if topic == self._ack_topic and stamp is not None and not self._stopping:
                 self.lockstep.handled(stamp)
         self.writer.write(topic, self._received.now_ns(), data)
         if topic == "/diagnostics" and self.param("deaf_timeout_s") > 0:
@@ -260,12 +263,26 @@ class BagRecorder(TwinNode):
         level = WARN if self.bad_types else OK
         return level, f"recording to {self.writer.path}", values
 
+    def _take_the_rest(self) -> int:
+        """Write what the subscriptions still hold; how many messages.
+
+        A stop signal ends the spin between callbacks, not once every queue is empty: in sim mode
+        the graph stops as soon as the recorder has acked the last motor/state, while the same
+        burst's motor/power and aes/energy may still wait in their queues.
+        """
+        self._stopping = True                      # no acks now: the graph is going down
+        return sum(take_queued(sub, guarded(self, self._handlers[topic]), 1_000_000)
+                   for topic, sub in self._subs.items())
+
     def on_shutdown(self) -> None:
-        """Print the node's final counters (the launcher and the tests read this line)."""
-        parts = self.writer.close()
+        """Write what is still queued, close the bag, print the final counters (the launcher and tests read them)."""
+        try:
+            taken = self._take_the_rest()
+        finally:
+            parts = self.writer.close()
         counts = ", ".join(f"{t}={n}" for t, n in sorted(self.writer.counts().items()))
         print(f"[fish_twin] bag_recorder closed {', '.join(map(str, parts))}: {self.writer.written} messages "
-              f"({counts})", flush=True)
+              f"({counts}); {taken} of them taken from the queues at the stop", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -15,6 +15,7 @@ predecessor's output: it is dropped (``sim_repeats_dropped`` in /diagnostics).
 
 from __future__ import annotations
 
+import functools
 import importlib
 import re
 import time
@@ -126,7 +127,6 @@ class BagRecorder(TwinNode):
                                 split_size_bytes=int(self.param("split_size_mb") * 1e6), custom_data=custom)
         self.bad_types: dict[str, str] = {}
         self._subs: dict[str, Any] = {}
-        self._handlers: dict[str, Any] = {}           # per topic: the subscription's callback
         self._stopping = False
         self._received = BurstClock(self)          # log time: the receive time of the burst being drained
         ns = self.get_namespace().rstrip("/")
@@ -228,7 +228,6 @@ class BagRecorder(TwinNode):
 
         def on_message(data: bytes) -> None:
             self._on_message(topic, data)
-        self._handlers[topic] = on_message
         self._subs[topic] = create_draining_subscription(self, cls, topic, on_message, profile, raw=True,
                                                          on_drained=self._received.end_burst)
 
@@ -271,7 +270,7 @@ class BagRecorder(TwinNode):
         burst's motor/power and aes/energy may still wait in their queues.
         """
         self._stopping = True                      # no acks now: the graph is going down
-        return sum(take_queued(sub, guarded(self, self._handlers[topic]), 1_000_000)
+        return sum(take_queued(sub, guarded(self, functools.partial(self._on_message, topic)), 1_000_000)
                    for topic, sub in self._subs.items())
 
     def on_shutdown(self) -> None:

@@ -86,8 +86,8 @@ class Launcher:
     def start_all(self) -> None:
         """Start every node (after removing shared-memory files of killed processes).
 
-        Held port mutexes are looked for here only, before the graph runs: the scan takes each
-        free one for a moment, which a running graph's participants need not share.
+        Held port mutexes are looked for here too, before the graph runs (a participant would
+        hang on one left held by a killed process).
         """
         clean_zombie_shm()
         clean_stuck_port_mutexes()

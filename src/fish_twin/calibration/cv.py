@@ -11,12 +11,13 @@ a recording's bag), and splits are made of units:
 λ = ∞ keeps the start (no fit); the start's own error on every unit is always reported as the
 baseline a calibration has to beat (it needs no fold: nothing was fitted).
 
-For each prior strength λ (:mod:`prior`) and fold, the free parameters are fitted to the other
-folds' units and the held-out units are predicted. A unit's *error* is its unweighted residual:
+For each prior strength λ (:mod:`prior`), each number of fitted directions K (:mod:`subspace`;
+None = every parameter) and fold, the free parameters are fitted to the other folds' units and
+the held-out units are predicted. A unit's *error* is its unweighted residual:
 ln(model/target) for a target (η_r through 1 − η_r, thrust by magnitude; the fit's residual
 divided by its weight), the RMS of the relative harmonic errors for a recording. The CV
-prediction error is the RMS of the held-out errors over every unit; the λ with the lowest one
-is chosen, and the final fit uses all data at that λ.
+prediction error is the RMS of the held-out errors over every unit; the (λ, K) with the lowest
+one is chosen, and the final fit uses all data at that (λ, K).
 
 Folds run in worker processes (one fit each); the warm starts are per process.
 """
@@ -124,7 +125,7 @@ def make_splits(units: Sequence[Unit], cv: int | str, seed: int = 0) -> list[Fol
 
 @dataclass(frozen=True)
 class StrengthScore:
-    """Cross-validation at one prior strength λ."""
+    """Cross-validation at one prior strength λ (and number of fitted directions K)."""
 
     strength: float
     cv_error: float
@@ -138,6 +139,13 @@ class StrengthScore:
     unit_errors: tuple[float, ...]
     """Per unit: its held-out error (unit order)."""
     evaluations: int
+    directions: int | None = None
+    """K fitted directions (:mod:`subspace`), None: every free parameter."""
+
+    @property
+    def label(self) -> str:
+        """``λ=0.3`` or ``λ=0 K=2``."""
+        return f"λ={self.strength:g}" + ("" if self.directions is None else f" K={self.directions}")
 
     def group_errors(self, units: Sequence[Unit]) -> dict[str, float]:
         """RMS held-out error per group."""
@@ -167,8 +175,9 @@ class CrossValidation:
 
     @property
     def best(self) -> StrengthScore:
-        """The strength with the lowest CV error (the stronger prior on a tie)."""
-        return min(self.scores, key=lambda s: (round(s.cv_error, 12), -s.strength))
+        """The candidate with the lowest CV error (on a tie the stronger prior, then fewer directions)."""
+        return min(self.scores, key=lambda s: (round(s.cv_error, 12), -s.strength,
+                                               math.inf if s.directions is None else s.directions))
 
     def summary(self) -> dict[str, Any]:
         """What the written parameter file records (provenance)."""
@@ -177,10 +186,13 @@ class CrossValidation:
         start = {} if self.start is None else {
             "start_error": round(self.start.cv_error, 6),
             "start_worst_group": "{} ({:.3f})".format(*self.start.worst_group(self.units))}
+        subspace = any(s.directions is not None for s in self.scores)
+        key = (lambda s: s.label) if subspace else (lambda s: f"{s.strength:g}")
+        chosen = {"chosen_directions": best.directions or "all"} if subspace else {}
         return {"scheme": self.scheme, "folds": len(self.folds), "units": len(self.units), **start,
-                "strengths": [s.strength for s in self.scores], "chosen_strength": best.strength,
-                "cv_error": {f"{s.strength:g}": round(s.cv_error, 6) for s in self.scores},
-                "train_error": {f"{s.strength:g}": round(s.train_error, 6) for s in self.scores},
+                "strengths": sorted({s.strength for s in self.scores}), "chosen_strength": best.strength, **chosen,
+                "cv_error": {key(s): round(s.cv_error, 6) for s in self.scores},
+                "train_error": {key(s): round(s.train_error, 6) for s in self.scores},
                 "worst_group": f"{worst} ({worst_err:.3f})",
                 "held_out_errors": {u.label: round(e, 6) for u, e in zip(self.units, best.unit_errors,
                                                                           strict=True)}}
@@ -194,61 +206,77 @@ def _mask(size: int, units: Sequence[Unit], fold: Fold) -> np.ndarray:
 
 
 def _fold_fit(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray, prior: Prior | None,
-              max_nfev: int, tolerance: float) -> tuple[np.ndarray, float, int]:
+              max_nfev: int, tolerance: float, directions: int | None = None) -> tuple[np.ndarray, float, int]:
     """One fold's fit (in a worker): every data residual at the fit, the fitted cost, evaluations."""
-    out = fit_problem(problem, u0, mask=mask, prior=prior, max_nfev=max_nfev, tolerance=tolerance)
+    out = fit_problem(problem, u0, mask=mask, prior=prior, max_nfev=max_nfev, tolerance=tolerance,
+                      directions=directions)
     return out.residual, out.cost, out.evaluations
+
+
+def _candidates(strengths: Sequence[float], directions: Sequence[int | None]) -> list[tuple[float, int | None]]:
+    """(λ, K) pairs to compare: every strength with every K, except λ = ∞ (no fit) once."""
+    out: list[tuple[float, int | None]] = []
+    for s in strengths:
+        out.extend([(float(s), None)] if math.isinf(s) else [(float(s), d) for d in directions])
+    return out
 
 
 def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Unit], folds: Sequence[Fold],
                    size: int, *, prior: Prior | None, strengths: Sequence[float], jobs: int = 1,
                    pool: Executor | None = None, max_nfev: int = DEFAULT_MAX_STEPS,
                    tolerance: float = DEFAULT_TOLERANCE, scheme: str = "",
-                   progress: Callable[[str], None] | None = None) -> CrossValidation:
-    """Fit every fold at every strength and score the held-out units.
+                   progress: Callable[[str], None] | None = None,
+                   directions: Sequence[int | None] = (None,)) -> CrossValidation:
+    """Fit every fold at every (strength, directions) candidate and score the held-out units.
 
     ``size`` is the length of the problem's data residual vector; ``strengths`` the prior
-    strengths λ to compare (only 0 without a prior). Fold fits run on ``pool`` or ``jobs``
-    processes.
+    strengths λ to compare (only 0 without a prior); ``directions`` the numbers K of fitted
+    directions (None: all). Fold fits run on ``pool`` or ``jobs`` processes.
     """
     t0 = time.perf_counter()
     if prior is None and any(s > 0 for s in strengths):
         raise CalibrationError("prior strengths > 0 need a prior (a 'prior:' section or --prior-width)")
     if not strengths:
         raise CalibrationError("no prior strengths to cross-validate")
+    if not directions:
+        raise CalibrationError("no numbers of directions to cross-validate")
+    candidates = _candidates(strengths, directions)
     r0, _ = problem(u0, None)
     owned = worker_pool(jobs) if pool is None else None
     run = pool or owned
-    jobs_list: list[tuple[float, int, Future[tuple[np.ndarray, float, int]] | tuple[np.ndarray, float, int]]] = []
+    Result = tuple[np.ndarray, float, int]
+    jobs_list: list[tuple[int, int, Future[Result] | Result]] = []
     try:
-        for s in strengths:
+        for c, (s, d) in enumerate(candidates):
             p = prior.with_strength(s) if prior is not None and s > 0 else None
             if p is not None and p.keeps_start:       # no fit: every fold predicts with the start
                 for k, fold in enumerate(folds):
                     sel = r0[_mask(size, units, fold)]
-                    jobs_list.append((s, k, (r0, 0.5 * float(sel @ sel), 0)))
+                    jobs_list.append((c, k, (r0, 0.5 * float(sel @ sel), 0)))
                 continue
             for k, fold in enumerate(folds):
                 mask = _mask(size, units, fold)
                 if run is not None:
-                    jobs_list.append((s, k, run.submit(_fold_fit, problem, u0, mask, p, max_nfev, tolerance)))
+                    jobs_list.append((c, k, run.submit(_fold_fit, problem, u0, mask, p, max_nfev, tolerance, d)))
                 else:
-                    jobs_list.append((s, k, _fold_fit(problem, u0, mask, p, max_nfev, tolerance)))
-        results: dict[tuple[float, int], tuple[np.ndarray, float, int]] = {}
-        for s, k, job in jobs_list:
-            results[(s, k)] = job.result() if isinstance(job, Future) else job
+                    jobs_list.append((c, k, _fold_fit(problem, u0, mask, p, max_nfev, tolerance, d)))
+        results: dict[tuple[int, int], Result] = {}
+        for c, k, job in jobs_list:
+            results[(c, k)] = job.result() if isinstance(job, Future) else job
             if progress is not None:
-                progress(f"cv λ={s:g} {folds[k].name}: fitted cost {results[(s, k)][1]:.6g}")
+                s, d = candidates[c]
+                label = f"λ={s:g}" + ("" if d is None else f" K={d}")
+                progress(f"cv {label} {folds[k].name}: fitted cost {results[(c, k)][1]:.6g}")
     finally:
         if owned is not None:
             owned.shutdown(cancel_futures=True)
     scores = []
-    for s in strengths:
+    for c, (s, d) in enumerate(candidates):
         errors = [math.nan] * len(units)
         train_sq: list[float] = []
         vcost, tcost, evals = [], [], 0
         for k, fold in enumerate(folds):
-            residual, cost, n_eval = results[(s, k)]
+            residual, cost, n_eval = results[(c, k)]
             held = set(fold.held_out)
             for i in fold.held_out:
                 errors[i] = units[i].error(residual)
@@ -257,9 +285,10 @@ def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Uni
             tcost.append(cost)
             evals += n_eval
         scores.append(StrengthScore(
-            strength=float(s), cv_error=float(np.sqrt(np.mean(np.square(errors)))),
+            strength=s, cv_error=float(np.sqrt(np.mean(np.square(errors)))),
             train_error=float(np.sqrt(np.mean(train_sq))) if train_sq else math.nan,
-            validation_cost=tuple(vcost), train_cost=tuple(tcost), unit_errors=tuple(errors), evaluations=evals))
+            validation_cost=tuple(vcost), train_cost=tuple(tcost), unit_errors=tuple(errors), evaluations=evals,
+            directions=d))
     start_errors = tuple(u.error(r0) for u in units)
     start = StrengthScore(strength=math.inf, cv_error=float(np.sqrt(np.mean(np.square(start_errors)))),
                           train_error=float(np.sqrt(np.mean(np.square(start_errors)))),

@@ -19,6 +19,10 @@ fits a subset of the data residuals (cross-validation, :mod:`cv`); λ = ∞ keep
 parameter's *data share* is the diagonal of the resolution matrix (JᵀJ + P)⁻¹JᵀJ in the fitting
 scale (g = ln x or x): below ½ with a prior, the parameter is reported *kept at its prior*.
 
+``directions`` = K fits only the K leading directions of the whitened Jacobian at the start
+(:mod:`subspace`) and keeps the rest there; each parameter's data share is then its weight in
+the fitted subspace.
+
 Parameters for which the model has no steady state (a trial step into an unstable fin) get a
 penalty residual, so the optimiser rejects the step instead of the start failing.
 """
@@ -40,7 +44,8 @@ from scipy.optimize import least_squares
 
 from fish_twin.calibration.free import FreeParameter, current_value, parse_free
 from fish_twin.calibration.observations import HarmonicObservation, observation_residuals
-from fish_twin.calibration.prior import Prior
+from fish_twin.calibration.prior import DEFAULT_WIDTH, Prior
+from fish_twin.calibration.subspace import Subspace
 from fish_twin.calibration.targets import Evaluation, TargetSet, evaluate
 from fish_twin.model.errors import CalibrationError, FishTwinError
 from fish_twin.model.params import FishParams
@@ -162,6 +167,8 @@ class CalibrationResult:
     covariance: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
     cross_validation: Any = None
     """A :class:`fish_twin.calibration.cv.CrossValidation` when the fit was cross-validated."""
+    subspace: Subspace | None = None
+    """The fitted directions when only some were fitted (``directions``), else None."""
 
 
 class ResidualProblem(Protocol):
@@ -366,19 +373,25 @@ class FitOutcome:
     covariance: np.ndarray
     starts: tuple[dict[str, Any], ...]
     evaluations: int
+    subspace: Subspace | None = None
+    """The fitted directions (``directions`` = K), None for a fit of every parameter."""
 
 
 def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | None = None,
                 prior: Prior | None = None, starts: int = 1, seed: int = 0, pool: Executor | None = None,
                 max_nfev: int = DEFAULT_MAX_STEPS, tolerance: float = DEFAULT_TOLERANCE,
-                progress: Callable[[str], None] | None = None) -> FitOutcome:
+                progress: Callable[[str], None] | None = None, directions: int | None = None) -> FitOutcome:
     """Bounded least squares of ``problem``'s residuals in ``mask`` (all if None) plus ``prior``'s.
 
     The first start is ``u0``; the others spread over the bounds; the lowest total cost wins.
+    ``directions`` = K < n fits only K directions from ``u0`` (:mod:`subspace`; one start).
     """
     free = problem.free
     if prior is not None and prior.keeps_start:
         return _at_start(problem, u0, mask, prior, pool)
+    if directions is not None and directions < len(free):
+        return _fit_subspace(problem, u0, directions, mask=mask, prior=prior, pool=pool, max_nfev=max_nfev,
+                             tolerance=tolerance, progress=progress)
     runs: list[dict[str, Any]] = []
     best: tuple[float, np.ndarray, _Objective] | None = None
     evaluations = 0
@@ -423,6 +436,70 @@ def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | 
                       evaluations=evaluations)
 
 
+def _fit_subspace(problem: ResidualProblem, u0: np.ndarray, rank: int, *, mask: np.ndarray | None,
+                  prior: Prior | None, pool: Executor | None, max_nfev: int, tolerance: float,
+                  progress: Callable[[str], None] | None) -> FitOutcome:
+    """Least squares along the ``rank`` leading whitened directions at u0 (:mod:`subspace`).
+
+    The posterior covariance (fitting scale g) is the data's within the subspace,
+    W V_K s² (J_zᵀJ_z + λI)⁻¹ V_Kᵀ W with J_z = ∂r/∂z at the fit, plus the prior's in the kept
+    directions, W (I − V_K V_Kᵀ) W / λ (λ = 1 without a prior: the whitening widths).
+    """
+    free = problem.free
+    n = len(free)
+    widths = prior.widths if prior is not None else tuple(DEFAULT_WIDTH for _ in free)
+    strength = prior.strength if prior is not None and prior.strength > 0 else 0.0
+    obj = _Objective(problem, pool, mask, prior, progress)
+    jac0 = obj.data_jac(u0)
+    sub = Subspace.at_start(jac0 if mask is None else jac0[mask], free, widths, u0, rank)
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        return obj.fun(sub.u(z))
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        u = sub.u(z)
+        if np.array_equal(u, u0):           # the start's Jacobian is already known
+            prior_jac = np.zeros((0, n)) if prior is None else prior.jacobian(u)
+            return np.asarray(np.vstack([jac0 if mask is None else jac0[mask], prior_jac]) @ sub.basis)
+        return np.asarray(obj.jac(u) @ sub.basis)
+
+    status = "subspace"
+    try:
+        sol = least_squares(fun, np.zeros(rank), jac=jac, method="trf", x_scale=1.0, ftol=tolerance,
+                            xtol=tolerance, gtol=tolerance, max_nfev=max_nfev)
+        z_fit, status = np.asarray(sol.x), str(sol.message)
+    except (ValueError, ArithmeticError, FishTwinError) as exc:
+        raise CalibrationError(f"the fit along {rank} direction(s) failed: {exc}") from exc
+    u_fit = sub.u(z_fit)
+    jac_all = obj.data_jac(u_fit)
+    r_all = obj.r_data
+    sel = r_all if mask is None else r_all[mask]
+    jac_fit = jac_all if mask is None else jac_all[mask]
+    cost = 0.5 * float(sel @ sel)
+    reports, sv, _ = _identifiability(free, u_fit, jac_fit, cost, sel.size, prior)
+    w = np.asarray(widths, dtype=float)
+    jac_z = jac_fit @ sub.basis
+    info_z = jac_z.T @ jac_z
+    post_z = np.linalg.inv(info_z + strength * np.eye(rank)) if strength > 0 else np.linalg.pinv(info_z)
+    n_eff = float(np.trace(post_z @ info_z))
+    s2 = 2.0 * cost / (sel.size - n_eff) if sel.size > n_eff + 0.5 else 1.0
+    wv = w[:, None] * sub.vectors.T
+    kept_proj = np.eye(n) - sub.vectors.T @ sub.vectors
+    cov = s2 * (wv @ post_z @ wv.T) + (w[:, None] * kept_proj * w[None, :]) / (strength or 1.0)
+    x = np.array([float(p.value(ui)) for p, ui in zip(free, u_fit, strict=True)])
+    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * np.where([p.log for p in free], x, 1.0)
+    shares = sub.shares()
+    reports = [dataclasses.replace(r, sigma=float(sg), data_share=float(sh), kept_at_prior=bool(sh < 0.5))
+               for r, sg, sh in zip(reports, sigma, shares, strict=True)]
+    r_prior = np.zeros(0) if prior is None else prior.residuals(u_fit)
+    run = {"start": 0, "cost": cost, "evaluations": obj.evaluations,
+           "status": f"{rank} of {n} directions: {status}", "rejected_without_steady_state": obj.failures,
+           "values": {p.name: float(xi) for p, xi in zip(free, x, strict=True)}}
+    return FitOutcome(u=u_fit, cost=cost, prior_cost=0.5 * float(r_prior @ r_prior), residual=r_all,
+                      parameters=tuple(reports), singular_values=sv, covariance=cov, starts=(run,),
+                      evaluations=obj.evaluations, subspace=sub)
+
+
 def _at_start(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray | None, prior: Prior,
               pool: Executor | None) -> FitOutcome:
     """λ = ∞: no fit. The start's residuals and the data's verdict on each parameter.
@@ -463,7 +540,7 @@ def calibrate(params: FishParams, free: Sequence[FreeParameter], data: Calibrati
               prior: Prior | None = None, mask: np.ndarray | None = None,
               starts: int = 1, seed: int = 0, jobs: int = 1, pool: Executor | None = None,
               max_nfev: int = DEFAULT_MAX_STEPS, tolerance: float = DEFAULT_TOLERANCE,
-              progress: Callable[[str], None] | None = None) -> CalibrationResult:
+              progress: Callable[[str], None] | None = None, directions: int | None = None) -> CalibrationResult:
     """Fit ``free`` parameters of ``params`` to ``data`` (MAP with ``prior``); best of ``starts`` wins.
 
     The first start is the parameters' current values (clipped into the bounds); the others
@@ -479,7 +556,8 @@ def calibrate(params: FishParams, free: Sequence[FreeParameter], data: Calibrati
     own_pool = worker_pool(jobs) if pool is None else None
     try:
         out = fit_problem(problem, u0, mask=mask, prior=prior, starts=starts, seed=seed,
-                          pool=pool or own_pool, max_nfev=max_nfev, tolerance=tolerance, progress=progress)
+                          pool=pool or own_pool, max_nfev=max_nfev, tolerance=tolerance, progress=progress,
+                          directions=directions)
     finally:
         if own_pool is not None:
             own_pool.shutdown(cancel_futures=True)
@@ -493,4 +571,4 @@ def calibrate(params: FishParams, free: Sequence[FreeParameter], data: Calibrati
         cost_start=0.5 * float(sel0 @ sel0), cost=out.cost, residual_start=r_start, residual=out.residual,
         labels=tuple(data.labels()), evaluation_start=ev_start, evaluation=ev_fit, starts=out.starts,
         evaluations=out.evaluations + 1, wall_s=time.perf_counter() - t0, singular_values=out.singular_values,
-        prior=prior, prior_cost=out.prior_cost, covariance=out.covariance)
+        prior=prior, prior_cost=out.prior_cost, covariance=out.covariance, subspace=out.subspace)

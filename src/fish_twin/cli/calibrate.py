@@ -32,7 +32,14 @@ from fish_twin.calibration.fit import (
 )
 from fish_twin.calibration.observations import HarmonicObservation
 from fish_twin.calibration.targets import Evaluation, evaluate, load_targets
-from fish_twin.cli.calibrate_cv import add_cv_options, cv_provenance, cv_table, fit_with_cv, prior_from_args
+from fish_twin.cli.calibrate_cv import (
+    add_cv_options,
+    cv_provenance,
+    cv_table,
+    directions_from_args,
+    fit_with_cv,
+    prior_from_args,
+)
 from fish_twin.cli.options import add_model_options, model_params
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
@@ -95,10 +102,10 @@ def _parameter_table(result: CalibrationResult) -> str:
     return "\n".join(out)
 
 
-def _free_specs(args: argparse.Namespace) -> tuple[list[str], Any]:
-    """The free parameter specs, and the free file's ``prior:`` section (None without one)."""
+def _free_specs(args: argparse.Namespace) -> tuple[list[str], Any, Any]:
+    """The free parameter specs, the free file's ``prior:`` and ``directions:`` (None without them)."""
     specs = list(args.free or [])
-    prior = None
+    prior = directions = None
     if args.free_file is not None:
         try:
             data = yaml.safe_load(args.free_file.read_text(encoding="utf-8"))
@@ -113,7 +120,8 @@ def _free_specs(args: argparse.Namespace) -> tuple[list[str], Any]:
         prior = data.get("prior")
         if prior is not None and not isinstance(prior, dict):
             raise CalibrateCliError(f"{args.free_file}: 'prior:' must be a mapping")
-    return specs, prior
+        directions = data.get("directions")
+    return specs, prior, directions
 
 
 def _observations(args: argparse.Namespace) -> tuple[HarmonicObservation, ...]:
@@ -241,15 +249,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.force:
         raise CalibrateCliError(f"{args.out} already exists (use --force to overwrite)")
     params = model_params(args)
-    specs, prior_raw = _free_specs(args)
+    specs, prior_raw, directions_raw = _free_specs(args)
     free = parse_free(specs, params)
     if args.cv is not None:
         parse_cv(args.cv)
     prior, strengths = prior_from_args(args, prior_raw, params, free)
+    directions = directions_from_args(args, directions_raw, len(free))
     data = CalibrationData(targets=load_targets(args.targets) if args.targets else None,
                            observations=_observations(args))
     jobs = args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1)
-    result = fit_with_cv(args, params, free, data, prior, strengths, jobs)
+    result = fit_with_cv(args, params, free, data, prior, strengths, jobs, directions)
     print(f"start: {params.source} (hydrodynamics {params.model.hydrodynamics.value})")
     if result.cross_validation is not None:
         print(cv_table(result.cross_validation))

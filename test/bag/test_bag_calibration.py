@@ -46,8 +46,7 @@ PRINTED = Path(__file__).resolve().parents[2] / "config" / "fish_printed_model.y
 def params(morison_params: FishParams) -> FishParams:
     """The printed model is the true fish here: its four parameters below are recovered from two bags.
 
-    With the morison_reactive default as the truth the same fit ends with the fin's drag area
-    2.7× off (these two bags do not pin it down there); see docs/calibration.md.
+    The morison_reactive default as the truth: ``test_the_reactive_default_is_recovered_too``.
     """
     return morison_params
 
@@ -127,6 +126,37 @@ def test_cross_validated_calibration_from_bags_recovers_the_parameters(
     assert cv["cv_error"]["0"] < 1e-4 < cv["cv_error"]["0.3"]     # the prior only biases exact data
     assert fitted.uncertainty is not None and fitted.uncertainty.parameters == tuple(NAMES_FREE)
     assert np.all(np.linalg.eigvalsh(fitted.uncertainty.matrix()) >= 0)
+
+
+REACTIVE_FREE = ["fin_link.normal_drag_area=1e-4:0.02:log", "fin_link.added_mass_coefficient=0.5:200:log",
+                 "fin_link.com_distance=0.005:0.1:log", "transmission.reel_ratio=0.5:40:log"]
+
+
+def test_the_reactive_default_is_recovered_too_when_the_bounds_hold_it(tmp_path: Path,
+                                                                       reactive_params: FishParams) -> None:
+    """Two bags of the shipped default (morison_reactive) pin its four parameters down as well.
+
+    With the printed model's bounds (added mass ≤ 20, reel ratio ≤ 3) the truth (37.2, 12.8) is
+    out of reach: the fit ends at those bounds, flagged not identifiable, far from the truth.
+    """
+    truth = reactive_params
+    bags = []
+    for f in (4.0, 6.0):
+        path = tmp_path / f"reactive_{f:g}hz"
+        assert main(["simulate", "--params", str(PRINTED.parent / "fish.yaml"), "--frequency", str(f), "--bag",
+                     str(path), "--duration", "6", "--aes-thickness-mm", "0.4", "--pes-thickness-mm", "0.5"]) == 0
+        bags.append(path)
+    obs = CalibrationData(observations=tuple(bag_observation(b) for b in bags))
+    start = truth.replace(**{name: value(truth, name) * 1.25 for name in NAMES})
+    result = calibrate(start, parse_free(REACTIVE_FREE, start), obs)
+    assert result.cost_start > 1.0
+    for p in result.parameters:
+        assert p.value == pytest.approx(value(truth, p.name), rel=0.02), p.name
+        assert p.identifiable, p.reasons
+    narrow = calibrate(start, parse_free(FREE, start), obs)
+    reel = next(p for p in narrow.parameters if p.name == "transmission.reel_ratio")
+    assert reel.value == pytest.approx(3.0) and not reel.identifiable and "at upper bound" in reel.reasons
+    assert narrow.cost > 1e3 * result.cost
 
 
 def test_unusable_bags_are_refused_with_the_reason(tmp_path: Path, bags: list[Path]) -> None:

@@ -34,6 +34,9 @@ def test_cv_picks_the_pinned_directions_and_predicts_kept_back_items_better(worl
     assert best.cv_error < by_k[None].cv_error                  # fewer directions predict held-out items better
     assert by_k[1].cv_error > best.cv_error                     # one direction is too few: 4 are pinned
     assert cv.start is not None and best.cv_error < 0.5 * cv.start.cv_error
+    # Unit weights: the folds' validation costs ½Σr² add up to ½ M (CV rms)².
+    assert sum(best.validation_cost) == pytest.approx(0.5 * M * best.cv_error ** 2, rel=1e-9)
+    assert len(best.train_cost) == len(folds) and all(t >= 0 for t in best.train_cost)
 
     unreg = fit_problem(w["train"], w["u0"])
     sub = fit_problem(w["train"], w["u0"], directions=STRONG)
@@ -121,4 +124,7 @@ def test_calibrate_cli_compares_directions_by_cv_and_records_the_choice(tmp_path
     chosen = cv["chosen_directions"]
     best = min(cv["cv_error"], key=lambda k: cv["cv_error"][k])
     assert (chosen == "all") == (best == "λ=0")
+    assert set(cv["fold_costs"]) == {"fold 1/2", "fold 2/2"} and "per fold at" in text
+    assert sum(c["validation"] for c in cv["fold_costs"].values()) == pytest.approx(
+        cv["validation_cost"][best], abs=2e-6)
     assert prov["fitted_directions"].startswith("all" if chosen == "all" else "1 of 2")

@@ -193,6 +193,9 @@ class CrossValidation:
                 "strengths": sorted({s.strength for s in self.scores}), "chosen_strength": best.strength, **chosen,
                 "cv_error": {key(s): round(s.cv_error, 6) for s in self.scores},
                 "train_error": {key(s): round(s.train_error, 6) for s in self.scores},
+                "validation_cost": {key(s): round(sum(s.validation_cost), 6) for s in self.scores},
+                "fold_costs": {f.name: {"train": round(t, 6), "validation": round(v, 6)}
+                               for f, t, v in zip(self.folds, best.train_cost, best.validation_cost, strict=True)},
                 "worst_group": f"{worst} ({worst_err:.3f})",
                 "held_out_errors": {u.label: round(e, 6) for u, e in zip(self.units, best.unit_errors,
                                                                           strict=True)}}

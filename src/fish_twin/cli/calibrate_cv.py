@@ -133,6 +133,10 @@ def cv_table(cv: CrossValidation) -> str:
         name = s.label if subspace else f"{s.strength:g}"
         out.append(f"{name:>17} {s.train_error:>10.4f} {s.cv_error:>9.4f}  {g} ({e:.3f}){mark}")
     best = cv.best
+    if best.train_cost:
+        out.append(f"per fold at {best.label}: fitted (train) cost ½Σr² / held-out (validation) cost ½Σr², weighted:")
+        out += [f"  {f.name:<24} {t:>10.5g} / {v:.5g}"
+                for f, t, v in zip(cv.folds, best.train_cost, best.validation_cost, strict=True)]
     out.append(f"held-out error per unit at {best.label} (ln model/target; rms for a recording):")
     out += [f"  {u.label:<24} {u.group:<22} {e:+.4f}" for u, e in zip(cv.units, best.unit_errors, strict=True)]
     return "\n".join(out)

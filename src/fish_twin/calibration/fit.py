@@ -7,7 +7,7 @@ the targets' w·ln(model/target) (:mod:`targets`) followed by the recordings' re
 errors (:mod:`observations`); cost = ½ Σ r². The Jacobian is by forward differences, each
 column warm-started from the base point's steady states, optionally on several processes.
 
-Uncertainty: cov = s² (JᵀJ + P)⁻¹ (P the prior's precision, 0 without; pseudo-inverse then) with
+Uncertainty (:mod:`objective`): cov = s² (JᵀJ + P)⁻¹ (P the prior's precision, 0 without; pseudo-inverse then) with
 s² = 2 cost/(m − n_eff), n_eff the trace of the resolution matrix (1 if m ≤ n_eff),
 propagated to each parameter's unit. A parameter is *not identifiable* if it ends at a bound,
 if its relative sensitivity ‖∂r/∂ln x‖ is below 1e-3 of the largest, if it carries weight in a
@@ -37,15 +37,17 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from fish_twin.calibration.free import FreeParameter, current_value, parse_free
+from fish_twin.calibration.objective import FitOutcome, Objective, ParameterReport, ResidualProblem, identifiability
 from fish_twin.calibration.observations import HarmonicObservation, observation_residuals
-from fish_twin.calibration.prior import DEFAULT_WIDTH, Prior
+from fish_twin.calibration.prior import Prior
 from fish_twin.calibration.subspace import Subspace
+from fish_twin.calibration.subspace_fit import fit_subspace
 from fish_twin.calibration.targets import Evaluation, TargetSet, evaluate
 from fish_twin.model.errors import CalibrationError, FishTwinError
 from fish_twin.model.params import FishParams
@@ -65,13 +67,6 @@ __all__ = [
     "parse_free",
 ]
 
-_AT_BOUND = 1e-3
-_SENSITIVITY = 1e-3
-_NULL_SPACE = 1e-3
-_NULL_WEIGHT = 0.3
-_DIFF_STEP = 1e-6
-_UNCERTAIN = 1.0
-_PENALTY = 10.0
 DEFAULT_TOLERANCE = 1e-5
 """least_squares ftol = xtol = gtol: stop when a step changes the cost by less than this fraction."""
 DEFAULT_MAX_STEPS = 100
@@ -113,32 +108,6 @@ class CalibrationData:
 
 
 @dataclass(frozen=True)
-class ParameterReport:
-    """Fitted value, start, 1-σ uncertainty and identifiability of one free parameter.
-
-    ``sigma`` is the posterior 1σ (data and prior); ``identifiable`` is the data's verdict alone;
-    ``data_share`` ∈ [0, 1] is the diagonal of the resolution matrix (JᵀJ + P)⁻¹JᵀJ in the fitting
-    scale: 1 = set by the data, 0 = kept at its prior. ``kept_at_prior``: a prior applies and the
-    data's share is below ½.
-    """
-
-    name: str
-    start: float
-    value: float
-    sigma: float
-    sensitivity: float
-    identifiable: bool
-    reasons: tuple[str, ...]
-    data_share: float = 1.0
-    kept_at_prior: bool = False
-
-    @property
-    def relative_sigma(self) -> float:
-        """1σ / |value| (inf at 0)."""
-        return self.sigma / abs(self.value) if self.value else math.inf
-
-
-@dataclass(frozen=True)
 class CalibrationResult:
     """A calibration's outcome: fitted values, costs before and after, uncertainty and identifiability.
 
@@ -171,21 +140,6 @@ class CalibrationResult:
     """The fitted directions when only some were fitted (``directions``), else None."""
 
 
-class ResidualProblem(Protocol):
-    """What :func:`fit_problem` fits: the data residuals as a function of u ∈ [0, 1]ⁿ (picklable).
-
-    ``warm`` is what the previous call returned (a start for nearby parameters) or None.
-    Raises :class:`FishTwinError` where the model has no answer (e.g. no steady state).
-    """
-
-    free: tuple[FreeParameter, ...]
-
-    def __call__(self, u: np.ndarray, warm: dict[str, Any] | None = None
-                 ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Every data residual at u, and a warm start for the next call."""
-        ...
-
-
 def _apply(params: FishParams, free: Sequence[FreeParameter], u: np.ndarray) -> FishParams:
     return params.replace(**{p.name: float(p.value(ui)) for p, ui in zip(free, u, strict=True)})
 
@@ -200,82 +154,6 @@ class FishProblem:
         """Targets' then recordings' residuals at u, and the steady states found."""
         r, solved, _ = self.data.residuals(_apply(self.params, self.free, u), warm)
         return r, solved
-
-
-def _column(problem: ResidualProblem, u: np.ndarray, j: int, r0: np.ndarray, warm: dict[str, Any]) -> np.ndarray:
-    """∂r/∂u_j by a forward difference (backward at the upper bound or where forward fails)."""
-    first = _DIFF_STEP if u[j] + _DIFF_STEP <= 1.0 else -_DIFF_STEP
-    for du in (first, -first):
-        v = u.copy()
-        v[j] += du
-        try:
-            r, _ = problem(v, warm)
-        except FishTwinError:
-            continue
-        return np.asarray((r - r0) / du, dtype=float)
-    raise CalibrationError(f"no steady state on either side of the current point along {problem.free[j].name}")
-
-
-class _Objective:
-    """Data residuals (those in ``mask``) then prior residuals.
-
-    Caches the last evaluation so ``least_squares``'s fun and jac share it.
-    """
-
-    def __init__(self, problem: ResidualProblem, pool: Executor | None, mask: np.ndarray | None,
-                 prior: Prior | None, progress: Callable[[str], None] | None = None) -> None:
-        self.problem, self.pool, self.progress = problem, pool, progress
-        self.mask, self.prior = mask, prior
-        self.best = math.inf
-        self.u: np.ndarray | None = None
-        self.r_data = np.zeros(0)
-        self.r = np.zeros(0)
-        self.warm: dict[str, Any] = {}
-        self.evaluations = 0
-        self.failures = 0
-
-    def _select(self, r: np.ndarray) -> np.ndarray:
-        return r if self.mask is None else r[self.mask]
-
-    def _prior(self, u: np.ndarray) -> np.ndarray:
-        return np.zeros(0) if self.prior is None else self.prior.residuals(u)
-
-    def fun(self, u: np.ndarray) -> np.ndarray:
-        if self.u is None or not np.array_equal(u, self.u):
-            self.evaluations += 1
-            try:
-                self.r_data, self.warm = self.problem(u, self.warm or None)
-                self.r = np.concatenate([self._select(self.r_data), self._prior(u)])
-            except FishTwinError:
-                if self.u is None:
-                    raise               # the start itself has no steady state
-                self.r = np.full(self.r.size, _PENALTY)
-                self.failures += 1
-            self.u = u.copy()
-            cost = 0.5 * float(self.r @ self.r)
-            if cost < self.best:
-                self.best = cost
-                if self.progress is not None:
-                    self.progress(f"  evaluation {self.evaluations}: cost {cost:.6g}")
-        return self.r
-
-    def data_jac(self, u: np.ndarray) -> np.ndarray:
-        """∂(all data residuals)/∂u at u (held-out ones included)."""
-        self.fun(u)
-        r0 = self.r_data
-        n = u.size
-        if self.pool is not None:
-            futures = [self.pool.submit(_column, self.problem, u, j, r0, self.warm) for j in range(n)]
-            cols = [f.result() for f in futures]
-        else:
-            cols = [_column(self.problem, u, j, r0, self.warm) for j in range(n)]
-        self.evaluations += n
-        return np.stack(cols, axis=1)
-
-    def jac(self, u: np.ndarray) -> np.ndarray:
-        jd = self.data_jac(u)
-        jp = np.zeros((0, u.size)) if self.prior is None else self.prior.jacobian(u)
-        return np.vstack([self._select(jd), jp])
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -309,74 +187,6 @@ def _starts(free: Sequence[FreeParameter], u0: np.ndarray, count: int, seed: int
     return out
 
 
-def _identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.ndarray, cost: float, m: int,
-                     prior: Prior | None) -> tuple[list[ParameterReport], np.ndarray, np.ndarray]:
-    """Per-parameter reports, the scaled Jacobian's singular values, the posterior covariance (scale g).
-
-    ``jac_u``: the fitted data residuals' Jacobian in u; ``cost`` their ½Σr².
-    """
-    n = len(free)
-    x = np.array([float(p.value(ui)) for p, ui in zip(free, u, strict=True)])
-    jac_g = jac_u / np.array([p.scale_derivative() for p in free])[None, :]   # ∂r/∂g, g = ln x or x
-    dxdg = np.array([xi if p.log else 1.0 for p, xi in zip(free, x, strict=True)])
-    jac_x = jac_g / dxdg[None, :]
-    jac_ln = jac_x * x[None, :]                    # ∂r/∂ln x
-    sens = np.linalg.norm(jac_ln, axis=0)
-    info = jac_g.T @ jac_g
-    precision = np.zeros((n, n)) if prior is None else prior.precision_scaled()
-    if np.any(precision):
-        post = np.linalg.inv(info + precision)
-        share = np.clip(np.diag(post @ info), 0.0, 1.0)
-    else:
-        post = np.linalg.pinv(info)
-        share = np.clip(np.diag(post @ info), 0.0, 1.0)
-    n_eff = float(share.sum())
-    s2 = 2.0 * cost / (m - n_eff) if m > n_eff + 0.5 else 1.0
-    cov_g = s2 * post
-    sigma = np.sqrt(np.clip(np.diag(cov_g), 0.0, None)) * dxdg
-    sigma_data = np.sqrt(np.clip(np.diag(s2 * np.linalg.pinv(info)), 0.0, None)) * dxdg
-    scaled = jac_ln / np.where(sens > 0, sens, 1.0)[None, :]
-    _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
-    regularised = prior is not None and prior.strength > 0
-    reports: list[ParameterReport] = []
-    for i, p in enumerate(free):
-        reasons: list[str] = []
-        if u[i] < _AT_BOUND or u[i] > 1.0 - _AT_BOUND:
-            reasons.append("at lower bound" if u[i] < 0.5 else "at upper bound")
-        if sens[i] < _SENSITIVITY * max(float(sens.max()), 1e-300):
-            reasons.append("negligible sensitivity")
-        if sigma_data[i] > _UNCERTAIN * abs(x[i]):
-            reasons.append(f"1σ = {sigma_data[i] / abs(x[i]):.2g}× the value")
-        for k, s in enumerate(sv):
-            if s < _NULL_SPACE * sv[0] and abs(vt[k, i]) > _NULL_WEIGHT:
-                partners = [free[j].name for j in range(n) if j != i and abs(vt[k, j]) > _NULL_WEIGHT]
-                reasons.append("correlated" + (f" with {', '.join(partners)}" if partners else "")
-                               + f" (singular value {s / sv[0]:.1e} of the largest)")
-        reports.append(ParameterReport(p.name, math.nan, float(x[i]), float(sigma[i]), float(sens[i]),
-                                       not reasons, tuple(reasons), float(share[i]),
-                                       regularised and share[i] < 0.5))
-    return reports, sv, cov_g
-
-
-@dataclass(frozen=True)
-class FitOutcome:
-    """The best start's fit of a :class:`ResidualProblem`."""
-
-    u: np.ndarray
-    cost: float
-    """½Σr² of the fitted data residuals (mask) at u."""
-    prior_cost: float
-    residual: np.ndarray
-    """Every data residual at u (held-out ones included)."""
-    parameters: tuple[ParameterReport, ...]
-    singular_values: np.ndarray
-    covariance: np.ndarray
-    starts: tuple[dict[str, Any], ...]
-    evaluations: int
-    subspace: Subspace | None = None
-    """The fitted directions (``directions`` = K), None for a fit of every parameter."""
-
-
 def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | None = None,
                 prior: Prior | None = None, starts: int = 1, seed: int = 0, pool: Executor | None = None,
                 max_nfev: int = DEFAULT_MAX_STEPS, tolerance: float = DEFAULT_TOLERANCE,
@@ -390,21 +200,21 @@ def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | 
     if prior is not None and prior.keeps_start:
         return _at_start(problem, u0, mask, prior, pool)
     if directions is not None and directions < len(free):
-        return _fit_subspace(problem, u0, directions, mask=mask, prior=prior, pool=pool, max_nfev=max_nfev,
+        return fit_subspace(problem, u0, directions, mask=mask, prior=prior, pool=pool, max_nfev=max_nfev,
                              tolerance=tolerance, progress=progress)
     runs: list[dict[str, Any]] = []
-    best: tuple[float, np.ndarray, _Objective] | None = None
+    best: tuple[float, np.ndarray, Objective] | None = None
     evaluations = 0
     rng = np.random.default_rng(seed + 1)
     for k, u_start in enumerate(_starts(free, u0, max(1, starts), seed)):
-        obj = _Objective(problem, pool, mask, prior, progress)
+        obj = Objective(problem, pool, mask, prior, progress)
         for _ in range(_RESAMPLE if k else 0):
             try:                    # a spread start without a steady state: draw another one
                 obj.fun(u_start)
                 break
             except FishTwinError:
                 u_start = 0.1 + 0.8 * rng.random(len(free))
-                obj = _Objective(problem, pool, mask, prior, progress)
+                obj = Objective(problem, pool, mask, prior, progress)
         try:
             sol = least_squares(obj.fun, u_start, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
                                 x_scale=1.0, ftol=tolerance, xtol=tolerance, gtol=tolerance,
@@ -430,74 +240,10 @@ def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | 
     jac_fit = jac_all if mask is None else jac_all[mask]
     cost = 0.5 * float(sel @ sel)
     r_prior = np.zeros(0) if prior is None else prior.residuals(u_fit)
-    reports, sv, cov = _identifiability(free, u_fit, jac_fit, cost, sel.size, prior)
+    reports, sv, cov = identifiability(free, u_fit, jac_fit, cost, sel.size, prior)
     return FitOutcome(u=u_fit, cost=cost, prior_cost=0.5 * float(r_prior @ r_prior), residual=r_all,
                       parameters=tuple(reports), singular_values=sv, covariance=cov, starts=tuple(runs),
                       evaluations=evaluations)
-
-
-def _fit_subspace(problem: ResidualProblem, u0: np.ndarray, rank: int, *, mask: np.ndarray | None,
-                  prior: Prior | None, pool: Executor | None, max_nfev: int, tolerance: float,
-                  progress: Callable[[str], None] | None) -> FitOutcome:
-    """Least squares along the ``rank`` leading whitened directions at u0 (:mod:`subspace`).
-
-    The posterior covariance (fitting scale g) is the data's within the subspace,
-    W V_K s² (J_zᵀJ_z + λI)⁻¹ V_Kᵀ W with J_z = ∂r/∂z at the fit, plus the prior's in the kept
-    directions, W (I − V_K V_Kᵀ) W / λ (λ = 1 without a prior: the whitening widths).
-    """
-    free = problem.free
-    n = len(free)
-    widths = prior.widths if prior is not None else tuple(DEFAULT_WIDTH for _ in free)
-    strength = prior.strength if prior is not None and prior.strength > 0 else 0.0
-    obj = _Objective(problem, pool, mask, prior, progress)
-    jac0 = obj.data_jac(u0)
-    sub = Subspace.at_start(jac0 if mask is None else jac0[mask], free, widths, u0, rank)
-
-    def fun(z: np.ndarray) -> np.ndarray:
-        return obj.fun(sub.u(z))
-
-    def jac(z: np.ndarray) -> np.ndarray:
-        u = sub.u(z)
-        if np.array_equal(u, u0):           # the start's Jacobian is already known
-            prior_jac = np.zeros((0, n)) if prior is None else prior.jacobian(u)
-            return np.asarray(np.vstack([jac0 if mask is None else jac0[mask], prior_jac]) @ sub.basis)
-        return np.asarray(obj.jac(u) @ sub.basis)
-
-    status = "subspace"
-    try:
-        sol = least_squares(fun, np.zeros(rank), jac=jac, method="trf", x_scale=1.0, ftol=tolerance,
-                            xtol=tolerance, gtol=tolerance, max_nfev=max_nfev)
-        z_fit, status = np.asarray(sol.x), str(sol.message)
-    except (ValueError, ArithmeticError, FishTwinError) as exc:
-        raise CalibrationError(f"the fit along {rank} direction(s) failed: {exc}") from exc
-    u_fit = sub.u(z_fit)
-    jac_all = obj.data_jac(u_fit)
-    r_all = obj.r_data
-    sel = r_all if mask is None else r_all[mask]
-    jac_fit = jac_all if mask is None else jac_all[mask]
-    cost = 0.5 * float(sel @ sel)
-    reports, sv, _ = _identifiability(free, u_fit, jac_fit, cost, sel.size, prior)
-    w = np.asarray(widths, dtype=float)
-    jac_z = jac_fit @ sub.basis
-    info_z = jac_z.T @ jac_z
-    post_z = np.linalg.inv(info_z + strength * np.eye(rank)) if strength > 0 else np.linalg.pinv(info_z)
-    n_eff = float(np.trace(post_z @ info_z))
-    s2 = 2.0 * cost / (sel.size - n_eff) if sel.size > n_eff + 0.5 else 1.0
-    wv = w[:, None] * sub.vectors.T
-    kept_proj = np.eye(n) - sub.vectors.T @ sub.vectors
-    cov = s2 * (wv @ post_z @ wv.T) + (w[:, None] * kept_proj * w[None, :]) / (strength or 1.0)
-    x = np.array([float(p.value(ui)) for p, ui in zip(free, u_fit, strict=True)])
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * np.where([p.log for p in free], x, 1.0)
-    shares = sub.shares()
-    reports = [dataclasses.replace(r, sigma=float(sg), data_share=float(sh), kept_at_prior=bool(sh < 0.5))
-               for r, sg, sh in zip(reports, sigma, shares, strict=True)]
-    r_prior = np.zeros(0) if prior is None else prior.residuals(u_fit)
-    run = {"start": 0, "cost": cost, "evaluations": obj.evaluations,
-           "status": f"{rank} of {n} directions: {status}", "rejected_without_steady_state": obj.failures,
-           "values": {p.name: float(xi) for p, xi in zip(free, x, strict=True)}}
-    return FitOutcome(u=u_fit, cost=cost, prior_cost=0.5 * float(r_prior @ r_prior), residual=r_all,
-                      parameters=tuple(reports), singular_values=sv, covariance=cov, starts=(run,),
-                      evaluations=obj.evaluations, subspace=sub)
 
 
 def _at_start(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray | None, prior: Prior,
@@ -508,13 +254,13 @@ def _at_start(problem: ResidualProblem, u0: np.ndarray, mask: np.ndarray | None,
     the data at their own scatter s²: (JᵀJ/s² + diag(1/w²))⁻¹ in the fitting scale, so the data
     still narrow what they pin down.
     """
-    obj = _Objective(problem, pool, mask, None)
+    obj = Objective(problem, pool, mask, None)
     jac_all = obj.data_jac(u0)
     r_all = obj.r_data
     sel = r_all if mask is None else r_all[mask]
     cost = 0.5 * float(sel @ sel)
     jac = jac_all if mask is None else jac_all[mask]
-    reports, sv, _ = _identifiability(problem.free, u0, jac, cost, sel.size, None)
+    reports, sv, _ = identifiability(problem.free, u0, jac, cost, sel.size, None)
     # Posterior with the prior's widths as stated and the data at their own scatter s².
     jac_g = jac / np.array([p.scale_derivative() for p in problem.free])[None, :]
     info, prec = jac_g.T @ jac_g, np.diag(1.0 / np.array(prior.widths) ** 2)

@@ -128,3 +128,27 @@ def test_calibrate_cli_compares_directions_by_cv_and_records_the_choice(tmp_path
     assert sum(c["validation"] for c in cv["fold_costs"].values()) == pytest.approx(
         cv["validation_cost"][best], abs=2e-6)
     assert prov["fitted_directions"].startswith("all" if chosen == "all" else "1 of 2")
+
+
+def test_cv_in_one_process_reports_each_fold_fit_as_it_ends(world) -> None:  # noqa: F811
+    """With --jobs 1 a long CV must not stay silent until every fold is fitted."""
+    w = world
+    train = w["train"]
+
+    class Counting:
+        free = train.free
+        calls = 0
+
+        def __call__(self, u: np.ndarray, warm: dict[str, object] | None = None
+                     ) -> tuple[np.ndarray, dict[str, object]]:
+            Counting.calls += 1
+            r, _ = train(u)
+            return r, {}
+
+    problem = Counting()
+    seen: list[int] = []
+    cross_validate(problem, w["u0"], w["units"], make_splits(w["units"], 5, seed=0), M, prior=None,
+                   strengths=(0.0,), directions=(STRONG,),
+                   progress=lambda msg: seen.append(Counting.calls) if msg.startswith("cv ") else None)
+    assert len(seen) == 5
+    assert seen == sorted(seen) and seen[0] < seen[1] < seen[-1] <= Counting.calls

@@ -249,6 +249,15 @@ def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Uni
     run = pool or owned
     Result = tuple[np.ndarray, float, int]
     jobs_list: list[tuple[int, int, Future[Result] | Result]] = []
+    results: dict[tuple[int, int], Result] = {}
+
+    def done(c: int, k: int, result: Result) -> None:
+        results[(c, k)] = result
+        if progress is not None:
+            s, d = candidates[c]
+            label = f"λ={s:g}" + ("" if d is None else f" K={d}")
+            progress(f"cv {label} {folds[k].name}: fitted cost {result[1]:.6g}")
+
     try:
         for c, (s, d) in enumerate(candidates):
             p = prior.with_strength(s) if prior is not None and s > 0 else None
@@ -261,15 +270,10 @@ def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Uni
                 mask = _mask(size, units, fold)
                 if run is not None:
                     jobs_list.append((c, k, run.submit(_fold_fit, problem, u0, mask, p, max_nfev, tolerance, d)))
-                else:
-                    jobs_list.append((c, k, _fold_fit(problem, u0, mask, p, max_nfev, tolerance, d)))
-        results: dict[tuple[int, int], Result] = {}
+                else:               # in this process: report each fit as it ends
+                    done(c, k, _fold_fit(problem, u0, mask, p, max_nfev, tolerance, d))
         for c, k, job in jobs_list:
-            results[(c, k)] = job.result() if isinstance(job, Future) else job
-            if progress is not None:
-                s, d = candidates[c]
-                label = f"λ={s:g}" + ("" if d is None else f" K={d}")
-                progress(f"cv {label} {folds[k].name}: fitted cost {results[(c, k)][1]:.6g}")
+            done(c, k, job.result() if isinstance(job, Future) else job)
     finally:
         if owned is not None:
             owned.shutdown(cancel_futures=True)

@@ -53,6 +53,13 @@ def test_cv_picks_the_pinned_directions_and_predicts_kept_back_items_better(worl
     assert np.all(shares[:STRONG] > 0.5) and not any(p.kept_at_prior for p in sub.parameters[:STRONG])
     assert all(p.kept_at_prior for p in sub.parameters[STRONG:]), shares
     assert shares.sum() == pytest.approx(STRONG)                # a K-dimensional projector's trace
+    # Covariance (ln units): the whitening width (0.7) in every kept direction, the data's (small) in the fitted ones.
+    v = sub.subspace.vectors
+    whitened = sub.covariance / 0.49
+    kept = np.linalg.svd(v, full_matrices=True)[2][STRONG:]           # an orthonormal basis of the kept directions
+    assert np.allclose(kept @ whitened @ kept.T, np.eye(N - STRONG), atol=1e-9)
+    assert np.all(np.linalg.eigvalsh(v @ whitened @ v.T) < 0.01)      # pinned to ≪ one width
+    assert np.all(np.linalg.eigvalsh(sub.covariance) > 0)
 
 
 def test_the_fit_moves_only_along_the_fitted_directions(world) -> None:  # noqa: F811

@@ -22,3 +22,6 @@ prior:
   widths:
     transmission.eccentric_ratio: 0.15
   strengths: [0, 0.3, 3, 30, .inf]   # .inf: keep the start (no fit)
+# `--cv` can also compare fitting only the K best-pinned directions (fish_twin.calibration.subspace),
+# e.g. `directions: [1, 2, 3, all]` here or `--directions 1,2,3,all`: each K at every strength above.
+# On the paper's 25 figures K = 1 predicts held-out items with 0.347 (leave one family out), the start 0.3435.

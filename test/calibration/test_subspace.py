@@ -159,3 +159,19 @@ def test_cv_in_one_process_reports_each_fold_fit_as_it_ends(world) -> None:  # n
                    progress=lambda msg: seen.append(Counting.calls) if msg.startswith("cv ") else None)
     assert len(seen) == 5
     assert seen == sorted(seen) and seen[0] < seen[1] < seen[-1] <= Counting.calls
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    ({"direction": [1]}, "unknown key(s) direction"),
+    ({"directions": [0]}, "must be 1..2"),
+])
+def test_bad_free_file_keys_exit_2_with_a_message(tmp_path: Path, capsys, extra: dict[str, object],
+                                                   message: str) -> None:
+    free_file = tmp_path / "free.yaml"
+    free_file.write_text(yaml.safe_dump({"free": ["fin_link.mass=1e-3:0.2:log",
+                                                  "fin_link.normal_drag_area=1e-5:0.05:log"], **extra}))
+    argv = ["calibrate", "--targets", str(config_file("targets/paper_targets.yaml")), "--free-file", str(free_file),
+            "--cv", "groups", "--out", str(tmp_path / "out.yaml")]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out.yaml").exists()

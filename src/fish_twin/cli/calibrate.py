@@ -116,6 +116,10 @@ def _free_specs(args: argparse.Namespace) -> tuple[list[str], Any, Any]:
         if not isinstance(data, dict) or not isinstance(data.get("free"), list) \
                 or not all(isinstance(s, str) for s in data["free"]):
             raise CalibrateCliError(f"{args.free_file}: expected 'free:' with a list of section.key=LO:HI[:log]")
+        unknown = sorted(set(map(str, data)) - {"free", "prior", "directions"})
+        if unknown:
+            raise CalibrateCliError(f"{args.free_file}: unknown key(s) {', '.join(unknown)} "
+                                    "(known: free, prior, directions)")
         specs.extend(data["free"])
         prior = data.get("prior")
         if prior is not None and not isinstance(prior, dict):

@@ -11,7 +11,9 @@ config/fish.yaml.
 Errors are RMS over the 25 weighted items of the unweighted ln(model/paper) (η_r through 1 − η_r).
 
 Usage: python bench/cv_variants.py --out DIR [--variants morison,reactive,reactive_damped] [--json FILE]
-Takes ~10 min per variant on 2 cores.
+       [--directions 1,2,3,5,all] [--prior-strength 0,3,inf]
+Takes ~10 min per variant on 2 cores; ``--directions`` (compare fitting only K directions,
+passed to ``calibrate``) multiplies that by the number of K.
 """
 
 from __future__ import annotations
@@ -48,13 +50,13 @@ def in_sample_error(path: Path) -> float:
     return float(np.sqrt(np.mean([u.error(r) ** 2 for u in units])))
 
 
-def run(variant: str, scheme: str, out: Path) -> dict[str, Any]:
+def run(variant: str, scheme: str, out: Path, extra: list[str]) -> dict[str, Any]:
     start, free = VARIANTS[variant]
     target = out / f"{variant}_cv_{scheme}.yaml"
     cmd = [sys.executable, "-c", "import sys; from fish_twin.cli.main import main; sys.exit(main(sys.argv[1:]))",
            "calibrate", "--targets",
            str(ROOT / "config/targets/paper_targets.yaml"), "--params", str(ROOT / start), "--free-file",
-           str(ROOT / free), "--cv", scheme, "--out", str(target), "--force"]
+           str(ROOT / free), "--cv", scheme, *extra, "--out", str(target), "--force"]
     t0 = time.perf_counter()
     with (out / f"{variant}_cv_{scheme}.log").open("w") as log:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -63,17 +65,30 @@ def run(variant: str, scheme: str, out: Path) -> dict[str, Any]:
             "fit_error": in_sample_error(target)}
 
 
+def chosen_key(cv: dict[str, Any]) -> str:
+    """The chosen candidate's key in the summary's ``cv_error``: ``3``, or ``λ=3 K=1`` with directions."""
+    strength = cv.get("chosen_strength", 0)
+    if "chosen_directions" not in cv:
+        return f"{strength:g}"
+    k = cv["chosen_directions"]
+    return f"λ={strength:g}" + ("" if k == "all" or strength == float("inf") else f" K={k}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--schemes", default="groups,5")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--directions", default=None, help="passed to calibrate: K directions to compare")
+    ap.add_argument("--prior-strength", default=None, help="passed to calibrate: strengths to compare")
     args = ap.parse_args()
+    extra = [a for opt, v in (("--directions", args.directions), ("--prior-strength", args.prior_strength))
+             if v is not None for a in (opt, v)]
     args.out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {}
     for variant in args.variants.split(","):
-        report[variant] = {s: run(variant, s, args.out) for s in args.schemes.split(",")}
+        report[variant] = {s: run(variant, s, args.out, extra) for s in args.schemes.split(",")}
         print(f"{variant}: " + json.dumps({s: {k: v for k, v in r.items() if k != "held_out_errors"}
                                            for s, r in report[variant].items()}), flush=True)
     print("\n| variant | start error | fit error (in sample) | CV error, leave one family out (λ) "
@@ -81,10 +96,10 @@ def main() -> int:
     print("|---|---|---|---|---|---|")
     for variant, r in report.items():
         g, k = r.get("groups", {}), r.get("5", {})
-        best_g = g.get("cv_error", {}).get(f"{g.get('chosen_strength', 0):g}", float("nan")) if g else float("nan")
-        best_k = k.get("cv_error", {}).get(f"{k.get('chosen_strength', 0):g}", float("nan")) if k else float("nan")
+        best_g = g.get("cv_error", {}).get(chosen_key(g), float("nan")) if g else float("nan")
+        best_k = k.get("cv_error", {}).get(chosen_key(k), float("nan")) if k else float("nan")
         print(f"| {variant} | {g.get('start_error', float('nan')):.3f} | {g.get('fit_error', float('nan')):.3f} "
-              f"| {best_g:.3f} ({g.get('chosen_strength')}) | {best_k:.3f} ({k.get('chosen_strength')}) "
+              f"| {best_g:.3f} ({chosen_key(g)}) | {best_k:.3f} ({chosen_key(k)}) "
               f"| {g.get('worst_group', '')} |")
     save_report(report, args.json)
     return 0

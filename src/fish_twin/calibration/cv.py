@@ -123,6 +123,10 @@ def make_splits(units: Sequence[Unit], cv: int | str, seed: int = 0) -> list[Fol
     return [Fold(f"fold {k + 1}/{cv}", tuple(sorted(int(i) for i in order[k::cv]))) for k in range(cv)]
 
 
+def _label(strength: float, directions: int | None) -> str:
+    return f"λ={strength:g}" + ("" if directions is None else f" K={directions}")
+
+
 @dataclass(frozen=True)
 class StrengthScore:
     """Cross-validation at one prior strength λ (and number of fitted directions K)."""
@@ -145,7 +149,7 @@ class StrengthScore:
     @property
     def label(self) -> str:
         """``λ=0.3`` or ``λ=0 K=2``."""
-        return f"λ={self.strength:g}" + ("" if self.directions is None else f" K={self.directions}")
+        return _label(self.strength, self.directions)
 
     def group_errors(self, units: Sequence[Unit]) -> dict[str, float]:
         """RMS held-out error per group."""
@@ -254,9 +258,7 @@ def cross_validate(problem: ResidualProblem, u0: np.ndarray, units: Sequence[Uni
     def done(c: int, k: int, result: Result) -> None:
         results[(c, k)] = result
         if progress is not None:
-            s, d = candidates[c]
-            label = f"λ={s:g}" + ("" if d is None else f" K={d}")
-            progress(f"cv {label} {folds[k].name}: fitted cost {result[1]:.6g}")
+            progress(f"cv {_label(*candidates[c])} {folds[k].name}: fitted cost {result[1]:.6g}")
 
     try:
         for c, (s, d) in enumerate(candidates):

@@ -7,12 +7,7 @@ the targets' w·ln(model/target) (:mod:`targets`) followed by the recordings' re
 errors (:mod:`observations`); cost = ½ Σ r². The Jacobian is by forward differences, each
 column warm-started from the base point's steady states, optionally on several processes.
 
-Uncertainty (:mod:`objective`): cov = s² (JᵀJ + P)⁻¹ (P the prior's precision, 0 without; pseudo-inverse then) with
-s² = 2 cost/(m − n_eff), n_eff the trace of the resolution matrix (1 if m ≤ n_eff),
-propagated to each parameter's unit. A parameter is *not identifiable* if it ends at a bound,
-if its relative sensitivity ‖∂r/∂ln x‖ is below 1e-3 of the largest, if it carries weight in a
-near-null direction of the scaled Jacobian (singular value below 1e-3 of the largest), or if
-its 1σ uncertainty exceeds its value (the data do not pin it down).
+Each fit reports every parameter's 1σ, identifiability and data share (:mod:`objective`).
 
 Priors (:mod:`prior`) append √λ (g(x) − g(c))/w per parameter (MAP fitting), and ``mask``
 fits a subset of the data residuals (cross-validation, :mod:`cv`); λ = ∞ keeps the start. Each

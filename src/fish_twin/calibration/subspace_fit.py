@@ -18,8 +18,8 @@ __all__ = ["fit_subspace"]
 
 
 def fit_subspace(problem: ResidualProblem, u0: np.ndarray, rank: int, *, mask: np.ndarray | None,
-                  prior: Prior | None, pool: Executor | None, max_nfev: int, tolerance: float,
-                  progress: Callable[[str], None] | None) -> FitOutcome:
+                 prior: Prior | None, pool: Executor | None, max_nfev: int, tolerance: float,
+                 progress: Callable[[str], None] | None) -> FitOutcome:
     """Least squares along the ``rank`` leading whitened directions at u0 (:mod:`subspace`).
 
     The posterior covariance (fitting scale g) is the data's within the subspace,
@@ -44,7 +44,6 @@ def fit_subspace(problem: ResidualProblem, u0: np.ndarray, rank: int, *, mask: n
             return np.asarray(np.vstack([jac0 if mask is None else jac0[mask], prior_jac]) @ sub.basis)
         return np.asarray(obj.jac(u) @ sub.basis)
 
-    status = "subspace"
     try:
         sol = least_squares(fun, np.zeros(rank), jac=jac, method="trf", x_scale=1.0, ftol=tolerance,
                             xtol=tolerance, gtol=tolerance, max_nfev=max_nfev)

@@ -35,8 +35,8 @@ def add_cv_options(p: argparse.ArgumentParser) -> None:
                    help="prior width for every free parameter without its own (ln units for log parameters)")
     p.add_argument("--directions", metavar="K[,K...]",
                    help="fit only the K leading directions of the prior-whitened Jacobian at the start and keep "
-                        "the rest there ('all': every parameter, the default); several are compared by --cv "
-                        "(default with --cv: the free file's directions, else all)")
+                        "the rest there, from one start ('all': every parameter, the default); several are compared "
+                        "by --cv (default with --cv: the free file's directions, else all)")
     p.add_argument("--bag-block-s", type=float, metavar="S",
                    help="cut each bag into S-second time blocks (cross-validation units, grouped by bag)")
 

@@ -159,6 +159,30 @@ def test_the_reactive_default_is_recovered_too_when_the_bounds_hold_it(tmp_path:
     assert narrow.cost > 1e3 * result.cost
 
 
+def test_cv_over_bag_blocks_compares_directions_from_the_free_file(
+        bags: list[Path], tmp_path: Path, params: FishParams, capsys) -> None:
+    """``directions:`` in the free file, bags cut into 2-s blocks: exact data need every direction.
+
+    Each fold's directions come from its own training blocks; fitting fewer than the four
+    parameters leaves held-out blocks worse predicted, so CV must choose all of them.
+    """
+    start = write_start(tmp_path, params, dict.fromkeys(NAMES, 1.25))
+    free_file = tmp_path / "free.yaml"
+    free_file.write_text(yaml.safe_dump({"free": FREE, "directions": [1, 2, "all"]}), encoding="utf-8")
+    out = tmp_path / "cv_k.yaml"
+    argv = ["calibrate", "--params", str(start), "--bag", str(bags[0]), "--bag", str(bags[1]),
+            "--free-file", str(free_file), "--cv", "groups", "--bag-block-s", "2", "--jobs", "1", "--out", str(out)]
+    assert main(argv) == 0
+    assert "λ=0 K=2" in capsys.readouterr().out
+    fitted = load_params(out)
+    cv = json.loads(fitted.provenance["cross_validation"])
+    assert cv["chosen_directions"] == "all", cv["cv_error"]
+    assert cv["cv_error"]["λ=0"] < 1e-4 < cv["cv_error"]["λ=0 K=2"] < cv["cv_error"]["λ=0 K=1"]
+    assert fitted.provenance["fitted_directions"].startswith("all")
+    for name in NAMES:
+        assert value(fitted, name) == pytest.approx(value(params, name), rel=0.02), name
+
+
 def test_unusable_bags_are_refused_with_the_reason(tmp_path: Path, bags: list[Path]) -> None:
     with pytest.raises(BagError, match="samples after"):
         bag_observation(bags[0], skip_s=100.0)

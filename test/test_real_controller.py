@@ -114,7 +114,11 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                 ros_context(domain) as (context, _, _):
             assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
             peer = Peer(context, qos_profile_sensor_data)          # best effort, as PX4-style controllers
-            assert spin_until(peer.executor, lambda: peer.pub.get_subscription_count() > 0, 30)
+            # Both ways discovered before the first command: every tail state is counted below, and under
+            # the CPU hog the tail_dynamics -> peer match can come after the peer -> tail one (a clean CI
+            # once saw 3 of 4456 states fewer; volatile states sent before that match are never seen).
+            assert spin_until(peer.executor, lambda: peer.pub.get_subscription_count() > 0
+                              and peer.node.count_publishers("/fish/tail/joint_states") > 0, 30)
             peer.start()
             t0 = time.monotonic()
             for k in range(int(rate * seconds)):

@@ -18,7 +18,6 @@ import sys
 import threading
 import time
 
-import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -33,6 +32,7 @@ from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
 from fish_twin.nodes.qos import latched_qos, reliable_qos
+from fish_twin.nodes.telemetry.stream import StreamMonitor
 
 from .graph_process import alive, running_graph
 from .ros_helpers import pace, ros_context, spin_until
@@ -124,21 +124,38 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             for k in range(int(rate * seconds)):
                 pace(t0 + k / rate)
                 peer.send(omega * k / rate, omega)
-            assert twin.spin_until(lambda: len(peer.windows) >= 7, 30)
+            # Every tail state taken by motor_power, then a fresh report. A stall of the loop over 16 ms
+            # (8 sample spacings) restarts the statistics window, so under the hog fewer than the 8
+            # windows of 9 s may come: at least 4 (2 skipped for the start, 2 compared).
+            def motor_done() -> bool:
+                motor, tail = twin.node_status("motor_power"), twin.node_status("tail_dynamics")
+                return bool(motor and tail) and int(motor[-1][2]["samples"]) == int(
+                    tail[-1][2]["commands_accepted"]) > 0.9 * rate * seconds
+            assert twin.spin_until(motor_done, 30)
             twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
+            motor = twin.node_status("motor_power")[-1][2]
+            assert len(peer.windows) >= 4, (len(peer.windows), motor)
             values = twin.node_status("tail_dynamics")[-1][2]
             assert int(values["integrator_restarts_nan"]) == 0
             # The reported jitter is what the publisher did: the robust spread of its last 512
-            # stamp steps (1.4826 MAD / √2), the same statistic on the stamps it sent (a message
-            # lost on the way moves the window by one, so agreement to 25 %).
-            steps = np.diff(np.asarray(peer.sent_stamps_ns, dtype=float) * 1e-9)[-512:]
-            robust = 1.4826 * float(np.median(np.abs(steps - np.median(steps)))) / math.sqrt(2.0)
+            # stamp steps (1.4826 MAD / √2, a stall's backlog left out), the same statistic on the
+            # stamps it sent (a message lost on the way moves the window by one: agreement to 25 %).
+            sent = StreamMonitor()
+            for ns in peer.sent_stamps_ns:
+                sent.add(ns * 1e-9)
             reported = float(values["stamp_jitter_s"])
-            print(f"stamp jitter: reported {reported:.3g} s, publisher's {robust:.3g} s, "
-                  f"the drive estimator's noise {float(values['stamp_noise_model_s']):.3g} s")
-            assert reported == pytest.approx(robust, rel=0.25), (reported, robust)
+            print(f"stamp jitter: reported {reported:.3g} s, publisher's {sent.jitter_s:.3g} s, "
+                  f"the drive estimator's noise {float(values['stamp_noise_model_s']):.3g} s; "
+                  f"{sent.catch_up} commands sent as a stalled loop's backlog; "
+                  f"rate {float(values['command_rate_hz']):.1f} Hz, missing {values['commands_missing']}; "
+                  f"{len(peer.windows)} windows, {motor['window_restarts_at_gaps']} restarts at gaps")
+            assert reported == pytest.approx(sent.jitter_s, rel=0.25), (reported, sent.jitter_s)
             assert float(values["stamp_noise_model_s"]) > 0.0
-            assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.1)
+            # The rate is the publisher's, whatever the hog did to its loop (a CI run once saw a
+            # 0.54 s stall: its 270-command backlog, 50 µs apart, read as 610 Hz and 8912 missing).
+            assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.05)
+            lost = len(peer.sent_stamps_ns) - int(values["commands_accepted"])
+            assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * rate * seconds
             # Every state tail_dynamics published reached the reliable subscriber here.
             assert twin.spin_until(lambda: peer.tail_states == int(
                 twin.node_status("tail_dynamics")[-1][2]["commands_accepted"]), 10), (

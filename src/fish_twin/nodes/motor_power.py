@@ -102,6 +102,7 @@ class MotorPower(TwinNode):
         self._origin = StampOrigin()
         self._window = PowerWindow(self.param("window_cycles"), aes_stiffness=self.installed,
                                    pes_stiffness=self.param("pes_stiffness"))
+        self._earlier_window_gaps = 0          # statistics restarts at holes, before the last rebuild
         self._state_pub = self.publisher(JointState, MOTOR_STATE)
         self._state_raw = layout_or_none(lambda: joint_state_layout(("motor",)), self.get_logger())
         self._float_raw = layout_or_none(lambda: RawLayout(Float64, Float64(), [("data", "d")]), self.get_logger())
@@ -148,6 +149,7 @@ class MotorPower(TwinNode):
             self._power_source = PowerSource[self.param("power_source").upper()]
         if set(names) & {"aes_thickness_mm", "aes_stiffness", "model_convention", "pes_stiffness",
                          "window_cycles", "power_source"}:
+            self._earlier_window_gaps += self._window.gaps
             self._window = PowerWindow(self.param("window_cycles"), aes_stiffness=self.installed,
                                        pes_stiffness=self.param("pes_stiffness"))
             self._measured = self._make_measured()
@@ -281,7 +283,7 @@ class MotorPower(TwinNode):
         values: dict[str, Any] = {
             "aes_stiffness": self.installed, "aes_setpoints": self.setpoints,
             "aes_setpoints_waiting": self._timing.pending if self._timing is not None else 0, "samples": self.samples,
-            "windows": self.windows,
+            "windows": self.windows, "window_restarts_at_gaps": self._earlier_window_gaps + self._window.gaps,
             "tail_states_missing": self.stream.missing, "tail_state_rate_hz": self.stream.rate_hz,
             "peak_torque": self.peak_torque, "torque_max": limits.torque_max,
             "peak_power": self.peak_power if self.samples else 0.0, "power_allowable": limits.power_allowable,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fish_twin.nodes.telemetry.stream import StreamMonitor
+from fish_twin.nodes.telemetry.stream import MIN_STEPS, StreamMonitor
 
 
 def feed(stamps: np.ndarray) -> StreamMonitor:
@@ -37,3 +37,109 @@ def test_a_clean_stream_has_no_jitter_and_uniform_jitter_its_rms() -> None:
     stamps = ticks + np.random.default_rng(4).uniform(-half_width, half_width, ticks.size)
     # steps are triangular: their MAD-based spread is 6 % above the rms √2·h/√3 (see the docstring)
     assert feed(stamps).jitter_s == pytest.approx(half_width / math.sqrt(3.0), rel=0.12)
+
+
+def stalled_stream(rate_hz: float, seconds: float, stalls: list[tuple[float, float]], sigma: float,
+                   seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps of a paced loop that stamps each message as it sends it: over a stall (start, length)
+    [s] it sends nothing, then its backlog 50 µs apart (as ``pace()`` in the ROS tests, and a
+    controller whose loop was descheduled). Returns the stamps and each one's tick index."""
+    rng = np.random.default_rng(seed)
+    period = 1.0 / rate_hz
+    stamps, ticks, busy_until = [], [], -math.inf
+    for k in range(int(seconds * rate_hz)):
+        due = k * period + rng.normal(0.0, sigma)
+        for start, length in stalls:
+            if start <= due < start + length:
+                busy_until = max(busy_until, start + length)
+        t = max(due, busy_until)
+        if stamps and t <= stamps[-1]:
+            t = stamps[-1] + 5e-5
+        busy_until = t if t > due else busy_until
+        stamps.append(t)
+        ticks.append(k)
+    return np.asarray(stamps), np.asarray(ticks)
+
+
+@pytest.mark.parametrize("restart", [False, True])
+def test_a_stalled_senders_backlog_is_neither_loss_nor_a_faster_rate(restart: bool) -> None:
+    # The CI failure: 500 Hz with a 0.54 s stall under a CPU hog; the backlog of 270 messages
+    # made the 64-step median 50 µs: 610 Hz reported at the end and 8912 "missing" of 0 lost.
+    stamps, _ = stalled_stream(500.0, 9.0, [(3.0, 0.54), (6.0, 0.03), (7.5, 0.2)], 3e-4, seed=5)
+    monitor = StreamMonitor()
+    rates = []
+    for t in stamps:
+        if restart and monitor.last_stamp is not None and t - monitor.last_stamp > 0.1:
+            monitor.reset()                     # tail_dynamics: the hold restarts the stream
+        monitor.add(float(t))
+        if monitor.received > 64:
+            rates.append(monitor.rate_hz)
+    assert min(rates) == pytest.approx(500.0, rel=0.05) and max(rates) == pytest.approx(500.0, rel=0.05)
+    # None was lost; a jitter of 15 % of the period makes one step in ~100 look like a loss.
+    assert monitor.missing <= 0.01 * monitor.received
+    assert monitor.catch_up > 270 + 15 + 100 - 10
+
+
+def test_losses_are_counted_through_stalls_and_late_stamps() -> None:
+    stamps, ticks = stalled_stream(500.0, 8.0, [(2.0, 0.3), (5.0, 0.05)], 1e-4, seed=6)
+    rng = np.random.default_rng(7)
+    keep = rng.random(stamps.size) > 0.03
+    in_stall = np.zeros(stamps.size, dtype=bool)
+    for start, length in [(2.0, 0.3), (5.0, 0.05)]:
+        in_stall |= (ticks * 2e-3 >= start - 2e-3) & (ticks * 2e-3 < start + length + 2e-3)
+    keep |= in_stall                       # a backlog message lost would be unknowable from stamps
+    stamps[1500] += 1.4e-3                 # one stamp 0.7 periods late: a long step, then a short one
+    monitor = feed(stamps[keep])
+    first = np.flatnonzero(keep)[MIN_STEPS + 1]          # losses count once the window has a period
+    # Exact but for a loss in the few steps after a backlog, where the lag left by the backlog can hide it.
+    assert monitor.missing == pytest.approx(np.count_nonzero(~keep[first:]), abs=5)
+    assert monitor.rate_hz == pytest.approx(500.0, rel=0.02)
+
+
+@pytest.mark.parametrize("new_rate_hz", [1000.0, 250.0])
+def test_a_real_rate_change_is_followed_within_a_window(new_rate_hz: float) -> None:
+    first = np.arange(1000) * 2e-3
+    second = first[-1] + np.arange(1, 1001) / new_rate_hz
+    monitor = feed(first)
+    for k, t in enumerate(second):
+        monitor.add(float(t))
+        if k >= 512 + 2 * 32:
+            assert monitor.rate_hz == pytest.approx(new_rate_hz, rel=1e-6), k
+    # Slower: until the check of the median step, each step looks like a loss (stamps cannot tell).
+    assert monitor.missing <= (2 * 32 * 500.0 / new_rate_hz if new_rate_hz < 500 else 0)
+
+
+def lagging_loop(rate_hz: float, n: int, seed: int) -> np.ndarray:
+    """Stamps of a loop that runs behind under load and catches up as fast as it can: each send
+    costs ~0.1 ms, 10 % are preempted for ~1.5 ms and 0.2 % for 10-40 ms (the stamps a CI run's
+    controller sent beside a CPU hog: steps from 0.1 ms to 7 ms around the 2 ms period)."""
+    rng = np.random.default_rng(seed)
+    t, out = 0.0, []
+    for k in range(n):
+        t = max(t + rng.exponential(1e-4), k / rate_hz)
+        u = rng.random()
+        t += rng.uniform(0.01, 0.04) if u < 0.002 else rng.exponential(1.5e-3) if u < 0.10 else 0.0
+        out.append(t)
+    return np.asarray(out)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_loop_running_behind_keeps_its_rate_and_loses_nothing(seed: int) -> None:
+    monitor = StreamMonitor()
+    rates = []
+    for t in lagging_loop(500.0, 4500, seed):
+        monitor.add(float(t))
+        if monitor.received > 600:
+            rates.append(monitor.rate_hz)
+    assert 495.0 < min(rates) and max(rates) < 505.0
+    assert monitor.missing <= 5                # of 4500, none lost
+    assert monitor.catch_up > 200
+
+
+def test_heavy_random_loss_is_counted_within_a_few_percent() -> None:
+    rng = np.random.default_rng(8)
+    ticks = np.arange(20000) * 1e-3
+    keep = rng.random(ticks.size) > 0.2
+    monitor = feed(ticks[keep] + rng.normal(0.0, 1e-5, int(keep.sum())))
+    assert monitor.missing == pytest.approx(np.count_nonzero(~keep), rel=0.05)
+    assert monitor.rate_hz == pytest.approx(1000.0, rel=1e-3)

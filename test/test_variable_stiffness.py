@@ -17,7 +17,7 @@ import yaml
 
 from fish_twin.bag.profile import read_profile_run
 from fish_twin.cli.main import main
-from fish_twin.live.profile_run import profile_metrics, run_profile
+from fish_twin.live.profile_run import fresh_window_starts, profile_metrics, run_profile
 from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
 from fish_twin.model.mission_profile import FrequencyProfile
 from fish_twin.model.params import FishParams
@@ -46,7 +46,10 @@ def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, 
     profile = FrequencyProfile.parse(PROFILE)
     table, minimum = model_table(params, params.pes_stiffness, GRID)
     scheduler = StiffnessScheduler(table, ScheduleSettings(), minimum=minimum)
-    offline = run_profile(params, profile, pes_stiffness=params.pes_stiffness, scheduler=scheduler, rate_hz=RATE_HZ)
+    # The offline windows on the recording's cycles: a CI run's motor_power began its windows two
+    # cycles after the offline run's first (0.5 s vs 1.5 s), which alone moved the variance 16 %.
+    offline = run_profile(params, profile, pes_stiffness=params.pes_stiffness, scheduler=scheduler, rate_hz=RATE_HZ,
+                          align_to=fresh_window_starts(live.windows))
     start, end = 4.0, 13.0
     expected = offline.scheduled_metrics(start_s=start, end_s=end)
     got = profile_metrics(live.t, live.power, live.windows, start_s=start, end_s=end)

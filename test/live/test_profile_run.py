@@ -13,7 +13,14 @@ import math
 import numpy as np
 import pytest
 
-from fish_twin.live.profile_run import ProfileRun, best_fixed_stiffness, run_profile
+from fish_twin.live.power_window import PowerWindow
+from fish_twin.live.profile_run import (
+    ProfileRun,
+    best_fixed_stiffness,
+    fresh_window_starts,
+    profile_metrics,
+    run_profile,
+)
 from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
 from fish_twin.model.analysis import tune
 from fish_twin.model.design import _pes_batch, mission_quadratic
@@ -91,3 +98,36 @@ def test_a_slower_actuator_saves_less(params: FishParams, mission_run: ProfileRu
     fast = mission_run.scheduled_metrics(start_s=2.0, end_s=19.0).power_var_w2
     assert slow.scheduled_metrics(start_s=2.0, end_s=19.0).power_var_w2 > fast
     assert math.isfinite(fast)
+
+
+def test_a_recording_whose_windows_begin_late_is_compared_on_its_own_cycles(params: FishParams,
+                                                                           mission_run: ProfileRun) -> None:
+    # motor_power that took its first tail state 1.1 s into the profile (discovery under load): its
+    # windows are the offline run's shifted by two cycles at 2 Hz.
+    run = mission_run
+    late = PowerWindow(6, aes_stiffness=0.0, pes_stiffness=params.pes_stiffness)
+    windows = []
+    for t, a, b, omega, kappa in zip(run.t, run.a, run.b, run.omega, run.aes_stiffness, strict=True):
+        if t < 1.1:
+            continue
+        late.aes_stiffness = float(kappa)
+        stats = late.add(float(t), MISSION.phase_at(float(t)) % (2 * math.pi), float(a), float(b),
+                         float(a + kappa * b), float(omega))
+        if stats is not None:
+            windows.append(stats)
+    starts = fresh_window_starts(windows)
+    assert starts == [pytest.approx(1.5, abs=2e-3)]
+    got = profile_metrics(run.t, run.power, windows, start_s=4.0, end_s=16.0)
+    shifted = got.relative_difference(run.scheduled_metrics(start_s=4.0, end_s=16.0))
+    aligned = run_profile(params, MISSION, pes_stiffness=params.pes_stiffness, scheduler=scheduler(params),
+                          align_to=starts).scheduled_metrics(start_s=4.0, end_s=16.0)
+    same = got.relative_difference(aligned)
+    assert shifted["power_var_w2"] > 0.05 and shifted["energy_j"] < 1e-12
+    assert same["power_var_w2"] < 1e-9 and same["energy_j"] < 1e-12 and got.windows == aligned.windows
+
+
+def test_fresh_window_starts_are_the_first_and_those_after_a_hole(mission_run: ProfileRun) -> None:
+    windows = mission_run.windows
+    assert fresh_window_starts(windows) == [windows[0].window_start_s]
+    holed = windows[:3] + windows[4:]
+    assert fresh_window_starts(holed) == [windows[0].window_start_s, windows[4].window_start_s]

@@ -26,7 +26,13 @@ from fish_twin.cli.options import (
     positive_float,
     value_list,
 )
-from fish_twin.live.profile_run import ProfileMetrics, best_fixed_stiffness, profile_metrics, run_profile
+from fish_twin.live.profile_run import (
+    ProfileMetrics,
+    best_fixed_stiffness,
+    fresh_window_starts,
+    profile_metrics,
+    run_profile,
+)
 from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
 from fish_twin.model.mission_profile import FrequencyProfile
 
@@ -78,9 +84,16 @@ def cmd_profile(args: argparse.Namespace) -> int:
         from fish_twin.bag.profile import read_profile_run
         live = read_profile_run(args.bag)
         got = profile_metrics(live.t, live.power, live.windows, start_s=start, end_s=end)
+        # The same cycles: the offline windows begin where the recording's do (profile_run.py).
+        starts = fresh_window_starts(live.windows)
+        aligned = run_profile(params, profile, pes_stiffness=k2, scheduler=StiffnessScheduler(
+            table, settings, minimum=minimum), rate_hz=args.rate, window_cycles=args.window_cycles,
+            duration_s=duration, align_to=starts).scheduled_metrics(start_s=start, end_s=end)
+        difference = got.relative_difference(aligned)
         out["live"] = {"scheduled": _metrics(got), "setpoints": len(live.setpoints),
-                       "relative_difference": got.relative_difference(scheduled)}
-        worst = max(got.relative_difference(scheduled)[k] for k in ("energy_j", "power_var_w2"))
+                       "offline_on_the_same_cycles": _metrics(aligned), "window_starts_s": starts,
+                       "relative_difference": difference}
+        worst = max(difference[k] for k in ("energy_j", "power_var_w2"))
         out["live"]["agrees_within_2_percent"] = bool(worst < 0.02)
     if args.out is not None:
         if args.out.exists():

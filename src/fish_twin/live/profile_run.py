@@ -11,7 +11,12 @@ motor power of any AES is P = A + κ1(t)·B (M12):
   windows, −Σ d·cov(A, B) / Σ d·var(B) (M14 over the mission), within the bounds.
 
 :func:`profile_metrics` is the one definition of energy, peak power and power variance, applied
-alike to the offline series and to a recording of the live graph.
+alike to the offline series and to a recording of the live graph. Windows begin at the first
+motor-phase wrap after their series starts (or after a hole): a live graph whose motor_power
+saw its first tail state a cycle later than the commander's first command has every window a
+cycle later, and over a profile whose frequency steps that alone moves the power variance
+(a CI run: 16 %, with energy and peak power equal). To compare like with like, run the offline
+profile with ``align_to`` = :func:`fresh_window_starts` of the recording.
 """
 
 from __future__ import annotations
@@ -125,13 +130,30 @@ class ProfileRun:
         return profile_metrics(self.t, self.power, self.windows, start_s=start_s, end_s=end_s)
 
 
+def fresh_window_starts(windows: Sequence[PowerStats], tolerance_s: float = 1e-3) -> list[float]:
+    """Start times [s] of the windows that do not follow on from the one before.
+
+    The first, and any after a hole: where a run aligned with them must begin its windows.
+    """
+    starts: list[float] = []
+    end: float | None = None
+    for w in sorted(windows, key=lambda x: x.window_start_s):
+        if end is None or abs(w.window_start_s - end) > tolerance_s:
+            starts.append(w.window_start_s)
+        end = w.window_start_s + w.window_duration_s
+    return starts
+
+
 def run_profile(params: FishParams, profile: FrequencyProfile, *, pes_stiffness: float,
                 scheduler: StiffnessScheduler | None, aes_stiffness: float = 0.0, rate_hz: float = 1000.0,
-                window_cycles: int = 6, duration_s: float | None = None) -> ProfileRun:
+                window_cycles: int = 6, duration_s: float | None = None,
+                align_to: Sequence[float] = ()) -> ProfileRun:
     """Run ``profile`` through the live layer, as the graph would.
 
     Commands at ``rate_hz`` [Hz] from t = 0 (as the commander) for ``duration_s`` [s] (default
-    the profile's); κ1 from ``scheduler`` or fixed at ``aes_stiffness`` [N m].
+    the profile's); κ1 from ``scheduler`` or fixed at ``aes_stiffness`` [N m]. Windows begin at
+    the first wrap, and again at each wrap of ``align_to`` [s] (a recording's window starts):
+    half a cycle before each, the open window is dropped.
     """
     duration = profile.duration_s if duration_s is None else duration_s
     integrator = TailIntegrator(params, pes_stiffness)
@@ -144,8 +166,12 @@ def run_profile(params: FishParams, profile: FrequencyProfile, *, pes_stiffness:
     count = 0
     windows: list[PowerStats] = []
     setpoints: list[tuple[float, float]] = []
+    resets = sorted(t0 - 0.5 / max(profile.frequency_at(t0), 1e-9) for t0 in align_to)
     for k in range(n + 1):
         t = k / rate_hz
+        while resets and t >= resets[0]:
+            resets.pop(0)
+            window.reset()
         phi = profile.phase_at(t)
         omega = 2.0 * math.pi * profile.frequency_at(t)
         phi %= 2.0 * math.pi

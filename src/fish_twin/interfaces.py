@@ -31,6 +31,7 @@ __all__ = [
     "TAIL_JOINT_STATES",
     "TAIL_WRENCH",
     "TUNER_AES_COMMAND",
+    "TUNER_AES_SETPOINT",
     "TUNER_OPTIMUM",
     "TWIN_TOPICS",
     "QosKind",
@@ -97,6 +98,11 @@ TUNER_OPTIMUM = Topic("tuner/optimal_aes_stiffness", _FLOAT64, QosKind.LATCHED)
 TUNER_AES_COMMAND = Topic("tuner/aes_stiffness_command", _FLOAT64, QosKind.LATCHED)
 """The κ1 setpoint [N m] of a variable-stiffness AES (stiffness_scheduler; motor_power follows it
 when ``follow_aes_stiffness_command`` is true)."""
+TUNER_AES_SETPOINT = Topic("tuner/aes_stiffness_setpoint", _JOINT_STATE, QosKind.STREAM)
+"""The same setpoint stamped: joint ``aes``, position κ1 [N m], header.stamp the command stamp it
+was decided at; a stream, every one delivered (the latched topic keeps only the last). motor_power
+installs each from the tail state after its stamp, whatever the transport did; once one came,
+the unstamped ones are not followed."""
 MOTOR_STATE_MEASURED = Topic("motor/state_measured", _JOINT_STATE, QosKind.INPUT)
 """A real fish's measured motor state (joint ``motor``: velocity [rad/s], effort [N m]); input."""
 MOTOR_POWER_MEASURED = Topic("motor/power_measured", _FLOAT64, QosKind.INPUT)
@@ -114,7 +120,8 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKi
 """Every node's status."""
 
 TWIN_TOPICS: tuple[Topic, ...] = (REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH, MOTOR_STATE, MOTOR_POWER,
-                                  AES_ENERGY, MOTOR_POWER_STATS, TUNER_OPTIMUM, TUNER_AES_COMMAND)
+                                  AES_ENERGY, MOTOR_POWER_STATS, TUNER_OPTIMUM, TUNER_AES_COMMAND,
+                                  TUNER_AES_SETPOINT)
 """Every topic the twin publishes (relative names), recorded by default."""
 
 RECORDED_ABSOLUTE: tuple[Topic, ...] = (DIAGNOSTICS,)

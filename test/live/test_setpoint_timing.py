@@ -93,3 +93,22 @@ def test_the_lag_floor_is_the_smallest_lag_of_the_last_one_to_two_windows() -> N
     assert floor.value is None
     with pytest.raises(ValueError, match="window_ns"):
         LagFloor(0)
+
+
+def test_a_stamped_setpoint_acts_from_the_state_after_its_stamp_however_late_it_came() -> None:
+    # The sender lagged: a setpoint decided at the command of 1.020 s arrives 60 ms late, while
+    # the states are received 1 ms after their stamps. The unstamped rule (arrival − floor) would
+    # install it from the state of 1.080 s, 29 states late; the stamped one from 1.022 s.
+    timing = SetpointTiming()
+    assert timing.stamped(3.0, 0, 0) == 3.0                       # no state yet: at once
+    feed(timing, 0, 500, 1 * MS)
+    decided = 1020 * MS
+    assert timing.stamped(4.25, decided, decided + 60 * MS) is None
+    got = feed(timing, 1000 * MS, 40, 1 * MS)
+    first = next(k for k, v in enumerate(got) if v is not None)
+    assert got[first] == 4.25 and 1000 * MS + first * PERIOD == decided + PERIOD
+    unstamped = SetpointTiming()
+    feed(unstamped, 0, 500, 1 * MS)
+    assert unstamped.setpoint(4.25, decided + 60 * MS) is None
+    late = next(k for k, v in enumerate(feed(unstamped, 1000 * MS, 60, 1 * MS)) if v is not None)
+    assert 1000 * MS + late * PERIOD == decided + 60 * MS            # the first at or after 1.079 s

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from fish_twin.nodes.motor_power import MotorPower
-from fish_twin.nodes.qos import latched_qos
+from fish_twin.nodes.qos import latched_qos, reliable_qos
 from fish_twin.nodes.stamps import s_to_stamp
 from fish_twin.nodes.stiffness_scheduler import StiffnessSchedulerNode
 
@@ -54,6 +54,20 @@ def test_setpoints_follow_the_frequency_and_motor_power_installs_them() -> None:
         assert spin_until(executor, lambda: motor.diagnostics.refused.get("bad_aes_command", 0) == 1
                           and scheduler.diagnostics.refused.get("non_finite", 0) == 1, 10), (
             motor.diagnostics.refused, scheduler.diagnostics.refused)
+        assert motor.installed == pytest.approx(expected, rel=1e-9)
+        # Followed stamped: every setpoint came on the stamped stream; an unstamped copy (latched,
+        # keep-last 1: a burst keeps only its last) is followed only until the first stamped one
+        # is in (it may arrive first), then ignored.
+        published = scheduler.scheduler.published
+        assert motor.stamped_setpoints == published > 1
+        unstamped_followed = motor.setpoints - motor.stamped_setpoints
+        assert unstamped_followed <= 1 and 0 < unstamped_followed + motor.unstamped_ignored <= published
+        bad_stamped = peer.create_publisher(JointState, "tuner/aes_stiffness_setpoint", reliable_qos())
+        assert spin_until(executor, lambda: bad_stamped.get_subscription_count() > 0, 10)
+        bad_stamped.publish(JointState(name=["pes"], position=[2.0]))
+        bad_stamped.publish(JointState(name=["aes"], position=[float("inf")]))
+        assert spin_until(executor, lambda: motor.diagnostics.refused.get("bad_aes_setpoint", 0) == 2, 10), (
+            motor.diagnostics.refused)
         assert motor.installed == pytest.approx(expected, rel=1e-9)
         for n in (scheduler, motor, peer):
             n.destroy_node()

@@ -28,6 +28,7 @@ from fish_twin.interfaces import (
     TAIL_JOINT_STATES,
     TAIL_WRENCH,
     TUNER_AES_COMMAND,
+    TUNER_AES_SETPOINT,
     TUNER_OPTIMUM,
     TWIN_TOPICS,
 )
@@ -106,7 +107,7 @@ class _GraphOnBag:
         ns = namespace.rstrip("/")
         self.topics = {t.name: t.resolve(ns) for t in TWIN_TOPICS}
         for t in TWIN_TOPICS:
-            if t not in (TUNER_OPTIMUM, TUNER_AES_COMMAND):      # no tuner or scheduler in a simulated bag
+            if t not in (TUNER_OPTIMUM, TUNER_AES_COMMAND, TUNER_AES_SETPOINT):   # no tuner or scheduler here
                 writer.add_topic(self.topics[t.name], t.type_name)
         self.omega = 2.0 * math.pi * frequency_hz
         self.rate_hz, self.t0_ns = rate_hz, t0_ns

@@ -11,8 +11,12 @@ against the offline run of the same profile).
 receive − stamp of the tail states over the last one to two ``window_s`` (the transport's own
 delay and any offset between the stamps' clock and the node's, without the backlog). A
 setpoint arriving at receive time r then takes effect from the first state stamped at or after
-r − floor, as on a real fish, where the actuator acts when the setpoint arrives. Before any
-state (no floor yet) a setpoint applies at once; after a restart of the stream (:meth:`restart`)
+r − floor, as on a real fish, where the actuator acts when the setpoint arrives. A stamped
+setpoint (:meth:`SetpointTiming.stamped`, the stamp of the command it was decided at) needs no
+floor: it takes effect from the first state stamped after it, as offline, even when its sender
+lagged (under load the scheduler's own lag, which no floor sees, left the live power variance
+2 % and the peak power 8 % off the offline run's). Before any state (no floor yet) a setpoint
+applies at once; after a restart of the stream (:meth:`restart`)
 or when held longer than ``max_hold_s`` of receive time, it applies with the next state.
 All times are integer nanoseconds.
 """
@@ -76,6 +80,17 @@ class SetpointTiming:
         if floor is None:
             return value
         self._held.append(_Held(arrival_ns - floor, arrival_ns, value))
+        self.held_total += 1
+        return None
+
+    def stamped(self, value: float, stamp_ns: int, arrival_ns: int) -> float | None:
+        """A setpoint ``value`` [N m] decided at ``stamp_ns``: the value to install now, or None.
+
+        Held, it is installed before the first state stamped after ``stamp_ns``.
+        """
+        if self.floor.value is None:
+            return value
+        self._held.append(_Held(stamp_ns + 1, arrival_ns, value))
         self.held_total += 1
         return None
 

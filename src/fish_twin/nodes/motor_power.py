@@ -9,9 +9,12 @@ whole motor cycles, ``motor/power_stats`` (Float64MultiArray, transient-local) l
 The installed AES is set by ``aes_stiffness`` [N m] or ``aes_thickness_mm``; the last one set
 wins. A change drops the open statistics window (its P_m would mix two stiffnesses). With
 ``follow_aes_stiffness_command`` true the AES is a variable-stiffness one: each setpoint on
-``tuner/aes_stiffness_command`` (Float64 [N m], from stiffness_scheduler) is installed from the
-tail state that was current when it arrived (:class:`~fish_twin.live.setpoint_timing.SetpointTiming`:
-not on a backlog of older states), and the windows go on (their P_m is that of the varying AES).
+``tuner/aes_stiffness_setpoint`` (JointState ``aes``, stamped with the command it was decided at,
+from stiffness_scheduler) is installed from the first tail state after its stamp; one on
+``tuner/aes_stiffness_command`` (Float64 [N m], unstamped, from any source) from the tail state
+that was current when it arrived, until a stamped one comes
+(:class:`~fish_twin.live.setpoint_timing.SetpointTiming`: not on a backlog of older states). The
+windows go on (their P_m is that of the varying AES).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from fish_twin.interfaces import (
     MOTOR_STATE_MEASURED,
     TAIL_JOINT_STATES,
     TUNER_AES_COMMAND,
+    TUNER_AES_SETPOINT,
     stamp_ns,
 )
 from fish_twin.live.command import CommandRejected
@@ -126,6 +130,9 @@ class MotorPower(TwinNode):
             if not self.lockstep.enabled:
                 self._timing = SetpointTiming()
             self.subscribe(Float64, TUNER_AES_COMMAND, self.on_aes_command)
+            self.subscribe(JointState, TUNER_AES_SETPOINT, self.on_aes_setpoint)
+        self.stamped_setpoints = 0                 # once one came, unstamped setpoints are not followed
+        self.unstamped_ignored = 0
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.samples = 0
         self.windows = 0
@@ -232,11 +239,32 @@ class MotorPower(TwinNode):
         if not (math.isfinite(kappa) and 0.0 <= kappa <= 100.0):
             self.diagnostics.refuse("bad_aes_command", f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
             return
+        if self.stamped_setpoints:
+            self.unstamped_ignored += 1           # the stamped copy on tuner/aes_stiffness_setpoint is followed
+            return
         self.setpoints += 1
         if self._timing is not None:
             due = self._timing.setpoint(kappa, self.get_clock().now().nanoseconds)
             if due is None:
                 return                            # installed with the tail state it belongs to
+        self.installed = self._window.aes_stiffness = kappa
+
+    def on_aes_setpoint(self, msg: JointState) -> None:
+        """A stamped κ1 setpoint (joint ``aes``, position [N m]): installed from the state after its stamp."""
+        try:
+            kappa = float(msg.position[list(msg.name).index("aes")])
+        except (ValueError, IndexError):
+            self.diagnostics.refuse("bad_aes_setpoint", "tuner/aes_stiffness_setpoint without an aes position")
+            return
+        if not (math.isfinite(kappa) and 0.0 <= kappa <= 100.0):
+            self.diagnostics.refuse("bad_aes_setpoint", f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
+            return
+        self.setpoints += 1
+        self.stamped_setpoints += 1
+        if self._timing is not None:
+            due = self._timing.stamped(kappa, stamp_ns(msg.header.stamp), self.get_clock().now().nanoseconds)
+            if due is None:
+                return
         self.installed = self._window.aes_stiffness = kappa
 
     def _make_measured(self) -> MeasuredPower:
@@ -282,6 +310,7 @@ class MotorPower(TwinNode):
         limits = self.fish.motor
         values: dict[str, Any] = {
             "aes_stiffness": self.installed, "aes_setpoints": self.setpoints,
+            "aes_setpoints_stamped": self.stamped_setpoints, "aes_commands_unstamped_ignored": self.unstamped_ignored,
             "aes_setpoints_waiting": self._timing.pending if self._timing is not None else 0, "samples": self.samples,
             "windows": self.windows, "window_restarts_at_gaps": self._earlier_window_gaps + self._window.gaps,
             "tail_states_missing": self.stream.missing, "tail_state_rate_hz": self.stream.rate_hz,

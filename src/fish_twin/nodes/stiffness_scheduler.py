@@ -4,8 +4,9 @@ From each ``reel/command`` (stamp, ω or the reel's φD, φ̇D; the same best-ef
 tail_dynamics, beside the tail rather than after it) it takes the schedule's κ1*(f = ω/2π), chases it with an
 actuator of time constant ``time_constant_s`` (the setpoint crosses the actuator's range in
 that time) behind a ``hysteresis`` band, and publishes the setpoint on
-``tuner/aes_stiffness_command`` (std_msgs/Float64 [N m], transient-local) at most every
-``publish_period_s`` of stamp time (:class:`fish_twin.live.stiffness_schedule.StiffnessScheduler`,
+``tuner/aes_stiffness_command`` (std_msgs/Float64 [N m], transient-local), and stamped with the
+command's stamp on ``tuner/aes_stiffness_setpoint`` (sensor_msgs/JointState, joint ``aes``), at
+most every ``publish_period_s`` of stamp time (:class:`fish_twin.live.stiffness_schedule.StiffnessScheduler`,
 the same one ``fish-twin profile`` runs offline). motor_power installs each setpoint when its
 ``follow_aes_stiffness_command`` is true (``run_twin.py --schedule`` sets both up).
 
@@ -26,7 +27,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fish_twin.interfaces import MOTOR_POWER_STATS, REEL_COMMAND_INPUT, TUNER_AES_COMMAND
+from fish_twin.interfaces import MOTOR_POWER_STATS, REEL_COMMAND_INPUT, TUNER_AES_COMMAND, TUNER_AES_SETPOINT
 from fish_twin.live.command import CommandRejected
 from fish_twin.live.power_window import PowerStats
 from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
@@ -74,6 +75,7 @@ class StiffnessSchedulerNode(TwinNode):
         self._origin = StampOrigin()
         self.scheduler = self._build()
         self._pub = self.publisher(Float64, TUNER_AES_COMMAND)
+        self._stamped_pub = self.publisher(JointState, TUNER_AES_SETPOINT)
         self.subscribe(JointState, REEL_COMMAND_INPUT, self.on_command)
         self.subscribe(Float64MultiArray, MOTOR_POWER_STATS, self.on_stats)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -124,6 +126,9 @@ class StiffnessSchedulerNode(TwinNode):
         if setpoint is not None:
             self.last_setpoint = setpoint
             self._pub.publish(Float64(data=setpoint))
+            stamped = JointState(name=["aes"], position=[setpoint])
+            stamped.header.stamp = msg.header.stamp
+            self._stamped_pub.publish(stamped)
 
     def on_stats(self, msg: Float64MultiArray) -> None:
         """``source: live``: a window's κ1* = −cov(A, B)/var(B) (M14) replaces its frequency bin."""

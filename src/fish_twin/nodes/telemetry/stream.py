@@ -7,8 +7,9 @@ messages, each stamped as it goes out: its steps scatter from microseconds to se
 but their sum does not, so the rate stays the sender's to the change of its lag over the
 window. A median of steps would not: half a window of backlog 50 µs apart reads as a rate many
 times the sender's (a CI run beside a CPU hog reported 610 Hz for 500 Hz), and each normal step
-after it as tens of losses (8912 "missing", none lost). Stamps of that CI run, replayed: rate
-498-506 Hz from the 600th message on, 0-1 missing of 4500.
+after it as tens of losses (8912 "missing", none lost). The stamps of three local runs of that
+test, replayed: 498-502 Hz from the 600th message on, 0-1 missing of 4500 (the median:
+433-4188 Hz, 945-1453 missing).
 
 Losses: a step of k periods p (over 1.5 p) leaves k − 1 messages missing. After such a gap the
 stream's lag behind that count is followed (leaking in ~8 steps, so a period a few % off does

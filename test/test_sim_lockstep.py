@@ -25,6 +25,7 @@ from fish_twin.live.power_window import PowerWindow
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.params import FishParams
+from fish_twin.runtime.shm_clean import held_port_mutexes
 
 from .graph_process import alive, running_graph
 
@@ -125,7 +126,13 @@ def test_a_killed_consumer_pauses_the_graph_and_its_replacement_resumes_without_
         assert graph.wait_for_line(r"lockstep consumer motor_power silent", 10), graph.output()[-2000:]
         assert twin.spin_until(lambda: len(graph.pids["motor_power"]) == 2, 20), graph.output()[-2000:]
         assert graph.wait_for_line(r"resuming after", 30), graph.output()[-2000:]
-        assert graph.wait_for_line(r"sim run complete", 120), graph.output()[-3000:]
+        if not graph.wait_for_line(r"sim run complete", 60):
+            # Say where the chain stopped: does the respawned motor_power get tail states, whose
+            # acks are missing, is a shared-memory port mutex left held (CI failed here 3 times).
+            status = {n: (twin.node_status(n)[-1][2] if twin.node_status(n) else None)
+                      for n in ("motor_power", "tail_dynamics", "bag_recorder")}
+            pytest.fail(f"no sim run complete 60 s after the resume; diagnostics {status}; held port "
+                        f"mutexes (port, owned) {held_port_mutexes()}\n{graph.output()[-3000:]}")
         twin.spin_until(lambda: False, 1.5)          # the recorder's last report
         twin_status = twin.node_status("bag_recorder")
         assert graph.proc.wait(60) == 0, graph.output()[-3000:]

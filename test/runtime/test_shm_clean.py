@@ -7,7 +7,7 @@ import fcntl
 import os
 from pathlib import Path
 
-from fish_twin.runtime.shm_clean import SHM_DIR, clean_stuck_port_mutexes, clean_zombie_shm
+from fish_twin.runtime.shm_clean import SHM_DIR, clean_stuck_port_mutexes, clean_zombie_shm, held_port_mutexes
 
 
 def test_only_unlocked_fast_dds_files_are_removed(tmp_path: Path) -> None:
@@ -41,6 +41,8 @@ def test_a_port_mutex_left_held_by_a_dead_process_is_removed_with_its_port() -> 
         (SHM_DIR / f"{owned}_el").write_bytes(b"")
         with open(SHM_DIR / f"{owned}_el", "ab") as held:
             fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)        # the owned port's listener is alive
+            report = dict(held_port_mutexes())
+            assert report[stuck] is False and report[owned] is True and free not in report
             assert clean_stuck_port_mutexes(stuck_wait_s=0.05) >= 2
         assert not (SHM_DIR / f"sem.{stuck}_mutex").exists() and not (SHM_DIR / stuck).exists()
         for port in (owned, free):

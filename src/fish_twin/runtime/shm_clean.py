@@ -25,7 +25,7 @@ import re
 import time
 from pathlib import Path
 
-__all__ = ["SHM_DIR", "clean_stuck_port_mutexes", "clean_zombie_shm"]
+__all__ = ["SHM_DIR", "clean_stuck_port_mutexes", "clean_zombie_shm", "held_port_mutexes"]
 
 SHM_DIR = Path("/dev/shm")
 _SEGMENT_LOCK = re.compile(r"^(fastdds|fastrtps)_[0-9a-z]{16}(_el|_sl)$")
@@ -68,6 +68,16 @@ def _owned(shm_dir: Path, port: str) -> bool:
     """Whether a living process holds one of the lock files of ``port``."""
     return any((shm_dir / f"{port}{suffix}").exists() and _locked(shm_dir / f"{port}{suffix}")
                for suffix in ("_el", "_sl"))
+
+
+def held_port_mutexes(shm_dir: Path = SHM_DIR) -> list[tuple[str, bool]]:
+    """The port mutexes held now, each with whether a living process owns its port (a diagnostic)."""
+    try:
+        names = os.listdir(shm_dir)
+    except OSError:
+        return []
+    ports = [m.group(1) for m in map(_PORT_MUTEX.match, names) if m]
+    return [(p, _owned(shm_dir, p)) for p in sorted(ports) if _held(shm_dir / f"sem.{p}_mutex")]
 
 
 def clean_stuck_port_mutexes(shm_dir: Path = SHM_DIR, stuck_wait_s: float = 0.5) -> int:

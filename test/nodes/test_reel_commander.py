@@ -24,8 +24,10 @@ def start(context, executor, **overrides):
     got: list[JointState] = []
     clocks: list[Clock] = []
     peer.create_subscription(JointState, "reel/command", got.append, 1000)
-    peer.create_subscription(Clock, "/clock", clocks.append, QoSProfile(depth=10,
-                                                                        reliability=ReliabilityPolicy.BEST_EFFORT))
+    # Reliable and deep: the ticks asserted are the publisher's (a best-effort reader of depth 10, busy
+    # with 2 kHz of commands in this one thread, once lost one in a clean CI run).
+    peer.create_subscription(Clock, "/clock", clocks.append, QoSProfile(depth=1000,
+                                                                        reliability=ReliabilityPolicy.RELIABLE))
     executor.add_node(node)
     executor.add_node(peer)
     return node, got, clocks

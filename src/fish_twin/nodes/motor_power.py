@@ -236,8 +236,7 @@ class MotorPower(TwinNode):
     def on_aes_command(self, msg: Float64) -> None:
         """A κ1 setpoint [N m] of the variable-stiffness AES: installed without a window reset."""
         kappa = float(msg.data)
-        if not (math.isfinite(kappa) and 0.0 <= kappa <= 100.0):
-            self.diagnostics.refuse("bad_aes_command", f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
+        if not self._valid_setpoint(kappa, "bad_aes_command"):
             return
         if self.stamped_setpoints:
             self.unstamped_ignored += 1           # the stamped copy on tuner/aes_stiffness_setpoint is followed
@@ -249,6 +248,13 @@ class MotorPower(TwinNode):
                 return                            # installed with the tail state it belongs to
         self.installed = self._window.aes_stiffness = kappa
 
+    def _valid_setpoint(self, kappa: float, reason: str) -> bool:
+        """Whether a κ1 setpoint [N m] is finite and in [0, 100]; refused under ``reason`` if not."""
+        if math.isfinite(kappa) and 0.0 <= kappa <= 100.0:
+            return True
+        self.diagnostics.refuse(reason, f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
+        return False
+
     def on_aes_setpoint(self, msg: JointState) -> None:
         """A stamped κ1 setpoint (joint ``aes``, position [N m]): installed from the state after its stamp."""
         try:
@@ -256,8 +262,7 @@ class MotorPower(TwinNode):
         except (ValueError, IndexError):
             self.diagnostics.refuse("bad_aes_setpoint", "tuner/aes_stiffness_setpoint without an aes position")
             return
-        if not (math.isfinite(kappa) and 0.0 <= kappa <= 100.0):
-            self.diagnostics.refuse("bad_aes_setpoint", f"AES stiffness setpoint {kappa!r} N m outside [0, 100]")
+        if not self._valid_setpoint(kappa, "bad_aes_setpoint"):
             return
         self.setpoints += 1
         self.stamped_setpoints += 1

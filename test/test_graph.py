@@ -41,16 +41,26 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
             rate = (int(v1[key]) - int(v0[key])) / (t1 - t0)
             assert rate == pytest.approx(1000.0, rel=0.10), (node, topics, rate)
         # Delivery to another process, by stamps (independent of when this process gets CPU):
-        # every 1 ms command stamp of a 2 s span arrives here on motor/state.
+        # every 1 ms command stamp of a 2 s span arrives here on motor/state. A span in which the
+        # commander itself stalled over 200 ms (it then restarts its grid: a clean local run saw a
+        # 220 ms gap, 219 "lost before tail_dynamics") is not the chain's loss: the next one is taken.
         stamps: list[int] = []
         sub = twin.node.create_subscription(JointState, "/fish/motor/state", lambda m: stamps.append(
             m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), reliable_qos())
         assert twin.spin_until(lambda: sub.get_publisher_count() > 0 and len(stamps) > 500, 20)
-        s0 = stamps[-1] + 500_000_000
-        assert twin.spin_until(lambda: bool(stamps) and stamps[-1] > s0 + 2_100_000_000, 20)
+
+        def stalls() -> int:
+            return int(twin.node_status("reel_commander")[-1][2]["stalls"])
+        for _ in range(3):
+            stalls_before, s0 = stalls(), stamps[-1] + 500_000_000
+            assert twin.spin_until(lambda s0=s0: bool(stamps) and stamps[-1] > s0 + 2_100_000_000, 20)
+            twin.spin_until(lambda: False, 1.2)                 # the commander's next report
+            if stalls() == stalls_before:
+                break
         span = [s for s in stamps if s0 <= s < s0 + 2_000_000_000]
         where = {"commands lost before tail_dynamics": twin.node_status("tail_dynamics")[-1][2]["commands_missing"],
                  "tail states lost before motor_power": twin.node_status("motor_power")[-1][2]["tail_states_missing"],
+                 "commander stalls": stalls(),
                  "gaps here [ms]": [round((b - a) * 1e-6) for a, b in itertools.pairwise(span)
                                     if b - a > 1_500_000][:10]}
         assert len(span) == pytest.approx(2000, abs=2), (len(span), where)

@@ -118,3 +118,25 @@ def test_a_frequency_profile_ramps_and_steps_with_a_continuous_angle() -> None:
         np.testing.assert_allclose(steps[away_from_step], trapezoid[away_from_step], atol=1e-9)
         assert not node.set_parameters([Parameter("frequency_profile", value="1:2,0:3")])[0].successful
         node.destroy_node()
+
+
+def test_a_stall_over_200_commands_restarts_the_grid_and_is_counted() -> None:
+    # Wall mode, driven by hand: up to 200 late ticks are sent at once on the grid; a longer
+    # stall (a descheduled process) restarts the grid from now, counted in /diagnostics.
+    with ros_context() as (context, executor, _):
+        node, _, _ = start(context, executor, rate_hz=1000.0, burst=1)
+        node._stop.set()                               # the wall thread stops; the test is the clock
+        node._thread.join(5)
+        assert not node._thread.is_alive()
+        now = [node._wall.now().nanoseconds]
+        node._now_ns = lambda: now[0]
+        node._catch_up()                               # up to date (perhaps after a stall at start)
+        sent, stalls = node.sent, node.stalls
+        now[0] += 150_000_000                          # 150 ms late: the 150 ticks go out
+        node._catch_up()
+        assert node.sent - sent == 150 and node.stalls == stalls
+        now[0] += 250_000_000                          # 250 ms: over 200, the grid restarts
+        node._catch_up()
+        assert node.stalls == stalls + 1 and node.last_sent_ns == now[0]
+        assert node.diagnostic_report()[2]["stalls"] == stalls + 1
+        node.destroy_node()

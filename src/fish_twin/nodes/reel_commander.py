@@ -101,6 +101,7 @@ class ReelCommander(TwinNode):
         self._grid_origin_ns: int | None = None
         self._last_ns: int | None = None
         self.sent = 0
+        self.stalls = 0                 # wall mode: stalls over _MAX_CATCH_UP ticks, after which the grid restarts
         self.last_sent_ns = 0
         self._timer = None
         self._driver: SimDriver | None = None
@@ -221,6 +222,11 @@ class ReelCommander(TwinNode):
         now = self._now_ns()
         if self._grid_origin_ns is None or now - self._tick_ns(self._tick_index, self._grid_origin_ns) > \
                 _MAX_CATCH_UP * self._period_ns:
+            if self._grid_origin_ns is not None:
+                self.stalls += 1
+                self.get_logger().warning(
+                    f"stalled {(now - self._tick_ns(self._tick_index, self._grid_origin_ns)) * 1e-6:.0f} ms, over "
+                    f"{_MAX_CATCH_UP} commands: the command grid restarts from now (those are not sent)")
             self._grid_origin_ns, self._tick_index = now, 0
         burst = self._burst
         # Due ticks go out when a whole burst is due (burst = 1: every tick as soon as it is due).
@@ -263,7 +269,7 @@ class ReelCommander(TwinNode):
                 level, note = WARN, f"; ×{values['achieved_factor']:.2f} achieved of ×{factor:g} requested"
         return level, f"commanding {frequency:g} Hz" + (" (profile)" if self._profile else "") + note, {**values,
             "frequency_hz": frequency, "rate_hz": self.param("rate_hz"),
-            "clock_mode": self.param("clock_mode"), "commands_sent": self.sent,
+            "clock_mode": self.param("clock_mode"), "commands_sent": self.sent, "stalls": self.stalls,
             "profile_origin_ns": self._t_ref_ns if self._profile is not None and self._t_ref_ns is not None else 0}
 
 

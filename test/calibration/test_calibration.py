@@ -111,3 +111,22 @@ def test_starts_are_the_current_values_then_a_spread(params: FishParams) -> None
     for j in range(len(free)):
         assert sorted(((spread[:, j] - 0.1) / 0.2).astype(int)) == [0, 1, 2, 3]
     assert np.array_equal(np.array(_starts(free, u0, 5, seed=3)), np.array(starts))
+
+
+def test_the_covariance_of_a_nearly_collinear_fit_is_written_exactly_symmetric(params: FishParams) -> None:
+    # A fit with a 1e-4 singular-value ratio (the reel and eccentric ratios of a real fit) gave a
+    # pinv 1e-14 off symmetric: calibrate wrote the file and then refused to load it.
+    from fish_twin.calibration.objective import identifiability
+    from fish_twin.model.uncertainty import uncertainty_from_mapping
+
+    free = parse_free(["transmission.reel_ratio=0.5:40:log", "transmission.eccentric_ratio=0.02:0.95",
+                       "fin_link.inertia=1e-8:1e-3:log", "fin_link.normal_drag_area=1e-5:0.05:log"], params)
+    rng = np.random.default_rng(0)
+    jac = rng.normal(size=(25, 4))
+    jac[:, 1] = 1e3 * jac[:, 0] + 1e-4 * rng.normal(size=25)
+    jac[:, 3] *= 1e-5
+    u = np.full(4, 0.5)
+    _, _, cov = identifiability(free, u, jac, cost=0.5, m=25, prior=None)
+    assert np.array_equal(cov, cov.T)
+    uncertainty_from_mapping({"parameters": [p.name for p in free], "log": [p.log for p in free],
+                              "covariance": cov.tolist()}, "fit")

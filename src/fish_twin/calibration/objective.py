@@ -182,6 +182,9 @@ def identifiability(free: Sequence[FreeParameter], u: np.ndarray, jac_u: np.ndar
     else:
         post = np.linalg.pinv(info)
         share = np.clip(np.diag(post @ info), 0.0, 1.0)
+    # inv/pinv of an ill-conditioned matrix is symmetric only to rounding (1e-14 off for a 1e-4
+    # singular value ratio), and a written file's covariance must be exactly symmetric to load.
+    post = 0.5 * (post + post.T)
     n_eff = float(share.sum())
     s2 = 2.0 * cost / (m - n_eff) if m > n_eff + 0.5 else 1.0
     cov_g = s2 * post

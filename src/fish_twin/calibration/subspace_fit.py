@@ -66,6 +66,7 @@ def fit_subspace(problem: ResidualProblem, u0: np.ndarray, rank: int, *, mask: n
     wv = w[:, None] * sub.vectors.T
     kept_proj = np.eye(n) - sub.vectors.T @ sub.vectors
     cov = s2 * (wv @ post_z @ wv.T) + (w[:, None] * kept_proj * w[None, :]) / (strength or 1.0)
+    cov = 0.5 * (cov + cov.T)                      # exactly symmetric, as a written file must be
     x = np.array([float(p.value(ui)) for p, ui in zip(free, u_fit, strict=True)])
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * np.where([p.log for p in free], x, 1.0)
     shares = sub.shares()

@@ -14,7 +14,7 @@ from fish_twin.cli.main import main
 from fish_twin.model.analysis import tune
 from fish_twin.model.errors import ParameterError
 from fish_twin.model.params import FishParams, load_params, params_from_mapping, params_to_mapping
-from fish_twin.model.stiffness import pes_stiffness
+from fish_twin.model.stiffness import aes_thickness, pes_stiffness
 from fish_twin.model.tune_interval import tune_intervals
 from fish_twin.model.uncertainty import ParameterUncertainty, propagate
 
@@ -75,6 +75,34 @@ def test_tune_intervals_report_stock_range_and_max_frequency(params: FishParams)
     lo, hi = out["stock_thickness_mm_range"]
     assert lo <= round(d["value"], 1) <= hi and lo < hi
     assert out["max_frequency_hz"]["low_95"] <= out["max_frequency_hz"]["value"] <= out["max_frequency_hz"]["high_95"]
+    assert out["determined"] and "warning" not in out
+
+
+def test_an_interval_the_covariance_does_not_determine_says_so_and_keeps_the_stock_inside_the_bounds(
+        params: FishParams, tmp_path: Path, capsys) -> None:
+    # 1σ of a factor 20 in both parameters (a plain fit of unpinned ones has tens of e-folds).
+    # One sigma point has no steady state at 4.5 Hz (f_max's grid): it is taken shorter, not fatal.
+    k2 = float(pes_stiffness(params, D2))
+    wide = with_cov(params, [[3.0**2, 0.0], [0.0, 3.0**2]])
+    out = tune_intervals(wide, F, k2)
+    k = out["aes_stiffness_optimal"]
+    assert k["sigma"] / k["value"] > 1.0 and not out["determined"]
+    assert "not determined" in out["warning"] and all(f"{n} (1σ a factor 20)" in out["warning"] for n in NAMES)
+    # The stock range stays inside the κ1 bounds at the centre (M17–M19), whatever the interval.
+    r = tune(params, F, k2)
+    lo, hi = out["stock_thickness_mm_range"]
+    assert d_in_mm(r.aes_stiffness_min, params) <= lo <= hi <= d_in_mm(r.aes_stiffness_max, params)
+    assert d_in_mm(k["low_95"], params) < lo and d_in_mm(k["high_95"], params) > hi   # clipped, both sides
+    # The CLI says so on stderr.
+    path = tmp_path / "wide.yaml"
+    path.write_text(yaml.safe_dump(params_to_mapping(wide)), encoding="utf-8")
+    assert main(["tune", "--frequency", "6", "--pes-thickness-mm", "0.5", "--interval", "--no-max-frequency",
+                 "--params", str(path)]) == 0
+    assert "WARNING: interval not determined" in capsys.readouterr().err
+
+
+def d_in_mm(stiffness: float, params: FishParams) -> float:
+    return float(aes_thickness(params, stiffness)) * 1e3
 
 
 def test_uncertainty_section_round_trips_and_bad_ones_are_refused(params: FishParams, md8_params: FishParams) -> None:

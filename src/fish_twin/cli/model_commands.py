@@ -88,6 +88,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
                            "(a file written by fish-twin calibrate has one)")
         result["interval_95"] = tune_intervals(params, args.frequency, k2, objective=Objective(args.objective),
                                                max_frequency=not args.no_max_frequency)
+        if "warning" in result["interval_95"]:
+            print(f"fish-twin tune: WARNING: interval {result['interval_95']['warning']}", file=sys.stderr)
     emit({**model_options(params), **result})
     return 0
 

@@ -4,6 +4,13 @@ A user picks a spring from κ1*: how sure the calibrated model is matters. The i
 from :func:`fish_twin.model.uncertainty.propagate` (sigma points along the covariance's
 principal directions) applied to :func:`fish_twin.model.analysis.tune` (M14/M15, M17–M19) and
 :func:`fish_twin.model.analysis.max_safe_frequency` (M20) at the same condition.
+
+Sigma points are a linearisation: they hold while a 1σ step changes each output by less than a
+factor e (:data:`DETERMINED_LN_SIGMA`). A plain fit (λ = 0) of parameters the data do not pin
+down has 1σ of tens of e-folds (reel ratio 79× its value on the paper's figures), and gave κ1*
+in 3e-55…6e55 N m. Such a result says ``determined: false`` with the parameters to blame, and
+its stock range is kept to the thicknesses inside the κ1 bounds (M17–M19): no spring outside
+them is a candidate anyway.
 """
 
 from __future__ import annotations
@@ -13,10 +20,21 @@ from typing import Any
 
 from fish_twin.model.analysis import Objective, max_safe_frequency, tune
 from fish_twin.model.params import FishParams, ModelConvention
-from fish_twin.model.stiffness import aes_stiffness
-from fish_twin.model.uncertainty import propagate
+from fish_twin.model.stiffness import aes_stiffness, aes_thickness
+from fish_twin.model.uncertainty import ParameterUncertainty, propagate
 
-__all__ = ["tune_intervals"]
+__all__ = ["DETERMINED_LN_SIGMA", "tune_intervals"]
+
+DETERMINED_LN_SIGMA = 1.0
+"""Largest 1σ of an output in ln units (a factor e) for which its interval counts as determined."""
+
+
+def _undetermined(u: ParameterUncertainty) -> list[str]:
+    """The parameters whose own 1σ exceeds a factor e (ln units; relative for linear ones), widest first."""
+    sd = [float(v) ** 0.5 for v in u.matrix().diagonal()]
+    wide = sorted(((s, n) for s, n, log in zip(sd, u.parameters, u.log, strict=True)
+                   if log and s > DETERMINED_LN_SIGMA), reverse=True)
+    return [f"{n} (1σ a factor {math.exp(s):.2g})" for s, n in wide]
 
 
 def tune_intervals(params: FishParams, frequency_hz: float, pes_stiffness: float, *,
@@ -38,15 +56,29 @@ def tune_intervals(params: FishParams, frequency_hz: float, pes_stiffness: float
 
     intervals = propagate(params, outputs)
     step_mm = params.spine.stock_thickness_step * 1e3
+    centre = tune(params, frequency_hz, pes_stiffness, objective=objective, convention=convention)
+    # Stock inside the κ1 bounds at the centre (M19): the springs a user could fit at all.
+    lo_b = math.ceil(aes_thickness(params, centre.aes_stiffness_min) * 1e3 / step_mm - 1e-9) * step_mm
+    hi_b = max(math.floor(aes_thickness(params, centre.aes_stiffness_max) * 1e3 / step_mm + 1e-9) * step_mm, lo_b)
     d = intervals["aes_thickness_optimal_mm"]
-    lo = max(round(math.floor(d.low / step_mm + 0.5) * step_mm, 6), step_mm)
-    hi = max(round(math.floor(d.high / step_mm + 0.5) * step_mm, 6), step_mm)
+    lo = round(min(max(math.floor(d.low / step_mm + 0.5) * step_mm, lo_b, step_mm), hi_b), 6)
+    hi = round(min(max(math.floor(d.high / step_mm + 0.5) * step_mm, lo_b, step_mm), hi_b), 6)
     u = params.uncertainty
     assert u is not None
-    return {
+    widest = max((iv.sigma / iv.value for iv in intervals.values() if iv.log_scale and iv.value > 0), default=0.0)
+    out: dict[str, Any] = {
         **{name: iv.as_dict() for name, iv in intervals.items()},
         "stock_thickness_mm_range": [lo, hi],
         "stock_stiffness_range": [float(aes_stiffness(params, lo * 1e-3)), float(aes_stiffness(params, hi * 1e-3))],
+        "determined": widest <= DETERMINED_LN_SIGMA,
         "basis": (f"the parameter file's posterior covariance of {len(u.parameters)} calibrated parameters "
                   f"({next(iter(intervals.values())).evaluations} model evaluations, sigma points)"),
     }
+    if not out["determined"]:
+        blame = _undetermined(u)
+        out["warning"] = (f"not determined: an output's 1σ is a factor {math.exp(widest):.3g} (the limit of sigma "
+                          f"points is a factor e); the file's covariance is wide in "
+                          f"{', '.join(blame) if blame else 'a combination of its parameters'}. "
+                          "Calibrate with a prior chosen by --cv, or fit --directions, for a usable interval; "
+                          "the stock range is kept inside the κ1 bounds")
+    return out

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fish_twin.model.errors import ParameterError
+from fish_twin.model.errors import ParameterError, SteadyStateError
 
 if TYPE_CHECKING:
     from fish_twin.model.params import FishParams
@@ -143,10 +143,11 @@ def propagate(params: FishParams, outputs: Callable[[FishParams], Mapping[str, f
     for d in _directions(u.matrix()):
         sides: list[tuple[dict[str, float], float]] = []
         for sign in (1.0, -1.0):
-            for shrink in (1.0, 0.5, 0.25):            # a step out of a parameter's valid range: shorter
+            # A step out of a parameter's valid range, or to a fish with no steady state: shorter.
+            for shrink in (1.0, 0.5, 0.25):
                 try:
                     y = {k: float(v) for k, v in outputs(_shifted(params, u, sign * shrink * d)).items()}
-                except ParameterError:
+                except (ParameterError, SteadyStateError):
                     continue
                 evaluations += 1
                 sides.append((y, shrink))

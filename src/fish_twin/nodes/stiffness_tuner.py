@@ -175,9 +175,12 @@ class StiffnessTuner(TwinNode):
             raise FishTwinError(f"interval: {self.fish.source} has no uncertainty section (use a file written "
                                 "by fish-twin calibrate, e.g. config/fish.yaml)")
         objective = Objective(self.param("objective")) if self._source() is TuneSource.MODEL else Objective.VARIANCE
-        return {"of": "model", **tune_intervals(self.fish, result.frequency_hz, result.pes_stiffness,
-                                                objective=objective,
-                                                convention=ModelConvention(self.param("model_convention")))}
+        out = {"of": "model", **tune_intervals(self.fish, result.frequency_hz, result.pes_stiffness,
+                                               objective=objective,
+                                               convention=ModelConvention(self.param("model_convention")))}
+        if "warning" in out:
+            self.get_logger().warning(f"interval {out['warning']}")
+        return out
 
     def on_tune(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/tune``: the report as YAML, or success=false with the reason."""

@@ -192,3 +192,21 @@ def test_strengths_parse_sorted_and_unique() -> None:
     assert parse_strengths("3, 0,0.3,3") == (0.0, 0.3, 3.0)
     with pytest.raises(CalibrationError):
         parse_strengths("")
+
+
+@pytest.mark.parametrize(("free", "extra", "warned"), [
+    (["fin_link.mass=3e-3:0.1:log", "fin_link.added_mass_coefficient=0.1:200:log"], [], True),  # collinear pair
+    (["fin_link.com_distance=0.005:0.12:log"], [], False),                                     # pinned down
+    (["fin_link.mass=3e-3:0.1:log", "fin_link.added_mass_coefficient=0.1:200:log"],
+     ["--prior-width", "0.7", "--prior-strength", "3"], False),                                # a prior holds them
+])
+def test_a_plain_fit_of_unidentifiable_parameters_warns_that_nothing_checked_its_prediction(
+        tmp_path: Path, capsys, free: list[str], extra: list[str], warned: bool) -> None:
+    argv = ["calibrate", "--targets", str(config_file("targets/paper_targets.yaml")),
+            "--params", str(config_file("start/fish_model_md9.yaml")), *[f"--free={f}" for f in free], *extra,
+            "--max-evaluations", "3", "--out", str(tmp_path / "out.yaml")]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert ("not identifiable by these data" in err) is warned, err
+    if warned:
+        assert "WARNING: 2 of 2 fitted parameters" in err and "run it again with --cv groups" in err

@@ -15,6 +15,7 @@ import json
 import math
 import os
 import re
+import sys
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -281,7 +282,25 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     print(_parameter_table(result))
     _write_params(args.out, Path(params.source), result, _provenance(args, result))
     print(f"wrote {args.out}")
+    _warn_unchecked_overfit(result)
     return 0
+
+
+def _warn_unchecked_overfit(result: CalibrationResult) -> None:
+    """Warn (stderr) when a fit without cross-validation or prior moved parameters the data do not pin down.
+
+    Such a fit follows the data's noise along those directions. On the paper's 25 figures the plain
+    fit of the reactive variant predicts held-out families with 0.49 against its start's 0.34 (issue 12).
+    """
+    if result.cross_validation is not None or (result.prior is not None and result.prior.strength > 0):
+        return
+    loose = [p.name for p in result.parameters if not p.identifiable]
+    if loose:
+        print(f"fish-twin calibrate: WARNING: {len(loose)} of {len(result.parameters)} fitted parameters are not "
+              f"identifiable by these data ({', '.join(loose)}), and nothing checked that this fit predicts "
+              "better than its start: run it again with --cv groups (or --cv K), which picks a prior strength "
+              "(or --directions) by held-out error and keeps the start when no fit predicts better",
+              file=sys.stderr)
 
 
 def add_calibration_commands(sub: Any) -> None:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import sys
 import tempfile
 import time
@@ -29,6 +28,7 @@ from fish_twin.bag.analyze import analyze_bag
 from fish_twin.bag.simulate import write_simulated_bag
 from fish_twin.bag.writer import BagWriter, typestore
 from fish_twin.model.params import load_params
+from fish_twin.runtime.domains import claim_domain
 
 
 def write_rate(tmp: Path, storage: str, n: int = 200_000) -> float:
@@ -63,7 +63,7 @@ def recorded_share(bag: Path) -> dict[str, float]:
 
 
 def recorder_run(tmp: Path, seconds: float) -> dict[str, Any]:
-    domain = random.randint(10, 101)
+    domain = claim_domain(10, 101).domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     bag = tmp / "live"
     with running_graph(domain, "--record", str(bag)) as graph:

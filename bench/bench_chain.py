@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import subprocess
 import sys
 from pathlib import Path
@@ -38,6 +37,7 @@ from bench_common import save_report
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.domains import claim_domain
 
 ROLE = r'''
 import sys, time, rclpy
@@ -179,7 +179,7 @@ rclpy.try_shutdown()
 def one(count: int, mode: str) -> dict[str, Any]:
     """One run of the chain: per role, messages handled, wall span [s] and CPU [s] over it."""
     src = str(Path(__file__).resolve().parents[1] / "src")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(claim_domain(120, 200).domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     use_fast_discovery(env)
     code = ROLE.format(src=src)
     procs = {role: subprocess.Popen([sys.executable, "-c", code, role, str(count), mode], env=env,

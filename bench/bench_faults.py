@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import statistics
 import sys
@@ -25,6 +24,7 @@ from sensor_msgs.msg import JointState
 from fish_twin.client import TwinClient
 from fish_twin.nodes.qos import reliable_qos
 from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.domains import claim_domain
 
 
 def rss_mib(pid: int) -> float:
@@ -36,7 +36,7 @@ def rss_mib(pid: int) -> float:
 
 
 def domain_env() -> int:
-    domain = random.randint(10, 101)
+    domain = claim_domain(10, 101).domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     use_fast_discovery(os.environ)

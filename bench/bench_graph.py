@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import re
 import statistics
 import sys
@@ -30,6 +29,7 @@ from bench_common import cpu_seconds, running_graph, save_report
 
 from fish_twin.client import TwinClient
 from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.domains import claim_domain
 
 
 def status_value(twin: TwinClient, node: str, key: str) -> int:
@@ -65,7 +65,7 @@ def stop_and_count(graph: Any, twin: TwinClient, drain_s: float) -> dict[str, An
 
 
 def start_domain() -> int:
-    domain = random.randint(10, 101)
+    domain = claim_domain(10, 101).domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return domain
@@ -121,7 +121,7 @@ def sim_run(rtf: float, seconds: float = 10.0) -> dict[str, Any]:
 def bare_subscriber_floor(seconds: float = 8.0) -> float:
     """CPU of a do-nothing rclpy subscriber receiving 1 kHz JointState (the ROS floor)."""
     import subprocess
-    domain = random.randint(10, 101)
+    domain = claim_domain(10, 101).domain
     code_pub = ("import rclpy,time;from rclpy.node import Node;from sensor_msgs.msg import JointState\n"
                 "rclpy.init();n=Node('p');p=n.create_publisher(JointState,'x',100);m=JointState();m.name=['a']\n"
                 "m.position=[1.0]\nt=time.monotonic()\nwhile True:\n t+=0.001;time.sleep(max(0,t-time.monotonic()))"

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import subprocess
 import sys
 from pathlib import Path
@@ -27,6 +26,7 @@ from bench_common import save_report
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.domains import claim_domain
 
 ROLE = r'''
 import sys, time, rclpy
@@ -78,7 +78,7 @@ rclpy.try_shutdown()
 
 def one(count: int, extra_env: dict[str, str], role: str = "pub") -> dict[str, Any]:
     src = str(Path(__file__).resolve().parents[1] / "src")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env = dict(os.environ, ROS_DOMAIN_ID=str(claim_domain(120, 200).domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                **extra_env)
     use_fast_discovery(env)
     code = ROLE.format(src=src)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import re
 import statistics
 import subprocess
@@ -29,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from bench_common import cpu_seconds, running_graph, save_report
+
+from fish_twin.runtime.domains import claim_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVER = ("import json, sys; sys.path.insert(0, {bench!r}); import bench_sim; "
@@ -48,7 +49,7 @@ def run_in(tree: Path, seconds: float, record: bool, params: Path | None) -> dic
 
 
 def run(seconds: float, record: bool, factor: str, params: Path | str | None = None) -> dict[str, Any]:
-    domain = random.randint(120, 200)
+    domain = claim_domain(120, 200).domain
     args = ["--sim", "--real-time-factor", factor, "--sim-duration", str(seconds)]
     if params is not None:
         args += ["--fish-params", str(params)]

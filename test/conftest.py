@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,15 @@ from fish_twin.model.params import FishParams, load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
+
+
+@pytest.fixture(autouse=True)
+def _release_claimed_domains() -> Iterator[None]:
+    """Every domain a test claimed (ros_helpers.private_domain) is free again once it ends."""
+    yield
+    from .ros_helpers import release_domains
+
+    release_domains()
 
 
 @pytest.fixture

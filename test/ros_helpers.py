@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -14,13 +13,24 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.domains import DomainClaim, claim_domain
 from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
+
+_CLAIMS: list[DomainClaim] = []
 
 
 def private_domain() -> int:
-    """A domain id for one test graph (the launcher's default range is 10..101 too; tests
-    pick at random and set it explicitly, so two graphs never share one in a run)."""
-    return random.randint(1, 101)
+    """A domain id for one test graph, claimed on this host (fish_twin.runtime.domains): no other
+    test run, twin or ROS 2 graph on the machine uses it. Released after the test (conftest)."""
+    claim = claim_domain(1, 101)
+    _CLAIMS.append(claim)
+    return claim.domain
+
+
+def release_domains() -> None:
+    """Release the domains this process claimed for the test that ended."""
+    while _CLAIMS:
+        _CLAIMS.pop().release()
 
 
 @contextmanager

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from fish_twin.model.params import FishParams, load_params
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
 from fish_twin.paths import REPO_ROOT
+from fish_twin.runtime.domains import claim_domain
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--frequency", type=float, default=6.0)
     ap.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo", help="log directory")
     args = ap.parse_args(argv)
-    domain = random.randint(10, 101)
+    claim = claim_domain(10, 101)          # held until the demo exits
+    domain = claim.domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     args.out.mkdir(parents=True, exist_ok=True)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -25,6 +24,7 @@ from typing import IO
 from fish_twin.interfaces import SIM_DONE
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
+from fish_twin.runtime.domains import DomainClaim, claim_domain
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
 from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
 
@@ -156,12 +156,22 @@ class Launcher:
         return [c.process.returncode if c.process else None for c in self.children]
 
 
+_HELD: list[DomainClaim] = []
+"""Domain ids this process claimed (held for its life: the graph runs in them)."""
+
+
 def ros_env(domain_id: int | None, isolate: bool) -> dict[str, str]:
-    """The children's environment: private domain + localhost-only discovery unless opted out."""
+    """The children's environment: private domain + localhost-only discovery unless opted out.
+
+    The private domain is one no other graph on this host uses (:func:`~fish_twin.runtime.domains.claim_domain`).
+    """
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
     if isolate:
-        env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(10, 101))
+        if domain_id is None:
+            _HELD.append(claim_domain(10, 101))
+            domain_id = _HELD[-1].domain
+        env["ROS_DOMAIN_ID"] = str(domain_id)
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     elif domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -222,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--record", type=Path, default=None, metavar="DIR",
                     help="also run bag_recorder into the new bag directory DIR (must not exist)")
     ap.add_argument("--respawn", action="store_true", help="restart a node that dies")
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random private one)")
+    ap.add_argument("--domain-id", type=int, default=None,
+                    help="ROS_DOMAIN_ID (default: one in 10..101 that no other graph on this host uses)")
     ap.add_argument("--no-isolation", action="store_true",
                     help="use the environment's domain and discovery range (e.g. to reach a real fish)")
     ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",

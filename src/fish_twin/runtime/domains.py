@@ -1,0 +1,117 @@
+"""A ROS domain id no other graph on this host uses, for an isolated twin or a test graph.
+
+A random id from 101 collides: two test runs at once on one machine (a shared CI host, or a
+developer's loop beside CI) drew the same domain, and a sim-mode graph then took a wall-clock
+graph's messages (its tail_dynamics refused a stamp 1.8e9 s ahead, motor_power logged
+"incompatible QoS … DURABILITY", and the test failed). :func:`claim_domain` takes an id that is
+
+- not claimed by another process of ours: an ``flock`` on ``<tmp>/fish_twin_domains/<id>.lock``,
+  held until :meth:`DomainClaim.release` or the process's exit (the kernel drops it then, so a
+  killed process leaves nothing held);
+- not in use by anyone: no UDP socket bound on the metatraffic unicast port of participants
+  0…7 of that domain (RTPS's well-known ports, 7400 + 250·d + 10 + 2·p; Fast DDS binds them
+  without address reuse, so another ROS 2 graph there makes our bind fail).
+
+Where the lock directory cannot be written (another user's, read-only), the port check alone
+decides. Domain ids ≤ 232 (the last whose ports fit in 16 bits).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import os
+import random
+import socket
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["DOMAIN_MAX", "DomainClaim", "claim_domain", "domain_in_use", "metatraffic_port"]
+
+DOMAIN_MAX = 232
+"""The highest ROS domain id whose RTPS ports fit in 16 bits."""
+PROBED_PARTICIPANTS = 8
+"""Participant indices whose ports are probed (a graph's first participants take the lowest)."""
+
+
+def metatraffic_port(domain: int, participant: int = 0) -> int:
+    """The RTPS metatraffic unicast port of ``participant`` in ``domain`` (PB 7400, DG 250, PG 2, d1 10)."""
+    return 7400 + 250 * domain + 10 + 2 * participant
+
+
+def domain_in_use(domain: int, participants: int = PROBED_PARTICIPANTS) -> bool:
+    """Whether a process on this host has bound a metatraffic port of ``domain`` (participants 0…n−1)."""
+    for p in range(participants):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", metatraffic_port(domain, p)))
+            except OSError as exc:
+                if exc.errno == errno.EADDRINUSE:
+                    return True
+                raise
+    return False
+
+
+def _lock_dir() -> Path | None:
+    path = Path(tempfile.gettempdir()) / "fish_twin_domains"
+    try:
+        path.mkdir(mode=0o1777, exist_ok=True)
+        return path if os.access(path, os.W_OK) else None
+    except OSError:
+        return None
+
+
+@dataclass
+class DomainClaim:
+    """A domain id this process holds (see the module docstring); :meth:`release` it when done."""
+
+    domain: int
+    _fd: int | None = None
+
+    def release(self) -> None:
+        """Let other processes claim the id (idempotent)."""
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)          # closing drops the flock
+            self._fd = None
+
+
+def _try_lock(directory: Path, domain: int) -> int | None:
+    """An fd holding ``directory/<domain>.lock`` exclusively, or None if another holder has it."""
+    fd = os.open(directory / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def claim_domain(low: int = 10, high: int = 101, *, rng: random.Random | None = None,
+                 lock_dir: Path | None = None) -> DomainClaim:
+    """A free domain id in ``low…high`` (inclusive), tried in random order; raises RuntimeError if none.
+
+    ``lock_dir`` defaults to ``<tmp>/fish_twin_domains``.
+    """
+    if not 0 <= low <= high <= DOMAIN_MAX:
+        raise ValueError(f"domain range {low}..{high}: expected 0 <= low <= high <= {DOMAIN_MAX}")
+    order = list(range(low, high + 1))
+    (rng or random.Random()).shuffle(order)
+    directory = lock_dir if lock_dir is not None else _lock_dir()
+    for d in order:
+        fd: int | None = None
+        if directory is not None:
+            try:
+                fd = _try_lock(directory, d)
+            except OSError:
+                fd = -1                      # no lock file here: the port check alone
+            if fd is None:
+                continue
+        claim = DomainClaim(d, fd if fd is not None and fd >= 0 else None)
+        if domain_in_use(d):
+            claim.release()
+            continue
+        return claim
+    raise RuntimeError(f"no free ROS domain id in {low}..{high} on this host")

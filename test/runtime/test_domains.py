@@ -1,0 +1,95 @@
+"""Domain ids claimed on the host: never one another process of ours holds, never one in use."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import rclpy
+
+from fish_twin.runtime import launcher
+from fish_twin.runtime.domains import claim_domain, domain_in_use, metatraffic_port
+
+from ..ros_helpers import ros_context
+
+
+def test_a_claimed_domain_is_not_claimed_again_until_released(tmp_path: Path) -> None:
+    free = claim_domain(200, 232)           # a domain nobody uses, for the rest of the test
+    d = free.domain
+    free.release()
+    first = claim_domain(d, d, lock_dir=tmp_path)
+    with pytest.raises(RuntimeError, match=f"no free ROS domain id in {d}..{d}"):
+        claim_domain(d, d, lock_dir=tmp_path)
+    first.release()
+    first.release()                          # idempotent
+    claim_domain(d, d, lock_dir=tmp_path).release()
+
+
+def test_a_domain_with_a_bound_metatraffic_port_is_in_use(tmp_path: Path) -> None:
+    claim = claim_domain(200, 232)
+    d = claim.domain
+    assert metatraffic_port(0, 0) == 7410 and metatraffic_port(1, 2) == 7664      # RTPS PB + DG·d + d1 + PG·p
+    assert not domain_in_use(d)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", metatraffic_port(d, 3)))                           # participant 3 of a foreign graph
+        assert domain_in_use(d)
+        with pytest.raises(RuntimeError):
+            claim_domain(d, d, lock_dir=tmp_path / "other")                     # our lock is not the only check
+    assert not domain_in_use(d)
+    claim.release()
+
+
+@pytest.mark.timeout(60)
+def test_a_ros_participant_makes_its_domain_in_use() -> None:
+    # The port formula as this distribution's Fast DDS binds it (both wheel sets in CI).
+    claim = claim_domain(200, 232)
+    try:
+        with ros_context(claim.domain) as (context, _, d):
+            node = rclpy.create_node("domain_probe", context=context)
+            assert domain_in_use(d)
+            node.destroy_node()
+    finally:
+        claim.release()
+
+
+@pytest.mark.timeout(60)
+def test_a_killed_holder_leaves_its_domain_free(tmp_path: Path) -> None:
+    code = ("import time; from pathlib import Path; from fish_twin.runtime.domains import claim_domain; "
+            f"c = claim_domain(200, 232, lock_dir=Path({str(tmp_path)!r})); print(c.domain, flush=True); "
+            "time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        d = int(proc.stdout.readline())
+        with pytest.raises(RuntimeError):
+            claim_domain(d, d, lock_dir=tmp_path)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    claim_domain(d, d, lock_dir=tmp_path).release()                              # the kernel dropped its lock
+
+
+def test_the_launchers_default_domains_differ_and_are_held(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
+    held = len(launcher._HELD)
+    try:
+        a = int(launcher.ros_env(None, isolate=True)["ROS_DOMAIN_ID"])
+        b = int(launcher.ros_env(None, isolate=True)["ROS_DOMAIN_ID"])
+        assert a != b and 10 <= min(a, b) and max(a, b) <= 101
+        with pytest.raises(RuntimeError):
+            claim_domain(a, a)
+    finally:
+        while len(launcher._HELD) > held:
+            launcher._HELD.pop().release()
+
+
+def test_a_bad_range_is_refused() -> None:
+    with pytest.raises(ValueError, match="expected 0 <= low <= high <= 232"):
+        claim_domain(50, 40)
+    with pytest.raises(ValueError):
+        claim_domain(0, 233)

@@ -131,7 +131,12 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                 motor, tail = twin.node_status("motor_power"), twin.node_status("tail_dynamics")
                 return bool(motor and tail) and int(motor[-1][2]["samples"]) == int(
                     tail[-1][2]["commands_accepted"]) > 0.9 * rate * seconds
-            assert twin.spin_until(motor_done, 30)
+            def last(node: str) -> dict[str, str]:
+                status = twin.node_status(node)
+                return status[-1][2] if status else {}
+            assert twin.spin_until(motor_done, 30), \
+                (f"sent {len(peer.sent_stamps_ns)}; tail_dynamics {last('tail_dynamics')}; "
+                 f"motor_power {last('motor_power')}")
             twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
             motor = twin.node_status("motor_power")[-1][2]
             assert len(peer.windows) >= 4, (len(peer.windows), motor)

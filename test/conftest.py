@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -11,6 +12,27 @@ from fish_twin.model.params import FishParams, load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
+
+
+HARD_TIMEOUT_MARGIN_S = 60.0
+"""Seconds past a test's pytest-timeout at which faulthandler ends the run (see below)."""
+
+
+@pytest.fixture(autouse=True)
+def _hard_timeout(request: pytest.FixtureRequest) -> Iterator[None]:
+    """End the whole run, with every thread's traceback, if a test outlives its timeout by a minute.
+
+    pytest-timeout needs the GIL, and a thread blocked in rclpy holds it: a Fast DDS 2.14 deadlock
+    (rcl_publisher_fini → ResourceEvent::unregister_timer, against PDP::removeWriterProxyData on a
+    receive thread; eProsima/Fast-DDS#6502) hung `make test` for 18 minutes past the 240 s timeout of
+    test_kill_9_and_respawn. faulthandler's watchdog is a C thread that needs no GIL; the graph's
+    launcher stops its nodes when the test process dies (test/graph_process.py).
+    """
+    marker = request.node.get_closest_marker("timeout")
+    limit = float(marker.args[0]) if marker and marker.args else float(request.config.getini("timeout") or 120)
+    faulthandler.dump_traceback_later(limit + HARD_TIMEOUT_MARGIN_S, exit=True)
+    yield
+    faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture(autouse=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 import signal
@@ -19,6 +20,15 @@ ROOT = Path(__file__).resolve().parents[1]
 __all__ = ["GraphProcess", "alive", "running_graph"]
 
 
+def _term_with_parent() -> None:
+    """In the launcher's child: SIGTERM when the test process dies (it then stops its nodes).
+
+    A test run ended hard (conftest's faulthandler watchdog, or a kill) leaves no graph behind.
+    """
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(1, signal.SIGTERM)            # PR_SET_PDEATHSIG
+
+
 class GraphProcess:
     """The embedded launcher as a subprocess; its output collected, its children's PIDs known."""
 
@@ -26,7 +36,7 @@ class GraphProcess:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
             [sys.executable, str(ROOT / "launch_scripts" / "run_twin.py"), "--domain-id", str(domain), *args],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, preexec_fn=_term_with_parent)
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

@@ -6,6 +6,7 @@ import signal
 import socket
 import subprocess
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
@@ -45,15 +46,24 @@ def test_a_domain_with_a_bound_metatraffic_port_is_in_use(tmp_path: Path) -> Non
 
 @pytest.mark.timeout(60)
 def test_a_ros_participant_makes_its_domain_in_use() -> None:
-    # The port formula as this distribution's Fast DDS binds it (both wheel sets in CI).
-    claim = claim_domain(200, 232)
+    # The port formula as this distribution's Fast DDS binds it (both wheel sets in CI). Fast DDS
+    # numbers participants per process across domains: with 9 held elsewhere, ours is p = 9 or more.
+    claim, others = claim_domain(200, 232), [claim_domain(150, 199) for _ in range(9)]
     try:
-        with ros_context(claim.domain) as (context, _, d):
-            node = rclpy.create_node("domain_probe", context=context)
+        with ExitStack() as stack:
+            nodes = []                      # rmw creates a context's participant with its first node
+            for k, other in enumerate(others):
+                ctx = stack.enter_context(ros_context(other.domain))[0]
+                nodes.append(rclpy.create_node(f"elsewhere_{k}", context=ctx))
+            context, _, d = stack.enter_context(ros_context(claim.domain))
+            nodes.append(rclpy.create_node("domain_probe", context=context))
             assert domain_in_use(d)
-            node.destroy_node()
+            assert not domain_in_use(d, participants=9)          # not among the first nine ports
+            for node in nodes:
+                node.destroy_node()
     finally:
-        claim.release()
+        for c in (claim, *others):
+            c.release()
 
 
 @pytest.mark.timeout(60)

@@ -30,7 +30,7 @@ DETERMINED_LN_SIGMA = 1.0
 
 
 def _undetermined(u: ParameterUncertainty) -> list[str]:
-    """The parameters whose own 1σ exceeds a factor e (ln units; relative for linear ones), widest first."""
+    """The log-scaled parameters whose own 1σ exceeds a factor e, widest first."""
     sd = [float(v) ** 0.5 for v in u.matrix().diagonal()]
     wide = sorted(((s, n) for s, n, log in zip(sd, u.parameters, u.log, strict=True)
                    if log and s > DETERMINED_LN_SIGMA), reverse=True)

@@ -8,9 +8,11 @@ graph's messages (its tail_dynamics refused a stamp 1.8e9 s ahead, motor_power l
 - not claimed by another process of ours: an ``flock`` on ``<tmp>/fish_twin_domains/<id>.lock``,
   held until :meth:`DomainClaim.release` or the process's exit (the kernel drops it then, so a
   killed process leaves nothing held);
-- not in use by anyone: no UDP socket bound on the metatraffic unicast port of participants
-  0…7 of that domain (RTPS's well-known ports, 7400 + 250·d + 10 + 2·p; Fast DDS binds them
-  without address reuse, so another ROS 2 graph there makes our bind fail).
+- not in use by anyone: no UDP socket bound on the metatraffic unicast port of any participant
+  of that domain (RTPS's well-known ports, 7400 + 250·d + 10 + 2·p for p = 0…119; Fast DDS binds
+  them without address reuse, so another ROS 2 graph there makes our bind fail). Every p, not
+  the first few: Fast DDS numbers participants per process across domains, so a process that
+  holds 8 participants elsewhere puts its next one at p = 8 (seen in the test suite).
 
 Where the lock directory cannot be written (another user's, read-only), the port check alone
 decides. Domain ids ≤ 232 (the last whose ports fit in 16 bits).
@@ -32,8 +34,8 @@ __all__ = ["DOMAIN_MAX", "DomainClaim", "claim_domain", "domain_in_use", "metatr
 
 DOMAIN_MAX = 232
 """The highest ROS domain id whose RTPS ports fit in 16 bits."""
-PROBED_PARTICIPANTS = 8
-"""Participant indices whose ports are probed (a graph's first participants take the lowest)."""
+PROBED_PARTICIPANTS = 120
+"""Participant indices whose ports are probed: all of a domain's (10 + 2·119 < 250)."""
 
 
 def metatraffic_port(domain: int, participant: int = 0) -> int:
@@ -42,7 +44,7 @@ def metatraffic_port(domain: int, participant: int = 0) -> int:
 
 
 def domain_in_use(domain: int, participants: int = PROBED_PARTICIPANTS) -> bool:
-    """Whether a process on this host has bound a metatraffic port of ``domain`` (participants 0…n−1)."""
+    """Whether a process on this host has bound a metatraffic port of ``domain`` (participants 0…n−1; ~2 ms)."""
     for p in range(participants):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
@@ -101,15 +103,14 @@ def claim_domain(low: int = 10, high: int = 101, *, rng: random.Random | None = 
     (rng or random.Random()).shuffle(order)
     directory = lock_dir if lock_dir is not None else _lock_dir()
     for d in order:
-        fd: int | None = None
+        claim = DomainClaim(d)
         if directory is not None:
             try:
-                fd = _try_lock(directory, d)
+                claim._fd = _try_lock(directory, d)
+                if claim._fd is None:
+                    continue                 # another process of ours holds it
             except OSError:
-                fd = -1                      # no lock file here: the port check alone
-            if fd is None:
-                continue
-        claim = DomainClaim(d, fd if fd is not None and fd >= 0 else None)
+                pass                         # no lock file here: the port check alone
         if domain_in_use(d):
             claim.release()
             continue

@@ -27,6 +27,12 @@ from .ros_helpers import private_domain
 pytestmark = pytest.mark.timeout(240)
 
 
+def shm_mapped(pid: int) -> bool:
+    """Whether the process maps a Fast DDS shared-memory segment or port."""
+    with open(f"/proc/{pid}/maps") as fh:
+        return any("/dev/shm/fast" in line for line in fh)
+
+
 def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
     domain, bag = private_domain(), tmp_path / "bag"
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
@@ -44,6 +50,8 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
         for name in victims:
             pid = graph.pids[name][-1]
             starts = len(graph.pids[name])
+            if starts == 1:
+                assert shm_mapped(pid), name        # a first start maps Fast DDS shared memory
             t_kill = time.time()
             os.kill(pid, signal.SIGKILL)
             if name == "bag_recorder":
@@ -56,8 +64,11 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
                 assert twin.spin_until(lambda t=t_kill: bool(arrivals) and arrivals[-1][1] > t + 0.05, 30), \
                     (name, recoveries, graph.output()[-3000:])
                 first = next(a for a, stamp in arrivals if stamp > t_kill + 0.05)
-                restart = re.findall(rf"\[run_twin\] started {name} \(pid {new_pid}\)", graph.output())
+                restart = re.findall(rf"\[run_twin\] started {name} \(pid {new_pid}\), without shared memory",
+                                     graph.output())
                 assert restart
+                # The replacement keeps off the shared memory the killed node may have left mid-push.
+                assert not shm_mapped(new_pid), name
                 recoveries.append(first - t_kill)
             elif name == "stiffness_tuner":
                 # The restarted tuner gets the latched statistics again and answers.

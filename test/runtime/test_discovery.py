@@ -19,7 +19,9 @@ from fish_twin.runtime.discovery import (
     LOCALHOST_PROFILE_V2,
     describe_discovery,
     fast_dds_generation,
+    profile_without_shared_memory,
     use_fast_discovery,
+    without_shared_memory,
 )
 from fish_twin.runtime.launcher import ros_env
 
@@ -158,3 +160,34 @@ def test_the_fast_dds_generation_follows_the_distribution(monkeypatch) -> None:
         monkeypatch.setenv("ROS_DISTRO", distro)
         assert fast_dds_generation() == generation
 
+
+
+@pytest.mark.parametrize("profile", [LOCALHOST_PROFILE, LOCALHOST_PROFILE_V2])
+def test_a_replacement_for_a_killed_node_gets_the_profile_without_shared_memory(profile: Path, tmp_path: Path) -> None:
+    variable = "FASTDDS_DEFAULT_PROFILES_FILE" if profile == LOCALHOST_PROFILE else "FASTRTPS_DEFAULT_PROFILES_FILE"
+    env = {variable: str(profile), "ROS_DOMAIN_ID": "7"}
+    out = without_shared_memory(env, tmp_path)
+    assert env == {variable: str(profile), "ROS_DOMAIN_ID": "7"}          # the graph's own is unchanged
+    assert out["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4" and out["ROS_DOMAIN_ID"] == "7"
+    written = Path(out[variable])
+    assert written.parent == tmp_path
+    root = ET.parse(written).getroot()
+    used = [t.text for t in root.findall("d:profiles/d:participant/d:rtps/d:userTransports/d:transport_id", NS)]
+    assert used == ["fish_twin_udp_localhost"]
+    # Everything else is the profile's own: only that one line went.
+    original = profile.read_text(encoding="utf-8").splitlines()
+    assert [line for line in original if line not in written.read_text(encoding="utf-8").splitlines()] == \
+        ["          <transport_id>fish_twin_shm</transport_id>"]
+    assert without_shared_memory(env, tmp_path)[variable] == str(written)   # written once, reused
+
+
+def test_a_users_own_profile_is_kept_for_a_replacement_too(tmp_path: Path) -> None:
+    env = {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/my_dds.xml"}
+    out = without_shared_memory(env, tmp_path)
+    assert out["FASTDDS_DEFAULT_PROFILES_FILE"] == "/etc/my_dds.xml" and out["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_profile_without_one_shm_use_is_refused() -> None:
+    with pytest.raises(ValueError, match="found 0"):
+        profile_without_shared_memory(DISCOVERY_PROFILE.read_text(encoding="utf-8"))

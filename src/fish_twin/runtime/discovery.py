@@ -20,13 +20,21 @@ the graph publishes again about twice as fast (figures: README, ``make bench-fau
 range is then set to ``SYSTEM_DEFAULT`` so that rmw leaves the profile in place; processes with
 rmw's own LOCALHOST setting still talk to ours. A profile the user has set (either variable
 name) is never replaced; then LOCALHOST stays rmw's.
+
+:func:`without_shared_memory`: the environment of a node restarted after a kill by a signal.
+A killed process leaves its shared-memory ports as they were, possibly mid-push with a port
+mutex held, and a replacement that maps them again has failed in CI to open its port
+("init_port open_and_lock_file failed") or to get data after it resumed. The replacement uses
+UDP on 127.0.0.1 only (our profile without its SHM transport, or ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``
+for builtin transports); the other nodes reach it over UDP, which they have too.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
 import os
-from collections.abc import MutableMapping
+import re
+from collections.abc import Mapping, MutableMapping
 from pathlib import Path
 
 __all__ = [
@@ -35,7 +43,9 @@ __all__ = [
     "LOCALHOST_PROFILE_V2",
     "describe_discovery",
     "fast_dds_generation",
+    "profile_without_shared_memory",
     "use_fast_discovery",
+    "without_shared_memory",
 ]
 
 DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
@@ -89,3 +99,41 @@ def describe_discovery(env: MutableMapping[str, str]) -> str:
     range_ = env.get(_RANGE) or "(default)"
     return f"{range_}" + (f" (profile {profile})" if profile else "")
 
+
+
+_SHM_USE = re.compile(r"\s*<transport_id>fish_twin_shm</transport_id>(?=(?:(?!<userTransports>).)*</userTransports>)",
+                      re.DOTALL)
+
+
+def profile_without_shared_memory(text: str) -> str:
+    """Our profile's XML with the SHM transport dropped from the participant's ``userTransports``.
+
+    The transport's descriptor stays (unused); UDP on 127.0.0.1 carries data and discovery.
+    """
+    out, count = _SHM_USE.subn("", text)
+    if count != 1:
+        raise ValueError(f"expected one use of fish_twin_shm in userTransports, found {count}")
+    return out
+
+
+def without_shared_memory(env: Mapping[str, str], directory: Path) -> dict[str, str]:
+    """``env`` for a process that must not use Fast DDS shared memory (see the module docstring).
+
+    Our localhost profile is rewritten into ``directory`` (once) without its SHM transport; a
+    builtin-transport set-up gets ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (Fast DDS ≥ 2.13). A
+    user's own profile file is left as it is (its transports are the user's choice).
+    """
+    out = dict(env)
+    out["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    for name in _VARIABLES:
+        path = out.get(name)
+        if path not in (str(LOCALHOST_PROFILE), str(LOCALHOST_PROFILE_V2)):
+            continue
+        source = Path(path)
+        target = directory / f"udp_only_{source.name}"
+        if not target.exists():
+            tmp = target.with_suffix(".tmp")
+            tmp.write_text(profile_without_shared_memory(source.read_text(encoding="utf-8")), encoding="utf-8")
+            tmp.replace(target)
+        out[name] = str(target)
+    return out

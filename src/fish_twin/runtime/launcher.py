@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -23,7 +24,7 @@ from typing import IO
 
 from fish_twin.interfaces import SIM_DONE
 from fish_twin.paths import config_file
-from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery
+from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, without_shared_memory
 from fish_twin.runtime.domains import DomainClaim, claim_domain
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
 from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
@@ -57,6 +58,7 @@ class Launcher:
         self._lock = threading.Lock()
         self._stopping = threading.Event()
         self.sim_done = threading.Event()          # the commander's sim run is complete
+        self._scratch: tempfile.TemporaryDirectory[str] | None = None   # a replacement's DDS profile
 
     def _say(self, text: str) -> None:
         with self._lock:
@@ -72,16 +74,26 @@ class Launcher:
                 self.sim_done.set()
             self._say(f"[{child.entry.name}] {line.rstrip()}")
 
-    def start(self, child: Child) -> None:
-        """Start (or restart) one node's process and forward its output."""
+    def start(self, child: Child, *, shared_memory: bool = True) -> None:
+        """Start (or restart) one node's process and forward its output.
+
+        ``shared_memory=False``: the process talks over UDP on 127.0.0.1 only
+        (:func:`~fish_twin.runtime.discovery.without_shared_memory`), for a replacement of a killed one.
+        """
         child.ready.clear()
+        env = self.env
+        if not shared_memory:
+            if self._scratch is None:
+                self._scratch = tempfile.TemporaryDirectory(prefix="fish_twin_dds_")
+            env = without_shared_memory(self.env, Path(self._scratch.name))
         child.process = subprocess.Popen(
-            child.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            child.argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             bufsize=1, start_new_session=True)
         child.started_at = time.monotonic()
         child.pump = threading.Thread(target=self._pump, args=(child, child.process), daemon=True)
         child.pump.start()
-        self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})")
+        self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})"
+                  + ("" if shared_memory else ", without shared memory"))
 
     def start_all(self) -> None:
         """Start every node (after removing shared-memory files of killed processes).
@@ -115,13 +127,16 @@ class Launcher:
                 self._say(f"[run_twin] {child.entry.name} exited with code {proc.returncode}")
                 if self.respawn:
                     child.restarts += 1
-                    if proc.returncode is not None and proc.returncode < 0:
+                    killed = proc.returncode is not None and proc.returncode < 0
+                    if killed:
                         # Killed by a signal: its Fast DDS shared-memory files stay behind, and the
                         # replacement could fail to open its port. Remove what no living process holds.
                         cleaned = clean_zombie_shm()
                         if cleaned:
                             self._say(f"[run_twin] removed {cleaned} shared-memory files of dead processes")
-                    self.start(child)
+                    # A replacement for a killed node keeps off shared memory: the dead one may have
+                    # left a port mid-push (CI: acks or tail states never came after the resume).
+                    self.start(child, shared_memory=not killed)
                 else:
                     code = proc.returncode or 1
                     self._stopping.set()
@@ -153,6 +168,9 @@ class Launcher:
         for child in self.children:
             if child.pump is not None:
                 child.pump.join(max(0.0, deadline - time.monotonic()))
+        if self._scratch is not None:
+            self._scratch.cleanup()
+            self._scratch = None
         return [c.process.returncode if c.process else None for c in self.children]
 
 

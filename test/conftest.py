@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import faulthandler
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -33,6 +34,24 @@ def _hard_timeout(request: pytest.FixtureRequest) -> Iterator[None]:
     faulthandler.dump_traceback_later(limit + HARD_TIMEOUT_MARGIN_S, exit=True)
     yield
     faulthandler.cancel_dump_traceback_later()
+
+
+_DDS_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_DEFAULT_PROFILES_FILE",
+            "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_BUILTIN_TRANSPORTS")
+
+
+@pytest.fixture(autouse=True)
+def _restore_dds_environment() -> Iterator[None]:
+    """Each test starts from the run's DDS environment: TwinClient sets a profile variable in
+    os.environ for its process (before its participant exists), which no monkeypatch undoes, and a
+    later test's graph then ran with that profile instead of the one its own settings choose."""
+    saved = {k: os.environ.get(k) for k in _DDS_ENV}
+    yield
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 @pytest.fixture(autouse=True)

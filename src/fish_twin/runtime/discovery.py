@@ -23,8 +23,9 @@ name) is never replaced; then LOCALHOST stays rmw's.
 
 :func:`without_shared_memory`: the environment of a node restarted after a kill by a signal.
 A killed process leaves its shared-memory ports as they were, possibly mid-push with a port
-mutex held, and a replacement that maps them again has failed in CI to open its port
-("init_port open_and_lock_file failed") or to get data after it resumed. The replacement uses
+mutex held, and a replacement that maps them again could not open its own port ("init_port …
+open_and_lock_file failed": a respawned bag_recorder, deaf for 60 s, once in CI and once in a
+local make test). The replacement uses
 UDP on 127.0.0.1 only (our profile without its SHM transport, or ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``
 for builtin transports); the other nodes reach it over UDP, which they have too.
 """
@@ -98,7 +99,6 @@ def describe_discovery(env: MutableMapping[str, str]) -> str:
         return "localhost only (fish_twin profile: shared memory + UDP on 127.0.0.1, no multicast)"
     range_ = env.get(_RANGE) or "(default)"
     return f"{range_}" + (f" (profile {profile})" if profile else "")
-
 
 
 _SHM_USE = re.compile(r"\s*<transport_id>fish_twin_shm</transport_id>(?=(?:(?!<userTransports>).)*</userTransports>)",

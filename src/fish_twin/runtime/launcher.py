@@ -134,8 +134,8 @@ class Launcher:
                         cleaned = clean_zombie_shm()
                         if cleaned:
                             self._say(f"[run_twin] removed {cleaned} shared-memory files of dead processes")
-                    # A replacement for a killed node keeps off shared memory: the dead one may have
-                    # left a port mid-push (CI: acks or tail states never came after the resume).
+                    # A replacement for a killed node keeps off shared memory: the dead one's files
+                    # left a respawned recorder unable to open its port ("open_and_lock_file failed").
                     self.start(child, shared_memory=not killed)
                 else:
                     code = proc.returncode or 1

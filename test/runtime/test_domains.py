@@ -98,6 +98,12 @@ def test_the_launchers_default_domains_differ_and_are_held(monkeypatch: pytest.M
             launcher._HELD.pop().release()
 
 
+def test_the_highest_domain_is_probed_only_where_its_ports_exist() -> None:
+    # 7400 + 250·232 + 10 + 2·p passes 65535 at p = 63: those participants cannot exist.
+    assert metatraffic_port(232, 62) <= 65535 < metatraffic_port(232, 63)
+    domain_in_use(232)                       # no OverflowError (a claim in 200..232 drew 232 once)
+
+
 def test_a_bad_range_is_refused() -> None:
     with pytest.raises(ValueError, match="expected 0 <= low <= high <= 232"):
         claim_domain(50, 40)

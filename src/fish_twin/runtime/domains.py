@@ -46,6 +46,8 @@ def metatraffic_port(domain: int, participant: int = 0) -> int:
 def domain_in_use(domain: int, participants: int = PROBED_PARTICIPANTS) -> bool:
     """Whether a process on this host has bound a metatraffic port of ``domain`` (participants 0…n−1; ~2 ms)."""
     for p in range(participants):
+        if metatraffic_port(domain, p) > 65535:
+            break                            # high domains have fewer participant ports (232: p ≤ 62)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind(("127.0.0.1", metatraffic_port(domain, p)))

@@ -153,3 +153,11 @@ def test_live_bag_analysis_reproduces_the_tuner(tmp_path: Path, monkeypatch, cap
     steady = cycle_metrics(periodic_steady_state(params, 6.0, params.pes_stiffness), params.aes_stiffness)
     print("thrust over the windows", summary["thrust_mean"], "steady", float(steady.thrust_mean[0]))
     assert summary["thrust_mean"] == pytest.approx(float(steady.thrust_mean[0]), rel=0.3)
+    # Every message of every topic reads in rosbags, which refuses bytes past a message's end
+    # (reel_commander's packed commands had 4 too many: "CDR message size mismatch").
+    with AnyReader([bag]) as reader:
+        counts: dict[str, int] = {}
+        for c, _, raw in reader.messages():
+            reader.deserialize(raw, c.msgtype)
+            counts[c.topic] = counts.get(c.topic, 0) + 1
+    assert counts.get("/fish/reel/command", 0) > 1000 and counts.get("/fish/tail/joint_states", 0) > 1000, counts

@@ -12,6 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from fish_twin.bag.writer import typestore
 from fish_twin.nodes.messages import COMMAND_JOINTS, command_from_joint_state
 from fish_twin.nodes.raw_layout import JointStateDecoder, JointStateView, RawLayout, joint_state_layout, wrench_layout
 from fish_twin.nodes.stamps import StampOrigin
@@ -31,8 +32,29 @@ def test_packed_joint_state_is_the_message(names: tuple[str, ...], frame_id: str
         want.header.stamp.sec, want.header.stamp.nanosec = sec, nanosec
         want.header.frame_id = frame_id
         assert got == want
-        # Same length as rclpy's own serialization; only padding may differ (it is zero here).
-        assert len(layout.pack(sec, nanosec, *values)) == len(serialize_message(want))
+        _assert_strict_readers_take(layout.pack(sec, nanosec, *values), "sensor_msgs/msg/JointState")
+
+
+def _assert_strict_readers_take(data: bytes, msgtype: str) -> None:
+    """As long as a publish of the message puts on the wire: rosbags reads it and writes it so."""
+    store = typestore()
+    msg = store.deserialize_cdr(data, msgtype)         # refuses 4 bytes or more past the end
+    assert len(data) == len(store.serialize_cdr(msg, msgtype))
+
+
+@pytest.mark.parametrize("arrays", [("position", "velocity"), ("position",), ("position", "velocity", "effort")])
+@pytest.mark.parametrize("names", [("motor", "reel"), ("motor",), ("reel",)])
+def test_a_command_with_empty_arrays_ends_where_its_last_field_does(names: tuple[str, ...],
+                                                                   arrays: tuple[str, ...]) -> None:
+    # reel_commander's shapes: rclpy's serialize_message pads them up to 8 bytes further (100 bytes
+    # for both joints, the wire's 96), and a bag of them failed rosbags' "CDR message size mismatch".
+    layout = joint_state_layout(names, "", arrays)
+    values = [0.25 * k for k in range(len(names) * len(arrays))]
+    data = layout.pack(5, 7, *values)
+    _assert_strict_readers_take(data, "sensor_msgs/msg/JointState")
+    assert len(data) <= len(serialize_message(deserialize_message(data, JointState)))
+    assert layout.unpack(data) == (5, 7, *values)
+    assert layout.unpack(serialize_message(deserialize_message(data, JointState))) == (5, 7, *values)
 
 
 def test_equal_values_give_equal_bytes_and_padding_is_zero() -> None:
@@ -61,11 +83,13 @@ def test_packed_wrench_is_the_message() -> None:
     assert (got.header.stamp.sec, got.header.stamp.nanosec, got.header.frame_id) == (7, 9, "tail_base")
     assert (got.wrench.force.x, got.wrench.force.y, got.wrench.force.z) == (1.5, -2.5, 0.0)
     assert (got.wrench.torque.x, got.wrench.torque.y, got.wrench.torque.z) == (0.0, 0.0, 3.25)
+    _assert_strict_readers_take(layout.pack(7, 9, 1.5, -2.5, 0.0, 0.0, 0.0, 3.25), "geometry_msgs/msg/WrenchStamped")
 
 
 def test_a_scalar_message_and_values_in_any_field_order() -> None:
     layout = RawLayout(Float64, Float64(), [("data", "d")])
     assert deserialize_message(layout.pack(-4.5), Float64).data == -4.5
+    _assert_strict_readers_take(layout.pack(-4.5), "std_msgs/msg/Float64")
     proto = JointState(name=["m"], position=[0.0], velocity=[0.0], effort=[0.0])
     reordered = RawLayout(JointState, proto, [("effort.0", "d"), ("header.stamp.nanosec", "I"), ("position.0", "d")])
     got = deserialize_message(reordered.pack(3.0, 11, 1.0), JointState)

@@ -10,7 +10,9 @@ to the middleware (``make bench-publish``: about half the CPU per JointState pub
 implementation of ours: it serializes a prototype with a distinct sentinel in every variable
 field, finds each sentinel's bytes, and packs new values into those places with one
 precompiled :class:`struct.Struct`. Padding (the bytes no field reads: flipping one leaves the
-deserialized message unchanged) is zeroed, so equal values give equal bytes in every process.
+deserialized message unchanged) is zeroed, so equal values give equal bytes in every process,
+and the message ends where a publish of it ends on the wire (``serialize_message`` adds 4 bytes
+per empty array of doubles, which rosbags refuses).
 The constructor checks the result round-trips through ``deserialize_message`` and raises
 ``ValueError`` otherwise (the caller then publishes messages as before). Variable-length
 parts (names, frame_id, array lengths) are part of the shape and stay as in the prototype.
@@ -104,6 +106,16 @@ class RawLayout:
         field_bytes = {i for at, k in places for i in range(at, at + _SIZES[self.fields[k][1]])}
         with _quiet_stderr():          # a changed length makes the C deserializer print to stderr
             padding = self._padding(data, proto, field_bytes)
+        # serialize_message sizes an empty array of doubles as 8 bytes, not its 4-byte length; a
+        # publish of the message puts only the bytes up to its last field (to 4) on the wire, and
+        # strict readers refuse more (rosbags: "CDR message size mismatch"). reel_commander's
+        # JointState, with no efforts, was 4 bytes too long.
+        end = len(data)
+        while end > 4 and end - 1 in padding:
+            end -= 1
+        end = -(-end // 4) * 4
+        del data[end:]
+        padding = {i for i in padding if i < end}
         # One struct over the whole message: constant bytes (encapsulation, lengths, names) as
         # "Ns" items, padding as "x" (zero when packed, ignored when unpacked), each field in place.
         fmt, consts, cursor = ["<"], list[Any](), 0
@@ -182,9 +194,9 @@ class RawLayout:
         Another shape (other names, array lengths, frame_id, encapsulation): the caller
         deserializes it as usual. Padding is not compared (other writers leave it uninitialised).
         """
-        if len(data) != self.size:
-            return None
-        items = self._struct.unpack(data)
+        if len(data) < self.size:       # bytes past the end are ignored, as by any CDR reader:
+            return None                 # serialize_message adds 4 per empty array of doubles
+        items = self._struct.unpack_from(data)
         for i, const in self._const_items:
             if items[i] != const:
                 return None

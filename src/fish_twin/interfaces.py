@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 __all__ = [
     "AES_ENERGY",
+    "AES_STIFFNESS",
     "DIAGNOSTICS",
     "MOTOR_POWER",
     "MOTOR_POWER_MEASURED",
@@ -91,6 +92,10 @@ MOTOR_POWER = Topic("motor/power", _FLOAT64, QosKind.STREAM)
 """P_m [W]."""
 AES_ENERGY = Topic("aes/energy", _FLOAT64, QosKind.STREAM)
 """E_aes [J]."""
+AES_STIFFNESS = Topic("aes/stiffness", _JOINT_STATE, QosKind.STREAM)
+"""The κ1 motor_power computes with: joint ``aes``, position κ1 [N m], header.stamp the first tail
+state it applies to; published at the first state and whenever κ1 changes (a setpoint of a
+variable-stiffness AES, a parameter), so a bag says which κ1 was in force at every sample."""
 MOTOR_POWER_STATS = Topic("motor/power_stats", "std_msgs/msg/Float64MultiArray", QosKind.LATCHED)
 """Per window of whole cycles, laid out as :data:`fish_twin.live.power_window.POWER_STATS_FIELDS`."""
 TUNER_OPTIMUM = Topic("tuner/optimal_aes_stiffness", _FLOAT64, QosKind.LATCHED)
@@ -120,8 +125,8 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKi
 """Every node's status."""
 
 TWIN_TOPICS: tuple[Topic, ...] = (REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH, MOTOR_STATE, MOTOR_POWER,
-                                  AES_ENERGY, MOTOR_POWER_STATS, TUNER_OPTIMUM, TUNER_AES_COMMAND,
-                                  TUNER_AES_SETPOINT)
+                                  AES_ENERGY, AES_STIFFNESS, MOTOR_POWER_STATS, TUNER_OPTIMUM,
+                                  TUNER_AES_COMMAND, TUNER_AES_SETPOINT)
 """Every topic the twin publishes (relative names), recorded by default."""
 
 RECORDED_ABSOLUTE: tuple[Topic, ...] = (DIAGNOSTICS,)

@@ -131,3 +131,22 @@ def test_fresh_window_starts_are_the_first_and_those_after_a_hole(mission_run: P
     assert fresh_window_starts(windows) == [windows[0].window_start_s]
     holed = windows[:3] + windows[4:]
     assert fresh_window_starts(holed) == [windows[0].window_start_s, windows[4].window_start_s]
+
+
+def test_a_replay_of_the_schedulers_own_timing_is_the_run_and_a_late_one_costs_variance(
+        params: FishParams, mission_run: ProfileRun) -> None:
+    rate = 1000.0                 # the mission_run fixture's (run_profile's default)
+    # Each setpoint in force from the sample after its command, as motor_power applies it on time.
+    on_time = [(0.0, float(mission_run.aes_stiffness[0]))] + [(t + 1.0 / rate, k) for t, k in mission_run.setpoints]
+    again = run_profile(params, MISSION, pes_stiffness=params.pes_stiffness, scheduler=scheduler(params),
+                        rate_hz=rate, replay=on_time)
+    np.testing.assert_array_equal(again.aes_stiffness, mission_run.aes_stiffness)
+    np.testing.assert_array_equal(again.power, mission_run.power)
+    assert again.setpoints == mission_run.setpoints           # the scheduler's own, still listed
+    # 100 ms late on every setpoint (a lagging scheduler): energy barely moves (κ1 stores and
+    # returns, MODEL.md §5), the ramps' power does.
+    late = run_profile(params, MISSION, pes_stiffness=params.pes_stiffness, scheduler=scheduler(params),
+                       rate_hz=rate, replay=[(t + 0.1, k) for t, k in on_time])
+    span = {"start_s": 2.0, "end_s": MISSION.duration_s}
+    d = late.scheduled_metrics(**span).relative_difference(mission_run.scheduled_metrics(**span))
+    assert d["energy_j"] < 0.02 and d["power_var_w2"] > 0.005, d

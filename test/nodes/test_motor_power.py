@@ -31,11 +31,12 @@ def graph(params):
     with ros_context() as (context, executor, _):
         node = MotorPower(context=context, parameter_overrides=[Parameter("window_cycles", value=1)])
         peer = Node("probe", context=context)
-        got: dict[str, list] = {"power": [], "state": [], "energy": [], "stats": []}
+        got: dict[str, list] = {"power": [], "state": [], "energy": [], "stats": [], "stiffness": []}
         tail_pub = peer.create_publisher(JointState, "tail/joint_states", 1000)
         peer.create_subscription(Float64, "motor/power", got["power"].append, 1000)
         peer.create_subscription(JointState, "motor/state", got["state"].append, 1000)
         peer.create_subscription(Float64, "aes/energy", got["energy"].append, 1000)
+        peer.create_subscription(JointState, "aes/stiffness", got["stiffness"].append, 1000)
         peer.create_subscription(Float64MultiArray, "motor/power_stats", got["stats"].append, latched_qos(10))
         executor.add_node(node)
         executor.add_node(peer)
@@ -94,6 +95,25 @@ def test_outputs_equal_the_model(params, graph) -> None:
     assert live.power_var == pytest.approx(expected_stats[-1].power_var, rel=1e-5)
     assert live.ab_cov == pytest.approx(expected_stats[-1].ab_cov, rel=1e-5)
     assert live.frequency_hz == pytest.approx(F_HZ, rel=1e-6)
+
+
+def test_the_stiffness_in_force_is_published_at_the_first_state_and_at_each_change(params, graph) -> None:
+    node, pubs, got, executor, integ = graph
+    assert spin_until(executor, lambda: node.count_subscribers("aes/stiffness") > 0)
+    first = feed(integ, pubs, 50, 1.0)
+    assert spin_until(executor, lambda: len(got["power"]) == 50 and len(got["stiffness"]) >= 1)
+    assert node.set_parameters([Parameter("aes_stiffness", value=2.5)])[0].successful
+    second = feed(integ, pubs, 50, 1.05)
+    assert spin_until(executor, lambda: len(got["power"]) == 100 and len(got["stiffness"]) >= 2)
+    executor.spin_once(timeout_sec=0.1)
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got["state"]]
+    changes = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.name), list(m.position))
+               for m in got["stiffness"]]
+    # One per κ1 in force, stamped with the first state computed with it (as its E_aes shows, M9).
+    assert changes == [(stamps[0], ["aes"], [params.aes_stiffness]), (stamps[50], ["aes"], [2.5])]
+    assert got["energy"][49].data == pytest.approx(float(aes_energy(params.aes_stiffness, first[-1].drive.beta)),
+                                                   rel=1e-12, abs=1e-15)
+    assert got["energy"][50].data == pytest.approx(float(aes_energy(2.5, second[0].drive.beta)), rel=1e-12, abs=1e-15)
 
 
 def test_installed_aes_changes_at_runtime_and_bad_values_are_refused(params, graph) -> None:

@@ -20,6 +20,7 @@ import numpy as np
 from fish_twin.bag.writer import BagWriter, typestore
 from fish_twin.interfaces import (
     AES_ENERGY,
+    AES_STIFFNESS,
     MOTOR_POWER,
     MOTOR_POWER_STATS,
     MOTOR_STATE,
@@ -116,6 +117,7 @@ class _GraphOnBag:
         self.integrator = TailIntegrator(params, pes_stiffness)
         self.motor = MotorFromTail(params)
         self.window = PowerWindow(window_cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness)
+        self.announced = False
 
     def step(self, k: int) -> PowerStats | None:
         """Command k of the grid and what the graph publishes for it; a window's statistics if it closed."""
@@ -137,6 +139,9 @@ class _GraphOnBag:
             [float(ld.joint_torque), self.pes_stiffness * float(ld.theta_s)]))
         write(topics[TAIL_WRENCH.name], stamp_ns, cdr.wrench_msg(
             stamp, float(ld.force_x), float(ld.force_y), float(ld.moment_z)))
+        if not self.announced:            # motor_power announces its κ1 with the first state
+            self.announced = True
+            write(topics[AES_STIFFNESS.name], stamp_ns, cdr.joints(stamp, ["aes"], [self.aes_stiffness], []))
         m = self.motor.sample(t, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), self.aes_stiffness)
         write(topics[MOTOR_STATE.name], stamp_ns, cdr.joints(stamp, ["motor"], [m.phase], [m.omega], [m.torque]))
         write(topics[MOTOR_POWER.name], stamp_ns, cdr.scalar(m.power))

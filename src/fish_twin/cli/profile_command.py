@@ -2,7 +2,10 @@
 
 Offline, the profile runs through the live layer (:func:`fish_twin.live.profile_run.run_profile`);
 with ``--bag`` the recording of the live graph (``run_twin.py --schedule --profile ... --record``)
-is measured the same way and compared.
+is measured the same way and compared: with the offline run on the same cycles, and, where the
+bag holds ``aes/stiffness``, with it replayed at the live setpoints' times (the power chain
+alone, what ``agrees_within_2_percent`` judges; ``setpoint_lateness_max_s`` says how late the
+scheduler's setpoints acted).
 """
 
 from __future__ import annotations
@@ -86,14 +89,27 @@ def cmd_profile(args: argparse.Namespace) -> int:
         got = profile_metrics(live.t, live.power, live.windows, start_s=start, end_s=end)
         # The same cycles: the offline windows begin where the recording's do (profile_run.py).
         starts = fresh_window_starts(live.windows)
-        aligned = run_profile(params, profile, pes_stiffness=k2, scheduler=StiffnessScheduler(
-            table, settings, minimum=minimum), rate_hz=args.rate, window_cycles=args.window_cycles,
-            duration_s=duration, align_to=starts).scheduled_metrics(start_s=start, end_s=end)
+        def offline(replay: list[tuple[float, float]] | None) -> ProfileMetrics:
+            return run_profile(params, profile, pes_stiffness=k2, scheduler=StiffnessScheduler(
+                table, settings, minimum=minimum), rate_hz=args.rate, window_cycles=args.window_cycles,
+                duration_s=duration, align_to=starts, replay=replay).scheduled_metrics(start_s=start, end_s=end)
+        aligned = offline(None)
         difference = got.relative_difference(aligned)
         out["live"] = {"scheduled": _metrics(got), "setpoints": len(live.setpoints),
                        "offline_on_the_same_cycles": _metrics(aligned), "window_starts_s": starts,
                        "relative_difference": difference}
-        worst = max(difference[k] for k in ("energy_j", "power_var_w2"))
+        compared = difference
+        if live.applied:
+            # The power chain alone: offline with each κ1 from the sample the live motor_power
+            # applied it to (a lagging scheduler's setpoints act late: bag/profile.py).
+            timed = offline(live.applied)
+            compared = got.relative_difference(timed)
+            out["live"].update({
+                "offline_with_the_live_setpoint_timing": _metrics(timed),
+                "relative_difference_with_the_live_setpoint_timing": compared,
+                "setpoints_late": sum(1 for x in live.lateness_s if x > 0),
+                "setpoint_lateness_max_s": max(live.lateness_s, default=0.0)})
+        worst = max(compared[k] for k in ("energy_j", "power_var_w2"))
         out["live"]["agrees_within_2_percent"] = bool(worst < 0.02)
     if args.out is not None:
         if args.out.exists():

@@ -147,13 +147,19 @@ def fresh_window_starts(windows: Sequence[PowerStats], tolerance_s: float = 1e-3
 def run_profile(params: FishParams, profile: FrequencyProfile, *, pes_stiffness: float,
                 scheduler: StiffnessScheduler | None, aes_stiffness: float = 0.0, rate_hz: float = 1000.0,
                 window_cycles: int = 6, duration_s: float | None = None,
-                align_to: Sequence[float] = ()) -> ProfileRun:
+                align_to: Sequence[float] = (), replay: Sequence[tuple[float, float]] | None = None) -> ProfileRun:
     """Run ``profile`` through the live layer, as the graph would.
 
     Commands at ``rate_hz`` [Hz] from t = 0 (as the commander) for ``duration_s`` [s] (default
     the profile's); κ1 from ``scheduler`` or fixed at ``aes_stiffness`` [N m]. Windows begin at
     the first wrap, and again at each wrap of ``align_to`` [s] (a recording's window starts):
     half a cycle before each, the open window is dropped.
+
+    ``replay``: (t [s], κ1 [N m]) pairs, each κ1 in force from the first sample at or after its
+    t — the times a recording's motor_power installed its setpoints
+    (:attr:`fish_twin.bag.profile.RecordedProfile.applied`). κ1 then follows them, from the
+    scheduler's (or ``aes_stiffness``'s) start value; the scheduler's own setpoints are still
+    listed in ``setpoints``.
     """
     duration = profile.duration_s if duration_s is None else duration_s
     integrator = TailIntegrator(params, pes_stiffness)
@@ -167,11 +173,17 @@ def run_profile(params: FishParams, profile: FrequencyProfile, *, pes_stiffness:
     windows: list[PowerStats] = []
     setpoints: list[tuple[float, float]] = []
     resets = sorted(t0 - 0.5 / max(profile.frequency_at(t0), 1e-9) for t0 in align_to)
+    replayed = sorted(replay, key=lambda p: p[0]) if replay is not None else None
+    r = 0
     for k in range(n + 1):
         t = k / rate_hz
         while resets and t >= resets[0]:
             resets.pop(0)
             window.reset()
+        if replayed is not None:
+            while r < len(replayed) and t >= replayed[r][0] - 1e-9:
+                kappa = window.aes_stiffness = replayed[r][1]
+                r += 1
         phi = profile.phase_at(t)
         omega = 2.0 * math.pi * profile.frequency_at(t)
         phi %= 2.0 * math.pi
@@ -191,8 +203,9 @@ def run_profile(params: FishParams, profile: FrequencyProfile, *, pes_stiffness:
         if scheduler is not None:
             new = scheduler.on_command(t, motor_speed=omega)
             if new is not None:
-                kappa = window.aes_stiffness = new
+                if replayed is None:
+                    kappa = window.aes_stiffness = new
                 setpoints.append((t, new))
-    r = rows[:count]
-    return ProfileRun(r[:, 0].copy(), r[:, 1].copy(), r[:, 2].copy(), r[:, 3].copy(), r[:, 4].copy(),
+    out = rows[:count]
+    return ProfileRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), out[:, 3].copy(), out[:, 4].copy(),
                       windows, setpoints)

@@ -2,7 +2,9 @@
 
 From each ``tail/joint_states`` message (θ1, θ̇1, τJ1; the drive follows from θ1 by M1–M2)
 it publishes ``motor/state`` (JointState ``motor``: φm, ω, T_m), ``motor/power``
-(Float64, P_m [W]), ``aes/energy`` (Float64, E_aes [J]) and, per window of ``window_cycles``
+(Float64, P_m [W]), ``aes/energy`` (Float64, E_aes [J]), ``aes/stiffness`` (JointState ``aes``:
+the κ1 [N m] in force from the state it is stamped with; at the first state and at each change)
+and, per window of ``window_cycles``
 whole motor cycles, ``motor/power_stats`` (Float64MultiArray, transient-local) laid out as
 :data:`fish_twin.live.power_window.POWER_STATS_FIELDS`.
 
@@ -29,6 +31,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from fish_twin.interfaces import (
     AES_ENERGY,
+    AES_STIFFNESS,
     MOTOR_POWER,
     MOTOR_POWER_MEASURED,
     MOTOR_POWER_STATS,
@@ -112,6 +115,8 @@ class MotorPower(TwinNode):
         self._float_raw = layout_or_none(lambda: RawLayout(Float64, Float64(), [("data", "d")]), self.get_logger())
         self._power_pub = self.publisher(Float64, MOTOR_POWER)
         self._energy_pub = self.publisher(Float64, AES_ENERGY)
+        self._stiffness_pub = self.publisher(JointState, AES_STIFFNESS)
+        self._announced: float | None = None       # the κ1 last published on aes/stiffness
         self._stats_pub = self.publisher(Float64MultiArray, MOTOR_POWER_STATS)
         self._tail_sub: Any = None
         # In sim mode the tail subscription opens once the resume point is known (lockstep.py);
@@ -209,6 +214,11 @@ class MotorPower(TwinNode):
             due = self._timing.state(stamp_ns(msg.header.stamp), self.get_clock().now().nanoseconds)
             if due is not None:
                 self.installed = self._window.aes_stiffness = due
+        if self.installed != self._announced:
+            self._announced = self.installed
+            change = JointState(name=["aes"], position=[self.installed])
+            change.header.stamp.sec, change.header.stamp.nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+            self._out.publish(self._stiffness_pub, change)
         s = self._motor.sample(t, theta1, rate1, tau, self.installed, self._convention)
         self.peak_torque = max(self.peak_torque, abs(s.torque))
         self.peak_power = max(self.peak_power, s.power)

@@ -13,6 +13,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from fish_twin.nodes.qos import reliable_qos
 from fish_twin.nodes.reel_commander import ReelCommander
 
 from ..ros_helpers import ros_context, spin_until
@@ -23,7 +24,10 @@ def start(context, executor, **overrides):
     peer = Node("probe", context=context)
     got: list[JointState] = []
     clocks: list[Clock] = []
-    peer.create_subscription(JointState, "reel/command", got.append, 1000)
+    # Deeper than the run: a keep-last reader of depth 1000, behind the commander in this one
+    # thread at 2 kHz, lost commands 4-6 at a time in 6 of 20 runs (the commander sends every
+    # tick), and the grid assertion took that for the commander's; depth 20000: 10 of 10 passed.
+    peer.create_subscription(JointState, "reel/command", got.append, reliable_qos(20000))
     # Reliable and deep: the ticks asserted are the publisher's (a best-effort reader of depth 10, busy
     # with 2 kHz of commands in this one thread, once lost one in a clean CI run).
     peer.create_subscription(Clock, "/clock", clocks.append, QoSProfile(depth=1000,

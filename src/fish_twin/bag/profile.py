@@ -86,8 +86,8 @@ def read_profile_run(path: Path) -> RecordedProfile:
         for conn, t_ns, raw in reader.messages(connections=conns):
             msg: Any = reader.deserialize(raw, conn.msgtype)
             setpoints.append(((t_ns - origin) * 1e-9, float(msg.data)))
-        stamped = _stamped_setpoints(reader, TUNER_AES_SETPOINT.resolve(ns))
-        applied_ns = [(stamp, value) for stamp, _, value in _stamped_setpoints(reader, AES_STIFFNESS.resolve(ns))]
+        stamped = _stamped_aes(reader, TUNER_AES_SETPOINT.resolve(ns))
+        applied_ns = [(stamp, value) for stamp, _, value in _stamped_aes(reader, AES_STIFFNESS.resolve(ns))]
     finally:
         reader.close()
     return RecordedProfile(t=(stamps - origin) * 1e-9, power=motor[:, 1] * motor[:, 2], windows=windows,
@@ -97,8 +97,8 @@ def read_profile_run(path: Path) -> RecordedProfile:
                            lateness_s=_lateness(stamped, applied_ns, np.sort(stamps)))
 
 
-def _stamped_setpoints(reader: Any, topic: str) -> list[tuple[int, int, float]]:
-    """(stamp [ns], receive time [ns], κ1 [N m]) of each well-formed stamped setpoint."""
+def _stamped_aes(reader: Any, topic: str) -> list[tuple[int, int, float]]:
+    """(stamp [ns], receive time [ns], κ1 [N m]) of each well-formed JointState ``aes`` on ``topic``."""
     out = []
     conns = [c for c in reader.connections if c.topic == topic]
     for conn, t_ns, raw in reader.messages(connections=conns):

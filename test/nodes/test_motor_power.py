@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -135,13 +136,22 @@ def test_diagnostics_flag_torque_and_power_limits(params, graph) -> None:
     assert level == 0                                           # OK before anything happened
     feed(integ, tail_pub, 200, 5.0)
     assert spin_until(executor, lambda: len(got["power"]) == 200)
-    level, message, values = node.diagnostic_report()
+    level, _, values = node.diagnostic_report()
     assert level == 0 and values["peak_power"] < params.motor.power_allowable
     # The same motion with a 40x stiffer AES: the motor torque and power go over their limits.
+    # Read from /diagnostics: the peaks are per report period, and the node's 1 Hz report can come
+    # between the last sample and a direct call here (a CI run then saw "ok").
+    reports: list[DiagnosticArray] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", reports.append, 50)
     from rclpy.parameter import Parameter as P
     assert node.set_parameters([P("aes_stiffness", value=40.0)])[0].successful
     feed(TailIntegrator(params, params.pes_stiffness), tail_pub, 200, 6.0)
     assert spin_until(executor, lambda: len(got["power"]) == 400)
-    level, message, values = node.diagnostic_report()
-    assert level == 2 and "P_allow" in message, (level, message)
-    assert values["peak_torque"] > params.motor.torque_max
+    node.diagnostics.publish()
+
+    def flagged() -> list[DiagnosticStatus]:
+        return [st for r in reports for st in r.status if st.name.endswith("motor_power")
+                and st.level == DiagnosticStatus.ERROR and "P_allow" in st.message]
+    assert spin_until(executor, lambda: len(flagged()) > 0), [st.message for r in reports for st in r.status]
+    values = {kv.key: kv.value for kv in flagged()[0].values}
+    assert float(values["peak_torque"]) > params.motor.torque_max

@@ -70,8 +70,9 @@ def test_sim_mode_publishes_clock_faster_than_real_time() -> None:
         assert np.all(np.diff(stamps) == 2_000_000)                   # exact 2 ms sim-time grid
         ticks = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in clocks])
         assert np.all(np.diff(ticks) > 0) and np.all(ticks % 2_000_000 == 0)
-        assert np.all(np.diff(ticks) == 50_000_000)                   # every 1/clock_rate_hz of sim time
-        assert len(clocks) < len(got) / 5                             # not once per command
+        # Every 1/clock_rate_hz of sim time, so not once per command (a count ratio of the two
+        # readers measured only how far the command reader lagged: 261 ticks to 1000 commands in CI).
+        assert np.all(np.diff(ticks) == 50_000_000)
         assert node._driver is not None and node._driver.achieved_factor == pytest.approx(4.0, rel=0.3)
 
 

@@ -106,7 +106,7 @@ def cpu_load() -> subprocess.Popen[bytes]:
 
 
 def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: int) -> None:
-    rate, f_hz, seconds = 500.0, 6.0, 9.0
+    rate, f_hz, seconds, longest = 500.0, 6.0, 9.0, 20.0
     omega = 2 * math.pi * f_hz
     burner = cpu_load()
     try:
@@ -121,16 +121,20 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                               and peer.node.count_publishers("/fish/tail/joint_states") > 0, 30)
             peer.start()
             t0 = time.monotonic()
-            for k in range(int(rate * seconds)):
+            # 9 s, longer (up to 20 s) until 4 windows came: a stall of the loop over 16 ms (8 sample
+            # spacings) restarts the statistics window, and under the hog on a slow day 9 s gave 2-3
+            # of the 8 (2 skipped for the start, 2 compared).
+            k = 0
+            while k < rate * seconds or (len(peer.windows) < 4 and k < rate * longest):
                 pace(t0 + k / rate)
                 peer.send(omega * k / rate, omega)
-            # Every tail state taken by motor_power, then a fresh report. A stall of the loop over 16 ms
-            # (8 sample spacings) restarts the statistics window, so under the hog fewer than the 8
-            # windows of 9 s may come: at least 4 (2 skipped for the start, 2 compared).
+                k += 1
+            n = k
+            # Every tail state taken by motor_power, then a fresh report.
             def motor_done() -> bool:
                 motor, tail = twin.node_status("motor_power"), twin.node_status("tail_dynamics")
                 return bool(motor and tail) and int(motor[-1][2]["samples"]) == int(
-                    tail[-1][2]["commands_accepted"]) > 0.9 * rate * seconds
+                    tail[-1][2]["commands_accepted"]) > 0.9 * n
             def last(node: str) -> dict[str, str]:
                 status = twin.node_status(node)
                 return status[-1][2] if status else {}
@@ -160,12 +164,12 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             # 0.54 s stall: its 270-command backlog, 50 µs apart, read as 610 Hz and 8912 missing).
             assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.05)
             lost = len(peer.sent_stamps_ns) - int(values["commands_accepted"])
-            assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * rate * seconds
+            assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * n
             # Every state tail_dynamics published reached the reliable subscriber here.
             assert twin.spin_until(lambda: peer.tail_states == int(
                 twin.node_status("tail_dynamics")[-1][2]["commands_accepted"]), 10), (
                 peer.tail_states, twin.node_status("tail_dynamics")[-1][2])
-            assert int(values["commands_accepted"]) > 0.95 * rate * seconds
+            assert int(values["commands_accepted"]) > 0.95 * n
             assert_windows_match(params, peer.windows[2:], f_hz)
             peer.executor.shutdown()
             assert all(alive(p[-1]) for p in graph.pids.values())

@@ -8,6 +8,7 @@ optimum of the profile's dwell times, and following κ1*(f) lowers the variance 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -150,3 +151,16 @@ def test_a_replay_of_the_schedulers_own_timing_is_the_run_and_a_late_one_costs_v
     span = {"start_s": 2.0, "end_s": MISSION.duration_s}
     d = late.scheduled_metrics(**span).relative_difference(mission_run.scheduled_metrics(**span))
     assert d["energy_j"] < 0.02 and d["power_var_w2"] > 0.005, d
+
+
+def test_a_recorded_window_a_float64_ulp_before_the_span_is_inside_it(mission_run: ProfileRun) -> None:
+    # Recorded starts are epoch seconds in a float64: 4 s after an origin of 1.8e9 s reads 3.99999976 s.
+    origin = 1_797_616_594.768759552
+    shifted = [dataclasses.replace(w, window_start_s=(origin + w.window_start_s) - origin) for w in mission_run.windows]
+    early = [s.window_start_s for w, s in zip(shifted, mission_run.windows, strict=True)
+             if w.window_start_s < s.window_start_s - 1e-9 and s.window_start_s < 12.0]
+    assert early
+    for start in early:                 # the span begins where such a window does
+        got = profile_metrics(mission_run.t, mission_run.power, shifted, start_s=start, end_s=16.0)
+        want = mission_run.scheduled_metrics(start_s=start, end_s=16.0)
+        assert got.windows == want.windows >= 3 and got.power_var_w2 == pytest.approx(want.power_var_w2, rel=1e-9)

@@ -60,9 +60,15 @@ class ProfileMetrics:
                 for name in ("energy_j", "peak_power_w", "power_var_w2")}
 
 
+_START_TOLERANCE_S = 1e-6
+"""A recorded window's start is epoch seconds in a float64 (ulp 2.4e-7 s in 2026): a CI run's
+window at 4 s came back as 3.99999976 s from the profile's start, fell outside a 1e-9 margin, and
+the live span had 7 windows to the offline run's 8 (its variance 18 % off)."""
+
+
 def _inside(windows: Sequence[PowerStats], start_s: float, end_s: float) -> list[PowerStats]:
-    return [w for w in windows if w.window_start_s >= start_s - 1e-9
-            and w.window_start_s + w.window_duration_s <= end_s + 1e-9]
+    return [w for w in windows if w.window_start_s >= start_s - _START_TOLERANCE_S
+            and w.window_start_s + w.window_duration_s <= end_s + _START_TOLERANCE_S]
 
 
 def profile_metrics(t: np.ndarray, power: np.ndarray, windows: Sequence[PowerStats], *,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +144,62 @@ def test_heavy_random_loss_is_counted_within_a_few_percent() -> None:
     monitor = feed(ticks[keep] + rng.normal(0.0, 1e-5, int(keep.sum())))
     assert monitor.missing == pytest.approx(np.count_nonzero(~keep), rel=0.05)
     assert monitor.rate_hz == pytest.approx(1000.0, rel=1e-3)
+
+
+
+def stalling_loop(rate_hz: float, n: int, seed: int, stall_chance: float, stall_mean_s: float,
+                  send_s: float, slow: tuple[int, int, float] = (0, 0, 0.0)) -> np.ndarray:
+    """Stamps of a paced loop that is descheduled now and then (a stall of exponential length
+    with mean ``stall_mean_s`` before a send, with chance ``stall_chance``), each send costing
+    0.3-1.7 × ``send_s``, and sends ``slow[0]`` to ``slow[1]`` ``slow[2]`` more: behind its
+    schedule, it sends as fast as its sends go."""
+    rng = np.random.default_rng(seed)
+    now, out = 0.0, []
+    for k in range(n):
+        now = max(now, k / rate_hz)
+        if rng.random() < stall_chance:
+            now += rng.exponential(stall_mean_s)
+        now += rng.uniform(0.3, 1.7) * send_s + (slow[2] if slow[0] <= k < slow[1] else 0.0)
+        out.append(now)
+    return np.asarray(out)
+
+
+def rates_after(stamps: np.ndarray, first: int) -> np.ndarray:
+    monitor, rates = StreamMonitor(), []
+    for k, t in enumerate(stamps):
+        monitor.add(float(t))
+        if k >= first:
+            rates.append(monitor.rate_hz)
+    return np.asarray(rates)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_a_loop_hundreds_of_ms_behind_its_schedule_keeps_its_rate(seed: int) -> None:
+    # Stalls of 150 ms on average, one in 500 sends, some while the last backlog is still going
+    # out (seed 1: 390, 229 and 94 ms within 120 messages), backlogs 50 µs a message.
+    stamps = stalling_loop(500.0, 6000, seed + 100, 0.002, 0.15, 5e-5)
+    rates = rates_after(stamps, 600)
+    assert np.all(np.abs(rates / 500.0 - 1.0) < 0.02), (rates.min(), rates.max())
+
+
+def test_a_loop_slower_than_its_period_for_a_while_keeps_its_rate() -> None:
+    # 600 sends of 2.5 ms on a 2 ms schedule (0.3 s behind), then the backlog 50 µs a message.
+    stamps = stalling_loop(500.0, 6000, 7, 0.0, 0.0, 5e-5, slow=(2000, 2600, 2.5e-3))
+    rates = rates_after(stamps, 600)
+    assert np.all(np.abs(rates / 500.0 - 1.0) < 0.02), (rates.min(), rates.max())
+
+
+def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
+    # The stamps the 500 Hz controller of test_real_controller sent beside its CPU hog, three runs
+    # (4500-5800 messages; 500-660 steps over 4 ms, 640-1090 under 0.2 ms, one 300 ms behind).
+    runs = np.load(Path(__file__).parent / "data" / "hog_controller_stamps.npz")
+    for name in runs.files:
+        stamps = np.concatenate([[0.0], np.cumsum(runs[name].astype(np.float64) * 1e-9)])
+        rates = rates_after(stamps, 600)
+        assert np.all(np.abs(rates / 500.0 - 1.0) < 0.02), (name, rates.min(), rates.max())
+
+
+def test_a_half_period_grid_with_every_other_message_lost_is_a_grid_of_the_period() -> None:
+    stamps = np.arange(0, 8000, 2) * 1e-3          # a 1 kHz grid, the odd ticks lost
+    monitor = feed(stamps)
+    assert monitor.rate_hz == pytest.approx(500.0, rel=1e-9) and monitor.missing == 0

@@ -1,27 +1,36 @@
 """Rate and loss of a stamped stream, from the stamps alone (no clock needed).
 
-The rate is the number of steps, plus the messages counted missing, over the stamp time they
-span, over the last 512 stamps (a restart's stop left out): the sender's rate. A controller's
-loop under load falls behind, then sends its backlog at once or catches up over tens of
-messages, each stamped as it goes out: its steps scatter from microseconds to several periods,
-but their sum does not, so the rate stays the sender's to the change of its lag over the
-window. A median of steps would not: half a window of backlog 50 µs apart reads as a rate many
-times the sender's (a CI run beside a CPU hog reported 610 Hz for 500 Hz), and each normal step
-after it as tens of losses (8912 "missing", none lost). The stamps of three local runs of that
-test, replayed: 498-502 Hz from the 600th message on, 0-1 missing of 4500 (the median:
-433-4188 Hz, 945-1453 missing).
+The period is the slope of the floor under the last 512 stamps (a restart's stop left out),
+each placed at its tick: its place in the window plus the messages counted missing since the
+window's first. A controller's loop under load falls behind, then sends its backlog at once or
+catches up over hundreds of messages, each stamped as it goes out: its steps scatter from
+microseconds to several periods, and a window can start or end hundreds of ms behind the
+schedule, but no stamp goes out before its tick. The lower convex hull of (tick, stamp) lies on
+the stamps that went out on time; its chord between the vertices nearest a quarter and three
+quarters of the window is the period, whatever lag the window starts or ends in. A median of
+steps is not: half a window of backlog 50 µs apart reads as a rate many times the sender's (a
+CI run beside a CPU hog reported 610 Hz for 500 Hz). Nor is the window's steps plus losses
+over its span, used before: it reads the change of the lag over the window wherever a catch-up
+goes unseen, and two CI runs beside a CPU hog reported 525 and 645 Hz for 500 Hz. A sender
+that is behind its schedule for a whole window has no floor there; the estimate is then as far
+off as the change of its lag over the window.
 
 Losses: a step of k periods p (over 1.5 p) leaves k − 1 messages missing. After such a gap the
 stream's lag behind that count is followed (leaking in ~8 steps, so a period a few % off does
-not add up) for k − 1 + 64 steps: each time a short step (< 0.8 p) brings the stream half a
+not add up) until 64 steps more than the gaps' messages still outstanding (a second stall in
+the first's backlog extends it): each time a short step (< 0.8 p) brings the stream half a
 period ahead of it, one of the gap's messages has arrived late, not been lost, and the count is
 taken back (a *catch-up*). The same holds after a restart (:meth:`StreamMonitor.reset`), whose
 gap is not counted. Losses count from the 33rd message (the period must be known). On a uniform
 grid (the commander's) they are counted exactly; with 20 % random loss within a few %; a loss in
 the steps right after a backlog can go unseen. A sender that slows down looks like one losing
 messages until the median step of the last 64 exceeds 1.5 p (checked every 32 steps): the
-window then restarts at the slower rate. The losses counted lower the period by at most a third,
-so a grid of p/2 with every other message lost is never taken for the stream.
+window then restarts at the slower rate. The period gaps and catch-ups are measured in is the
+floor's of the last check. A gap counted in a period taken too short shortens it further; the
+lag of a period up to 6 % short leaks before it counts one, and a floor more than 1.5× off the
+median of the last 64 steps that were not catch-ups is not taken (a window all behind the
+schedule has no floor: a loop 1.4 s behind, catching up, read 2× its rate and counted a loss at
+every step after). A grid of p/2 with every other message lost is taken for a grid of p (stamps cannot tell).
 
 The stamp jitter is the robust spread of the last 512 steps, catch-ups left out,
 1.4826 · MAD / √2: for stamps that scatter independently about their ticks with rms σ, the
@@ -31,6 +40,7 @@ lost message or a stalled loop.
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 from collections import deque
@@ -39,12 +49,26 @@ __all__ = ["StreamMonitor"]
 
 GAP = 1.5            # a step over GAP · p leaves round(step / p) − 1 messages missing
 EARLY = 0.5          # a gap's message is taken back when the stream runs EARLY · p ahead of the count
-RUN = 64             # steps after a gap's k − 1 over which its messages may still arrive
+RUN = 64             # steps after the outstanding gaps' messages over which they may still arrive
 SHORT = 0.8          # ... by a step under SHORT · p (a sender catching up; not a period slightly off)
 LEAK = 1.0 / 8.0     # the lag forgets in ~8 steps: a period a few % off does not add up to a catch-up
 MIN_STEPS = 32       # steps in the window before losses are counted (its span gives the period)
 CHECK_EVERY = 32     # steps between two checks that the median step is not over GAP · p
-MAX_LOSS = 1.0 / 3.0  # the losses counted lower the period by at most this fraction: never a p/2 grid
+
+
+def _lower_hull(stamps: deque[tuple[float, int]]) -> list[tuple[float, float]]:
+    """Lower convex hull of (tick, stamp [s]) of (stamp, missing so far) pairs, in tick order."""
+    first_missing = stamps[0][1]
+    hull: list[tuple[float, float]] = []
+    for j, (stamp, missing) in enumerate(stamps):
+        x = float(j + missing - first_missing)
+        while len(hull) >= 2:
+            (x0, y0), (x1, y1) = hull[-2], hull[-1]
+            if (x1 - x0) * (stamp - y0) - (x - x0) * (y1 - y0) > 0:   # hull[-1] below the chord: keep
+                break
+            hull.pop()
+        hull.append((x, stamp))
+    return hull
 
 
 class StreamMonitor:
@@ -61,6 +85,8 @@ class StreamMonitor:
         self._excluded = 0.0         # stamp time left out of the rate: restarts' stops [s]
         self._since_check = 0
         self._recent: deque[float] = deque(maxlen=2 * CHECK_EVERY)   # every step, catch-ups too
+        self._reference = 0.0        # the period gaps are measured in [s], updated every CHECK_EVERY steps
+        self._period: float | None = None   # period_s, kept until the next check or restart
         self.received = 0
         self.missing = 0
         self.catch_up = 0            # messages that arrived late, after a gap that counted them
@@ -68,15 +94,31 @@ class StreamMonitor:
 
     @property
     def period_s(self) -> float:
-        """The sender's period [s]: the recent stamps' span over their steps and losses (0 until known)."""
+        """The sender's period [s]: the slope of the floor under the recent stamps (0 until known).
+
+        Each of the last 512 stamps is placed at its tick (its place in the window plus the losses
+        counted since the window's first; a late message taken back shares its tick). A loop that
+        runs late only raises stamps over the schedule, never below it, so the lower convex hull
+        of (tick, stamp) lies on the stamps that went out on time, and its chord between the
+        vertices nearest a quarter and three quarters of the window is the period, whatever lag
+        the window starts or ends in.
+        """
+        if self._period is None:
+            self._period = self._floor_period()
+        return self._period
+
+    def _floor_period(self) -> float:
         if len(self._stamps) < 2:
             return 0.0
-        (first, lost_before), (last, lost) = self._stamps[0], self._stamps[-1]
-        steps = len(self._stamps) - 1
-        # Losses counted in the window add to its ticks (at most MAX_LOSS of them), and a backlog
-        # taking back a gap's count from before the window removes them (catch-ups share ticks).
-        ticks = steps + min(lost - lost_before, MAX_LOSS / (1.0 - MAX_LOSS) * steps)
-        return (last - first) / max(ticks, 1.0)
+        hull = _lower_hull(self._stamps)
+        span = hull[-1][0]
+        if span <= 0:
+            return 0.0
+        u = min(hull, key=lambda v: abs(v[0] - 0.25 * span))
+        w = min(hull, key=lambda v: abs(v[0] - 0.75 * span))
+        if w[0] - u[0] < 0.25 * span:
+            u, w = hull[0], hull[-1]
+        return (w[1] - u[1]) / (w[0] - u[0])
 
     @property
     def rate_hz(self) -> float:
@@ -98,29 +140,44 @@ class StreamMonitor:
         """A message with this stamp arrived (stamps strictly increasing)."""
         self.received += 1
         last, self.last_stamp = self.last_stamp, stamp_s
-        p = self.period_s if len(self._stamps) > MIN_STEPS else 0.0
+        p = self._reference if len(self._stamps) > MIN_STEPS else 0.0
         if last is None:
             self._after_restart(stamp_s, p)
         else:
-            self._recent.append(stamp_s - last)
-            if p > 0 and self._follow(stamp_s - last, p):
+            step = stamp_s - last
+            self._recent.append(step)
+            if p > 0 and self._follow(step, p):
                 self.catch_up += 1
             else:
-                self._jitter_steps.append(stamp_s - last)
+                self._jitter_steps.append(step)
             self._since_check += 1
             if self._since_check >= CHECK_EVERY:
                 self._check_period(p)
         self._stamps.append((stamp_s - self._excluded, self.missing))
+        if self._since_check == 0 or len(self._stamps) <= MIN_STEPS + 1:
+            self._period = None
 
     def _check_period(self, p: float) -> None:
         # Most recent steps over 1.5 periods: the sender slowed down (or a grid of p/2 was taken for
-        # one with half its messages lost); stamps cannot tell which, so take the simpler one.
+        # one with half its messages lost); stamps cannot tell which, so take the simpler one: the
+        # window starts again. The period gaps are measured in follows the window's.
         self._since_check = 0
+        self._period = None
         if p > 0 and statistics.median(self._recent) > GAP * p:
             last = self._stamps[-1]
             self._stamps.clear()
             self._stamps.append(last)
             self._fillable = self._uncounted = 0
+            self._reference = statistics.median(self._recent)
+        else:
+            floor, paced = self.period_s, self._paced_step()
+            if not paced > 0 or paced / GAP < floor < GAP * paced:
+                self._reference = floor
+
+    def _paced_step(self) -> float:
+        """The median of the last 64 steps that were not catch-ups [s] (0 if none)."""
+        steps = list(itertools.islice(reversed(self._jitter_steps), 2 * CHECK_EVERY))
+        return statistics.median(steps) if steps else 0.0
 
     def _follow(self, step: float, p: float) -> bool:
         """Count a gap, or take one back; whether this message was a gap's, arriving late."""
@@ -131,7 +188,7 @@ class StreamMonitor:
             self.missing += k
             self._fillable += k
             self._lag -= k * p
-            self._run = max(self._run, k + RUN)
+            self._run = max(self._run, self._fillable + self._uncounted + RUN)
             return False
         filled = outstanding and self._lag < -EARLY * p and step < SHORT * p
         if filled:

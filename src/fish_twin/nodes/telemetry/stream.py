@@ -45,6 +45,8 @@ import math
 import statistics
 from collections import deque
 
+from .floor import StampFloor
+
 __all__ = ["StreamMonitor"]
 
 GAP = 1.5            # a step over GAP · p leaves round(step / p) − 1 messages missing
@@ -54,28 +56,14 @@ SHORT = 0.8          # ... by a step under SHORT · p (a sender catching up; not
 LEAK = 1.0 / 8.0     # the lag forgets in ~8 steps: a period a few % off does not add up to a catch-up
 MIN_STEPS = 32       # steps in the window before losses are counted (its span gives the period)
 CHECK_EVERY = 32     # steps between two checks that the median step is not over GAP · p
-
-
-def _lower_hull(stamps: deque[tuple[float, int]]) -> list[tuple[float, float]]:
-    """Lower convex hull of (tick, stamp [s]) of (stamp, missing so far) pairs, in tick order."""
-    first_missing = stamps[0][1]
-    hull: list[tuple[float, float]] = []
-    for j, (stamp, missing) in enumerate(stamps):
-        x = float(j + missing - first_missing)
-        while len(hull) >= 2:
-            (x0, y0), (x1, y1) = hull[-2], hull[-1]
-            if (x1 - x0) * (stamp - y0) - (x - x0) * (y1 - y0) > 0:   # hull[-1] below the chord: keep
-                break
-            hull.pop()
-        hull.append((x, stamp))
-    return hull
+FLOOR_EVERY = 4      # checks between two updates of the period gaps are measured in (once the window is full)
 
 
 class StreamMonitor:
     """Counts received and missing messages of a stamped stream; times in s."""
 
     def __init__(self, window: int = 512, jitter_window: int = 512) -> None:
-        self._stamps: deque[tuple[float, int]] = deque(maxlen=window + 1)   # (stamp, missing so far)
+        self._stamps = StampFloor(window + 1)   # (stamp, missing so far) of the last window + 1
         self._jitter_steps: deque[float] = deque(maxlen=jitter_window)
         self._fillable = 0           # messages counted missing that may still arrive late
         self._uncounted = 0          # the same of a restart's stop, not counted missing
@@ -84,6 +72,7 @@ class StreamMonitor:
         self._resumed_after: float | None = None
         self._excluded = 0.0         # stamp time left out of the rate: restarts' stops [s]
         self._since_check = 0
+        self._checks = 0
         self._recent: deque[float] = deque(maxlen=2 * CHECK_EVERY)   # every step, catch-ups too
         self._reference = 0.0        # the period gaps are measured in [s], updated every CHECK_EVERY steps
         self._period: float | None = None   # period_s, kept until the next check or restart
@@ -104,21 +93,8 @@ class StreamMonitor:
         the window starts or ends in.
         """
         if self._period is None:
-            self._period = self._floor_period()
+            self._period = self._stamps.period_s()
         return self._period
-
-    def _floor_period(self) -> float:
-        if len(self._stamps) < 2:
-            return 0.0
-        hull = _lower_hull(self._stamps)
-        span = hull[-1][0]
-        if span <= 0:
-            return 0.0
-        u = min(hull, key=lambda v: abs(v[0] - 0.25 * span))
-        w = min(hull, key=lambda v: abs(v[0] - 0.75 * span))
-        if w[0] - u[0] < 0.25 * span:
-            u, w = hull[0], hull[-1]
-        return (w[1] - u[1]) / (w[0] - u[0])
 
     @property
     def rate_hz(self) -> float:
@@ -153,7 +129,7 @@ class StreamMonitor:
             self._since_check += 1
             if self._since_check >= CHECK_EVERY:
                 self._check_period(p)
-        self._stamps.append((stamp_s - self._excluded, self.missing))
+        self._stamps.append(stamp_s - self._excluded, self.missing)
         if self._since_check == 0 or len(self._stamps) <= MIN_STEPS + 1:
             self._period = None
 
@@ -164,15 +140,14 @@ class StreamMonitor:
         self._since_check = 0
         self._period = None
         if p > 0 and statistics.median(self._recent) > GAP * p:
-            last = self._stamps[-1]
-            self._stamps.clear()
-            self._stamps.append(last)
+            self._stamps.clear(keep_last=True)
             self._fillable = self._uncounted = 0
             self._reference = statistics.median(self._recent)
-        else:
+        elif self._checks % FLOOR_EVERY == 0 or len(self._stamps) <= FLOOR_EVERY * CHECK_EVERY:
             floor, paced = self.period_s, self._paced_step()
             if not paced > 0 or paced / GAP < floor < GAP * paced:
                 self._reference = floor
+        self._checks += 1
 
     def _paced_step(self) -> float:
         """The median of the last 64 steps that were not catch-ups [s] (0 if none)."""

@@ -100,6 +100,14 @@ class Peer:
         self.pub.publish(msg)
 
 
+def steady(peer: Peer, settle_s: float = 2.0) -> list[PowerStats]:
+    """The windows that start ``settle_s`` after the first command (the tail started from rest)."""
+    if not peer.sent_stamps_ns:
+        return []
+    start = peer.sent_stamps_ns[0] * 1e-9 + settle_s
+    return [w for w in list(peer.windows) if w.window_start_s >= start]
+
+
 def cpu_load() -> subprocess.Popen[bytes]:
     """One busy process (a core of the 2-core machine), ended by PID by the caller."""
     return subprocess.Popen([sys.executable, "-c", "while True: pass"])
@@ -121,11 +129,11 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                               and peer.node.count_publishers("/fish/tail/joint_states") > 0, 30)
             peer.start()
             t0 = time.monotonic()
-            # 9 s, longer (up to 20 s) until 4 windows came: a stall of the loop over 16 ms (8 sample
-            # spacings) restarts the statistics window, and under the hog on a slow day 9 s gave 2-3
-            # of the 8 (2 skipped for the start, 2 compared).
+            # 9 s, longer (up to 20 s) until 2 windows past the start came: a stall of the loop over
+            # 16 ms (8 sample spacings) drops the open statistics window, and under the hog on a slow
+            # day 9 s gave 2-3 windows in all, a loaded machine 1-2 in 20 s.
             k = 0
-            while k < rate * seconds or (len(peer.windows) < 4 and k < rate * longest):
+            while k < rate * seconds or (len(steady(peer)) < 2 and k < rate * longest):
                 pace(t0 + k / rate)
                 peer.send(omega * k / rate, omega)
                 k += 1
@@ -143,7 +151,7 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                  f"motor_power {last('motor_power')}")
             twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
             motor = twin.node_status("motor_power")[-1][2]
-            assert len(peer.windows) >= 4, (len(peer.windows), motor)
+            assert len(steady(peer)) >= 2, (len(peer.windows), motor)
             values = twin.node_status("tail_dynamics")[-1][2]
             assert int(values["integrator_restarts_nan"]) == 0
             # The reported jitter is what the publisher did: the robust spread of its last 512
@@ -170,7 +178,7 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                 twin.node_status("tail_dynamics")[-1][2]["commands_accepted"]), 10), (
                 peer.tail_states, twin.node_status("tail_dynamics")[-1][2])
             assert int(values["commands_accepted"]) > 0.95 * n
-            assert_windows_match(params, peer.windows[2:], f_hz)
+            assert_windows_match(params, steady(peer), f_hz)
             peer.executor.shutdown()
             assert all(alive(p[-1]) for p in graph.pids.values())
     finally:

@@ -64,7 +64,9 @@ def test_sim_mode_publishes_clock_faster_than_real_time() -> None:
         # No lockstep consumer: the commander paces itself at the factor alone.
         node, got, clocks = start(context, executor, clock_mode="sim", real_time_factor=4.0, rate_hz=500.0,
                                   lockstep_consumers="")
-        assert spin_until(executor, lambda: len(got) >= 1000 and len(clocks) > 10, timeout_s=20)
+        assert spin_until(executor, lambda: len(got) >= 1000 and len(clocks) > 10, timeout_s=20), (
+            f"{len(got)} commands and {len(clocks)} ticks received; the commander sent "
+            f"{node._driver.sent if node._driver else 0}, {node._driver.summary() if node._driver else ''}")
         stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
         assert stamps[0] > 0                                          # nothing stamped 0
         assert np.all(np.diff(stamps) == 2_000_000)                   # exact 2 ms sim-time grid

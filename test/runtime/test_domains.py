@@ -18,6 +18,24 @@ from fish_twin.runtime.domains import claim_domain, domain_in_use, metatraffic_p
 from ..ros_helpers import ros_context
 
 
+def quiet_domains() -> tuple[int, int]:
+    """Domain ids whose metatraffic ports all lie above the kernel's ephemeral port range.
+
+    Below it, any socket bound to port 0 may land on a participant's port: each Fast DDS
+    participant binds two such senders (37593 and 45494 for one here), and a local make test
+    once found one of the first nine ports of its 2xx domain bound with our participant at
+    p >= 9. Linux's default range ends at 60999: ids 215..232.
+    """
+    try:
+        high = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[1])
+    except (OSError, IndexError, ValueError):
+        high = 60999
+    low = max(0, -(-(high + 1 - metatraffic_port(0, 0)) // 250))
+    if low > 225:
+        pytest.skip(f"the ephemeral port range reaches {high}: no domain above it")
+    return low, 232
+
+
 def test_a_claimed_domain_is_not_claimed_again_until_released(tmp_path: Path) -> None:
     free = claim_domain(200, 232)           # a domain nobody uses, for the rest of the test
     d = free.domain
@@ -31,7 +49,7 @@ def test_a_claimed_domain_is_not_claimed_again_until_released(tmp_path: Path) ->
 
 
 def test_a_domain_with_a_bound_metatraffic_port_is_in_use(tmp_path: Path) -> None:
-    claim = claim_domain(200, 232)
+    claim = claim_domain(*quiet_domains())
     d = claim.domain
     assert metatraffic_port(0, 0) == 7410 and metatraffic_port(1, 2) == 7664      # RTPS PB + DG·d + d1 + PG·p
     assert not domain_in_use(d)
@@ -48,7 +66,7 @@ def test_a_domain_with_a_bound_metatraffic_port_is_in_use(tmp_path: Path) -> Non
 def test_a_ros_participant_makes_its_domain_in_use() -> None:
     # The port formula as this distribution's Fast DDS binds it (both wheel sets in CI). Fast DDS
     # numbers participants per process across domains: with 9 held elsewhere, ours is p = 9 or more.
-    claim, others = claim_domain(200, 232), [claim_domain(150, 199) for _ in range(9)]
+    claim, others = claim_domain(*quiet_domains()), [claim_domain(150, 199) for _ in range(9)]
     try:
         with ExitStack() as stack:
             nodes = []                      # rmw creates a context's participant with its first node

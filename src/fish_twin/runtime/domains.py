@@ -15,7 +15,10 @@ graph's messages (its tail_dynamics refused a stamp 1.8e9 s ahead, motor_power l
   holds 8 participants elsewhere puts its next one at p = 8 (seen in the test suite).
 
 Where the lock directory cannot be written (another user's, read-only), the port check alone
-decides. Domain ids ≤ 232 (the last whose ports fit in 16 bits).
+decides. Domain ids ≤ 232 (the last whose ports fit in 16 bits). Ids 102–214 have ports in
+Linux's ephemeral range (32768–60999), where any socket bound to port 0 may land (each Fast DDS
+participant binds two): such an id can look in use when it is not, and is skipped; the launcher
+and the demo claim from 10–101, below it.
 """
 
 from __future__ import annotations

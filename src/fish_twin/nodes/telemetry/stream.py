@@ -74,7 +74,7 @@ class StreamMonitor:
         self._since_check = 0
         self._checks = 0
         self._recent: deque[float] = deque(maxlen=2 * CHECK_EVERY)   # every step, catch-ups too
-        self._reference = 0.0        # the period gaps are measured in [s], updated every CHECK_EVERY steps
+        self._reference = 0.0        # the period gaps are measured in [s], updated at checks (FLOOR_EVERY)
         self._period: float | None = None   # period_s, kept until the next check or restart
         self.received = 0
         self.missing = 0

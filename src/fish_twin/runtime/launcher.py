@@ -33,6 +33,11 @@ __all__ = ["Launcher", "main"]
 
 READY = "[fish_twin] ready:"
 GRACE_S = 1.5
+"""Seconds a node has to exit after SIGINT before SIGKILL."""
+RECORDER_GRACE_S = 30.0
+"""The same for the bag recorder: it writes what its queues still hold and closes the bag (the
+metadata.yaml readers need). At 1.5 s a loaded run killed it after it had closed its bag, and a
+clean CI run under Kilted left two bags without metadata.yaml (the launcher exited 0)."""
 
 
 @dataclass
@@ -155,14 +160,17 @@ class Launcher:
                 proc.send_signal(signal.SIGINT)
             except ProcessLookupError:
                 pass
-        deadline = time.monotonic() + GRACE_S
-        for proc in alive:
+        started = time.monotonic()
+        graces = {c.process.pid: RECORDER_GRACE_S if c.entry.role is NodeRole.RECORDER else GRACE_S
+                  for c in self.children if c.process is not None}
+        for proc in sorted(alive, key=lambda p: graces.get(p.pid, GRACE_S)):
+            grace = graces.get(proc.pid, GRACE_S)
             try:
-                proc.wait(max(0.0, deadline - time.monotonic()))
+                proc.wait(max(0.0, started + grace - time.monotonic()))
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-                self._say(f"[run_twin] pid {proc.pid} killed after {GRACE_S} s")
+                self._say(f"[run_twin] pid {proc.pid} killed after {grace} s")
         # Forward each node's last lines (final counters, "bag closed") before reporting the stop.
         deadline = time.monotonic() + 1.0
         for child in self.children:

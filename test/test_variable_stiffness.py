@@ -58,7 +58,10 @@ def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, 
     # power variance then 19.5 % off the offline run's timing (bag/profile.py).
     assert live.applied and live.applied[0][0] <= start, live.applied[:3]
     carried = {round(k, 12) for _, k in live.stamped} | {round(live.applied[0][1], 12)}
-    assert {round(k, 12) for _, k in live.applied} <= carried      # motor_power installs only setpoints
+    extra = {round(k, 12) for _, k in live.applied} - carried
+    assert not extra, ("motor_power installed κ1 values no recorded setpoint carried",   # only setpoints
+                       [(round(t, 4), k) for t, k in live.applied if round(k, 12) in extra],
+                       [(round(t, 4), round(k, 6)) for t, k in live.stamped][-12:], len(live.stamped))
     timed = run_profile(params, profile, pes_stiffness=params.pes_stiffness,
                         scheduler=StiffnessScheduler(table, ScheduleSettings(), minimum=minimum), rate_hz=RATE_HZ,
                         align_to=fresh_window_starts(live.windows), replay=live.applied)

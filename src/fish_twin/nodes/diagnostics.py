@@ -15,6 +15,8 @@ from fish_twin.nodes.qos import qos_profile
 
 __all__ = ["ERROR", "OK", "QOS_ERROR_S", "WARN", "Diagnostics", "Report"]
 
+REFUSAL_LOG_S = 1.0
+"""Least time between two log lines of one refusal reason [s]."""
 QOS_ERROR_S = 10.0
 """How long an incompatible-QoS event keeps a node's status at ERROR [s] (rmw reports no end)."""
 
@@ -39,13 +41,26 @@ class Diagnostics:
         self.refused: Counter[str] = Counter()
         self.qos_incompatible: dict[str, tuple[str, int, float]] = {}   # "topic (role)" → (policy, count, time)
         self._reported_refusals = 0
+        self._logged: dict[str, tuple[float, int]] = {}   # reason → (monotonic time logged, count then)
         self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS.name, qos_profile(DIAGNOSTICS))
         self._timer = node.create_timer(1.0 / rate_hz, self.publish)
 
     def refuse(self, reason: str, detail: str) -> None:
-        """Count a refused input and log why (throttled)."""
+        """Count a refused input and log why, once per ``REFUSAL_LOG_S`` per reason.
+
+        The throttle is ours: rclpy's ``throttle_duration_sec`` inspects the caller's frame on every
+        call, 1.1 ms here: a node refusing a 1 kHz stream of malformed commands spent all its time in
+        the logger, and a fuzz run on a slow day saw ~10 % of them never refused (0.5 µs with this check).
+        """
         self.refused[reason] += 1
-        self._node.get_logger().warning(f"refused ({reason}): {detail}", throttle_duration_sec=1.0)
+        now = time.monotonic()
+        last = self._logged.get(reason)
+        if last is not None and now - last[0] < REFUSAL_LOG_S:
+            return
+        more = self.refused[reason] - last[1] - 1 if last is not None else 0
+        self._logged[reason] = (now, self.refused[reason])
+        suffix = f" ({more} more since the last)" if more > 0 else ""
+        self._node.get_logger().warning(f"refused ({reason}): {detail}{suffix}")
 
     def incompatible_qos(self, topic: str, role: str, policy: str, total: int) -> None:
         """Record an incompatible-QoS event (ERROR for ``QOS_ERROR_S``) and report it at once."""

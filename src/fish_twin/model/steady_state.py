@@ -74,7 +74,7 @@ class Trajectory:
     @property
     def omega(self) -> np.ndarray:
         """ω = 2πf [rad/s], (B,)."""
-        return 2.0 * math.pi * self.frequency_hz
+        return np.asarray(2.0 * math.pi * self.frequency_hz)
 
     @property
     def convention(self) -> ModelConvention:

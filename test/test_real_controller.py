@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import random
@@ -100,12 +101,16 @@ class Peer:
         self.pub.publish(msg)
 
 
-def steady(peer: Peer, settle_s: float = 2.0) -> list[PowerStats]:
-    """The windows that start ``settle_s`` after the first command (the tail started from rest)."""
-    if not peer.sent_stamps_ns:
+def steady(peer: Peer, settle_s: float = 2.0, timeout_s: float = 0.5) -> list[PowerStats]:
+    """The windows that start ``settle_s`` after the first command, or after a pause in the
+    commands longer than tail_dynamics' ``command_timeout_s`` (the tail restarted from rest)."""
+    stamps = list(peer.sent_stamps_ns)
+    if not stamps:
         return []
-    start = peer.sent_stamps_ns[0] * 1e-9 + settle_s
-    return [w for w in list(peer.windows) if w.window_start_s >= start]
+    starts = [stamps[0]] + [b for a, b in itertools.pairwise(stamps) if b - a > timeout_s * 1e9 * 0.9]
+    def settled(t: float) -> bool:        # (a restart inside a window drops it: only the one before counts)
+        return t >= max((s * 1e-9 for s in starts if s * 1e-9 <= t), default=math.inf) + settle_s
+    return [w for w in list(peer.windows) if settled(w.window_start_s)]
 
 
 def cpu_load() -> subprocess.Popen[bytes]:
@@ -129,20 +134,25 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                               and peer.node.count_publishers("/fish/tail/joint_states") > 0, 30)
             peer.start()
             t0 = time.monotonic()
-            # 9 s, longer (up to 20 s) until 2 windows past the start came: a stall of the loop over
-            # 16 ms (8 sample spacings) drops the open statistics window, and under the hog on a slow
-            # day 9 s gave 2-3 windows in all, a loaded machine 1-3 in 20 s.
+            # 9 s, longer (up to 20 s) until 3 windows past the start came. The hog stalls this loop
+            # (a CI run: 73 stalls, p99 latency 119 ms, one of 0.54 s, which restarts the tail from
+            # rest); tail_dynamics fills the holes with the states the tail passed through, so the
+            # statistics windows go on (before, each stall over 16 ms dropped the open window: a
+            # loaded CI machine got 0 windows in 20 s).
             k = 0
-            while k < rate * seconds or (len(steady(peer)) < 2 and k < rate * longest):
+            while k < rate * seconds or (len(steady(peer)) < 3 and k < rate * longest):
                 pace(t0 + k / rate)
                 peer.send(omega * k / rate, omega)
                 k += 1
             n = k
-            # Every tail state taken by motor_power, then a fresh report.
+            # Every tail state (one per command, and those filled into holes) taken by motor_power,
+            # then a fresh report.
+            def published(tail: dict[str, str]) -> int:
+                return int(tail["commands_accepted"]) + int(tail["states_filled"])
             def motor_done() -> bool:
                 motor, tail = twin.node_status("motor_power"), twin.node_status("tail_dynamics")
-                return bool(motor and tail) and int(motor[-1][2]["samples"]) == int(
-                    tail[-1][2]["commands_accepted"]) > 0.9 * n
+                return bool(motor and tail) and int(motor[-1][2]["samples"]) == published(
+                    tail[-1][2]) and int(tail[-1][2]["commands_accepted"]) > 0.9 * n
             def last(node: str) -> dict[str, str]:
                 status = twin.node_status(node)
                 return status[-1][2] if status else {}
@@ -151,8 +161,7 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                  f"motor_power {last('motor_power')}")
             twin.spin_until(lambda: False, 2.5)          # drain the queued reports, get a fresh one
             motor = twin.node_status("motor_power")[-1][2]
-            # At least one: a clean CI run on a loaded machine got 3 windows in 20 s, 1 of them past the start.
-            assert len(steady(peer)) >= 1, (len(peer.windows), motor)
+            assert len(steady(peer)) >= 3, (len(peer.windows), motor)
             values = twin.node_status("tail_dynamics")[-1][2]
             assert int(values["integrator_restarts_nan"]) == 0
             # The reported jitter is what the publisher did: the robust spread of its last 512
@@ -166,7 +175,8 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                   f"the drive estimator's noise {float(values['stamp_noise_model_s']):.3g} s; "
                   f"{sent.catch_up} commands sent as a stalled loop's backlog; "
                   f"rate {float(values['command_rate_hz']):.1f} Hz, missing {values['commands_missing']}; "
-                  f"{len(peer.windows)} windows, {motor['window_restarts_at_gaps']} restarts at gaps")
+                  f"{len(peer.windows)} windows, {motor['window_restarts_at_gaps']} restarts at gaps, "
+                  f"{values['states_filled']} states filled")
             assert reported == pytest.approx(sent.jitter_s, rel=0.25), (reported, sent.jitter_s)
             assert float(values["stamp_noise_model_s"]) > 0.0
             # The rate is the publisher's, whatever the hog did to its loop (a CI run once saw a
@@ -175,11 +185,10 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             lost = len(peer.sent_stamps_ns) - int(values["commands_accepted"])
             assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * n
             # Every state tail_dynamics published reached the reliable subscriber here.
-            assert twin.spin_until(lambda: peer.tail_states == int(
-                twin.node_status("tail_dynamics")[-1][2]["commands_accepted"]), 10), (
-                peer.tail_states, twin.node_status("tail_dynamics")[-1][2])
+            assert twin.spin_until(lambda: peer.tail_states == published(last("tail_dynamics")), 10), (
+                peer.tail_states, last("tail_dynamics"))
             assert int(values["commands_accepted"]) > 0.95 * n
-            assert_windows_match(params, steady(peer), f_hz, least=1)
+            assert_windows_match(params, steady(peer), f_hz, least=3)
             peer.executor.shutdown()
             assert all(alive(p[-1]) for p in graph.pids.values())
     finally:

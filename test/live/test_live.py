@@ -116,3 +116,18 @@ def test_stats_layout_roundtrip() -> None:
         PowerStats.from_list(values[:-1])
     with pytest.raises(ValueError, match="NaN"):
         PowerStats.from_list([math.nan] * len(values))
+
+
+def test_a_backlog_burst_does_not_make_the_next_ordinary_step_a_hole() -> None:
+    # 500 Hz samples of a 6 Hz motor; a stalled source's backlog of 75 samples 50 µs apart, then
+    # ordinary steps and one of 6 ms (3 periods, more than 1/32 of a cycle). Only a step over
+    # 8 typical spacings is a hole: the burst must not shrink the typical spacing to its own.
+    omega = 2 * math.pi * 6.0
+    window = PowerWindow(6, aes_stiffness=0.5, pes_stiffness=1.0)
+    t, steps = 0.0, [2e-3] * 1000 + [5e-5] * 75 + [2e-3] * 5 + [6e-3] + [2e-3] * 500
+    for dt in steps:
+        t += dt
+        window.add(t, (omega * t) % (2 * math.pi), 1.0, 0.1, 1.05, omega)
+    assert window.gaps == 0
+    window.add(t + 0.03, (omega * (t + 0.03)) % (2 * math.pi), 1.0, 0.1, 1.05, omega)   # 15 periods: a hole
+    assert window.gaps == 1

@@ -54,8 +54,12 @@ def uniform(half_width_s: float) -> Callable[[np.random.Generator], float]:
     return lambda rng: half_width_s * (2 * rng.random() - 1)
 
 
-def live_windows(params: FishParams, stream: Iterator[Command], skip_s: float) -> tuple[list[PowerStats], int]:
-    """The windows of whole cycles the nodes would publish, after ``skip_s`` [s]; and the refusals."""
+def live_windows(params: FishParams, stream: Iterator[Command], skip_s: float,
+                 fill_s: float = 0.0) -> tuple[list[PowerStats], int]:
+    """The windows of whole cycles the nodes would publish, after ``skip_s`` [s]; and the refusals.
+
+    ``fill_s``: the stream period tail_dynamics fills holes with (0: not filled).
+    """
     k2 = float(pes_stiffness(params, 0.8e-3))
     k1 = float(aes_stiffness(params, 0.4e-3))
     integ, motor = TailIntegrator(params, k2), MotorFromTail(params)
@@ -63,17 +67,16 @@ def live_windows(params: FishParams, stream: Iterator[Command], skip_s: float) -
     out, refused = [], 0
     for cmd in stream:
         try:
-            sample = integ.push(cmd)
+            samples = integ.push_filled(cmd, fill_s)
         except CommandRejected:
             refused += 1
             continue
-        if sample is None:
-            continue
-        ld = sample.loads
-        m = motor.sample(cmd.stamp_s, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), k1)
-        stats = window.add(cmd.stamp_s, m.phase, m.a, m.b, m.power, m.omega)
-        if stats is not None and stats.window_start_s >= T0 + skip_s:
-            out.append(stats)
+        for sample in samples:
+            ld = sample.loads
+            m = motor.sample(sample.stamp_s, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), k1)
+            stats = window.add(sample.stamp_s, m.phase, m.a, m.b, m.power, m.omega)
+            if stats is not None and stats.window_start_s >= T0 + skip_s:
+                out.append(stats)
     return out, refused
 
 
@@ -206,25 +209,75 @@ def test_uneven_sampling_scatter(params: FishParams) -> None:
     assert abs(pooled(uneven).power_var / even[0].power_var - 1) < 0.01
 
 
+def stalling(params: FishParams, stall_s: float, every_s: float, seed: int, rate_hz: float = 1000.0,
+             seconds: float = 10.0, burst_step_s: float = 2e-6) -> Iterator[Command]:
+    """Stamped at publish time: every ``every_s`` the controller's loop stalls for ``stall_s``, then
+    sends the ticks it owes back to back (their stamps all ~the stall's end, ``burst_step_s`` apart,
+    their angles and speed on schedule); otherwise 50 µs late on average."""
+    rng = np.random.default_rng(seed)
+    period = 1.0 / rate_hz
+    stall_start, owed_until = -1.0, -1.0
+    for cmd in tick_stream(params, rate_hz, seconds):
+        t = cmd.stamp_s - T0
+        if t % every_s < period and t > 1.0:
+            stall_start, owed_until = t, t + stall_s
+        if t < owed_until:
+            stamp = T0 + owed_until + burst_step_s / period * (t - stall_start)
+        else:
+            stamp = cmd.stamp_s + float(rng.exponential(5e-5))
+        yield Command(stamp, cmd.motor_angle, cmd.motor_speed)
+
+
 @pytest.mark.parametrize("stall_s", [0.02, 0.06])
 def test_a_stalled_publisher_sending_its_backlog(params: FishParams, stall_s: float) -> None:
-    # Stamped at publish time: every 1.3 s the controller's loop stalls, then sends the ticks it
-    # owes back to back (their stamps all ~the stall's end, their angles and speed on schedule).
-    # The rates still agree with the estimate, so the angles' offsets are late stamps, not a
-    # change of speed: the windows stay the steady state's.
-    period = 1e-3
-
-    def stamped(rng: np.random.Generator) -> Iterator[Command]:
-        stall_start, owed_until = -1.0, -1.0
-        for cmd in tick_stream(params, 1000.0, 10.0):
-            t = cmd.stamp_s - T0
-            if t % 1.3 < period and t > 1.0:
-                stall_start, owed_until = t, t + stall_s
-            if t < owed_until:       # sent in the burst after the stall, 2 µs apart
-                stamp = T0 + owed_until + 2e-3 * (t - stall_start)
-            else:
-                stamp = cmd.stamp_s + float(rng.exponential(5e-5))
-            yield Command(stamp, cmd.motor_angle, cmd.motor_speed)
-    windows, refused = live_windows(params, stamped(np.random.default_rng(5)), skip_s=2.0)
+    # Every 1.3 s: the rates still agree with the estimate, so the angles' offsets are late
+    # stamps, not a change of speed: the windows stay the steady state's.
+    windows, refused = live_windows(params, stalling(params, stall_s, 1.3, seed=5), skip_s=2.0)
     assert refused < 50
     assert_matches_offline(params, windows)
+
+
+@pytest.mark.parametrize(("stall_s", "rate_hz"), [(0.04, 1000.0), (0.15, 500.0)])
+def test_holes_in_every_window_are_filled_with_the_motion_integrated(params: FishParams, stall_s: float,
+                                                                     rate_hz: float) -> None:
+    # A loop that stalls every 0.45 s, more often than a 6-cycle window (1 s) lasts, as a
+    # controller beside a CPU hog does: every window holds a hole in the stamps, which drops it.
+    # Filled with the states the tail passed through (one per period), the windows come back,
+    # and they are the steady state's.
+    def stream() -> Iterator[Command]:
+        return stalling(params, stall_s, 0.45, seed=7, rate_hz=rate_hz, burst_step_s=5e-5)
+    holed, _ = live_windows(params, stream(), skip_s=2.0)
+    assert holed == []
+    windows, refused = live_windows(params, stream(), skip_s=2.0, fill_s=1.0 / rate_hz)
+    assert refused < 50
+    assert len(windows) >= 6
+    assert_matches_offline(params, windows)
+
+
+def test_the_filled_states_are_those_of_the_unbroken_stream(params: FishParams) -> None:
+    # 100 ms of a clean 1 kHz stream missing: the states filled in at the missing ticks are the
+    # ones the whole stream gives there (constant speed: the extrapolated drive is the drive).
+    k2 = float(pes_stiffness(params, 0.8e-3))
+    whole, holed = TailIntegrator(params, k2), TailIntegrator(params, k2)
+    at: dict[int, tuple[float, float]] = {}
+    filled: list[tuple[int, float, float]] = []
+    for k, cmd in enumerate(tick_stream(params, 1000.0, 3.0)):
+        s = whole.push(cmd)
+        assert s is not None
+        at[k] = (float(s.loads.theta_s), float(s.loads.theta_s_rate))
+        if 2000 < k < 2100:
+            continue
+        samples = holed.push_filled(cmd, 1e-3)
+        assert len(samples) == (100 if k == 2100 else 1)
+        filled += [(round((x.stamp_s - T0) * 1000), float(x.loads.theta_s), float(x.loads.theta_s_rate))
+                   for x in samples[:-1]]
+    assert [k for k, _, _ in filled] == list(range(2001, 2100))
+    amplitude = max(abs(a) for a, _ in at.values())
+    rate_amplitude = max(abs(r) for _, r in at.values())
+    assert max(abs(a - at[k][0]) for k, a, _ in filled) < 1e-3 * amplitude
+    assert max(abs(r - at[k][1]) for k, _, r in filled) < 1e-3 * rate_amplitude
+    # Shorter than FILL_AFTER periods: nothing filled.
+    short = TailIntegrator(params, k2)
+    counts = [len(short.push_filled(cmd, 1e-3)) for k, cmd in enumerate(tick_stream(params, 1000.0, 1.0))
+              if not 500 < k < 504]
+    assert counts.count(1) == len(counts)

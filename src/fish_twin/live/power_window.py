@@ -95,6 +95,12 @@ _HOLE_SPACINGS = 8.0
 """A hole in the samples: more than this many typical spacings ..."""
 _HOLE_CYCLE = 1.0 / 32.0
 """... and more than this fraction of a motor cycle."""
+_BURST = 0.25
+"""A step shorter than this fraction of the typical spacing (a stalled source's backlog, sent
+back to back) moves the learnt spacing at ``_BURST_RATE`` of the usual rate: a backlog of 75
+steps 50 µs apart moves it by 14 % (by 98 % at the usual rate, after which the source's next
+ordinary step looked like a hole), and a real rise of the rate is learnt within ~1000 steps."""
+_BURST_RATE = 1.0 / 25.0
 
 
 def _basis_integrals(nodes: tuple[float, ...], lo: float, hi: float) -> tuple[float, ...]:
@@ -212,7 +218,7 @@ class PowerWindow:
             elif math.isinf(self._spacing):
                 self._spacing = dt
             else:
-                self._spacing += 0.05 * (dt - self._spacing)
+                self._spacing += (0.05 * _BURST_RATE if dt < _BURST * self._spacing else 0.05) * (dt - self._spacing)
         recent.append(_Sample(t, phase, a, b, p, omega, (p, p * p, a, a * a, b, b * b, a * b, omega)))
         if len(recent) > 4:
             del recent[0]

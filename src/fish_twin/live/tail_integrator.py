@@ -8,6 +8,12 @@ the same formulas on floats), on the drive estimated from the stream
 fin drag's damping rate × h ≤ ``_DRAG_STEP`` (quadratic drag is stiff at high relative speed),
 so the state stays finite for any stream the track accepts. The tail starts from rest (PES
 unbent, fin still).
+
+A stalled sender leaves holes in the stamps (a controller stamping at publish time that paused
+for 150 ms, then sent its backlog). The tail moves through a hole all the same, on the drive
+extrapolated over it; :meth:`TailIntegrator.push_filled` also returns the states inside an
+interval longer than ``FILL_AFTER`` stream periods, one per period, so what follows the tail
+(motor power, its statistics windows, a bag) sees the motion the twin integrated.
 """
 
 from __future__ import annotations
@@ -29,13 +35,19 @@ from fish_twin.model.tail import (
 )
 from fish_twin.model.tail_scalar import ScalarTail
 
-__all__ = ["TailIntegrator", "TailSample"]
+__all__ = ["FILL_AFTER", "TailIntegrator", "TailSample"]
 
 _MIN_STEP_S = 1e-7
 """Smallest substep tried before the integration is declared failed [s]."""
 
 _DRAG_STEP = 0.5
 """Largest substep as (fin drag damping rate) × h: RK4's stability limit is ≈ 2.8."""
+
+FILL_AFTER = 4.0
+"""An interval between commands longer than this many stream periods is a hole: states are filled in."""
+
+_MAX_FILL = 500
+"""Most states filled into one interval (the spacing widens beyond it)."""
 
 
 @dataclass(frozen=True)
@@ -82,29 +94,62 @@ class TailIntegrator:
         self._end = None
 
     def push(self, cmd: Command) -> TailSample | None:
-        """Advance the tail to ``cmd``'s stamp.
+        """Advance the tail to ``cmd``'s stamp; its sample there.
 
         Raises :class:`~fish_twin.live.command.CommandRejected` (state untouched) for a command the
         stream cannot accept. None when the command defines no drive yet (a first motor angle
         without a speed).
         """
+        samples = self.push_filled(cmd, 0.0)
+        return samples[-1] if samples else None
+
+    def push_filled(self, cmd: Command, spacing_s: float) -> list[TailSample]:
+        """Advance the tail to ``cmd``'s stamp; the samples of the interval, oldest first.
+
+        The last sample is at the command's stamp. Before it, when the interval since the previous
+        command is longer than ``FILL_AFTER`` × ``spacing_s`` [s] (the stream's period; 0 = never),
+        the states at evenly spaced instants inside it, about ``spacing_s`` apart (at most
+        ``_MAX_FILL`` of them). Empty when the command defines no drive yet. Raises as :meth:`push`,
+        and :class:`FloatingPointError` if the integration diverged (the tail restarts from rest).
+        """
         event = self.track.push(cmd)
         if event is StreamEvent.PENDING:
-            return None
+            return []
         if event is StreamEvent.STARTED:
             drive = self.track.drive_at(cmd.stamp_s)
-            state = TailState(float(drive.q1), 0.0)
             self._end = fin_drive(drive)
-        else:
-            state, drive = self._integrate(*self.track.interval())
+            self._settle(TailState(float(drive.q1), 0.0))
+            return [self._sample(cmd.stamp_s, drive, restarted=True)]
+        t0, t1 = self.track.interval()
+        n = 1
+        if spacing_s > 0.0 and t1 - t0 > FILL_AFTER * spacing_s:
+            n = min(round((t1 - t0) / spacing_s), _MAX_FILL + 1)
+        out: list[TailSample] = []
+        substeps = 0
+        t = t0
+        for k in range(1, n + 1):
+            end = t1 if k == n else t0 + (t1 - t0) * k / n
+            state, drive = self._integrate(t, end)
+            substeps += self.substeps
+            self._settle(state)
+            out.append(self._sample(end if k < n else cmd.stamp_s, drive, restarted=False))
+            t = end
+        self.substeps = substeps
+        return out
+
+    def _settle(self, state: TailState) -> None:
+        """Take ``state`` as the tail's, or raise FloatingPointError (the track restarts) if not finite."""
         q2, v2 = float(state.q2), float(state.q2_rate)
         if not (math.isfinite(q2) and math.isfinite(v2)):
             # Integrator health guard: never publish a diverged state; restart from rest.
             self.track.reset()
             raise FloatingPointError(f"tail state diverged (q2 = {q2}, q2_rate = {v2}); restarting from rest")
         self.state = TailState(q2, v2)
-        return TailSample(cmd.stamp_s, drive, self.state,
-                          tail_loads(self.tc, self.pes_stiffness, drive, q2, v2), event is StreamEvent.STARTED)
+
+    def _sample(self, stamp_s: float, drive: Drive, *, restarted: bool) -> TailSample:
+        q2, v2 = float(self.state.q2), float(self.state.q2_rate)
+        return TailSample(stamp_s, drive, self.state, tail_loads(self.tc, self.pes_stiffness, drive, q2, v2),
+                          restarted)
 
     def _integrate(self, t0: float, t1: float) -> tuple[TailState, Drive]:
         """RK4 from t0 to t1 [s] on the newest drive estimate; the state and the drive at t1.

@@ -3,9 +3,12 @@
 Publishes, per accepted command and stamped with its time, ``tail/joint_states``
 (sensor_msgs/JointState: ``aes`` = θ1, θ̇1, τJ1; ``pes`` = θs, θ̇s, κ2·θs) and ``tail/wrench``
 (geometry_msgs/WrenchStamped in ``tail_base``: force.x = thrust, negative = forward; torque.z
-about the tail base). The tail starts from rest. Hold: if no command arrives for
-``command_timeout_s``, nothing is published, the hold is reported in /diagnostics, and the next
-command restarts the tail from rest.
+about the tail base). Inside a hole in the stamps (an interval longer than
+:data:`~fish_twin.live.tail_integrator.FILL_AFTER` stream periods: a sender that stalled, then
+sent its backlog) it also publishes the states the tail passed through, one per period, stamped
+with their times (``states_filled`` in /diagnostics). The tail starts from rest. Hold: if no
+command arrives for ``command_timeout_s``, nothing is published, the hold is reported in
+/diagnostics, and the next command restarts the tail from rest.
 """
 
 from __future__ import annotations
@@ -52,6 +55,9 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
     )
 
 
+_FILL_REFRESH = 64
+"""Accepted commands between two reads of the stream's period for filling holes."""
+
 TAIL_JOINTS = ("aes", "pes")
 TAIL_FRAME = "tail_base"
 
@@ -80,6 +86,8 @@ class TailDynamics(TwinNode):
                                         lambda data: self.on_command(self._decode(data)),
                                         on_drained=self._end_burst, raw=True)
         self.accepted = 0
+        self.filled = 0                        # states published inside holes of the stream
+        self._fill_spacing_s = 0.0             # the stream's period, refreshed every _FILL_REFRESH commands
         self.diverged = 0
         self.holding = False
         self._last_receive_ns: int | None = None
@@ -122,7 +130,7 @@ class TailDynamics(TwinNode):
     def _on_command(self, msg: JointState | JointStateView) -> None:
         try:
             command = command_from_joint_state(msg, self._origin)
-            sample = self._integrator.push(command)
+            samples = self._integrator.push_filled(command, self._fill_spacing_s)
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
             return
@@ -132,21 +140,29 @@ class TailDynamics(TwinNode):
             return
         self._last_receive_ns = self._received.now_ns()
         self._offset_s += 0.01 * ((self._last_receive_ns - stamp_ns(msg.header.stamp)) * 1e-9 - self._offset_s)
-        if sample is None:                     # a first motor angle without speed: nothing to show yet
+        if not samples:                        # a first motor angle without speed: nothing to show yet
             return
+        sample = samples[-1]
         if sample.restarted:
             self.stream.reset()
         self.stream.add(command.stamp_s)
+        if self.accepted % _FILL_REFRESH == 0:
+            self._fill_spacing_s = self.stream.period_s
         if self.holding:
             self.holding = False
             self.get_logger().info("commands resumed: tail restarted from rest")
         self.accepted += 1
-        self._publish(msg, sample)
+        if len(samples) > 1:
+            origin = self._origin.origin_ns or 0
+            for inside in samples[:-1]:
+                ns = origin + round(inside.stamp_s * 1e9)
+                self._publish(ns // 1_000_000_000, ns % 1_000_000_000, inside)
+            self.filled += len(samples) - 1
+        self._publish(msg.header.stamp.sec, msg.header.stamp.nanosec, sample)
 
-    def _publish(self, cmd: JointState | JointStateView, s: TailSample) -> None:
+    def _publish(self, sec: int, nanosec: int, s: TailSample) -> None:
         ld = s.loads
         k2 = self._integrator.pes_stiffness
-        sec, nanosec = cmd.header.stamp.sec, cmd.header.stamp.nanosec
         state = (float(ld.theta1), float(ld.theta_s), float(ld.theta1_rate), float(ld.theta_s_rate),
                  float(ld.joint_torque), float(k2 * ld.theta_s))
         wrench = (float(ld.force_x), float(ld.force_y), 0.0, 0.0, 0.0, float(ld.moment_z))
@@ -168,7 +184,8 @@ class TailDynamics(TwinNode):
         """The node's status for ``/diagnostics``: (level, message, values)."""
         track = self._integrator.track
         jitter = self.stream.jitter_s
-        values = {"commands_accepted": self.accepted, "commands_missing": self.stream.missing,
+        values = {"commands_accepted": self.accepted, "states_filled": self.filled,
+                  "commands_missing": self.stream.missing,
                   "command_rate_hz": self.stream.rate_hz, "stamp_jitter_s": jitter,
                   "stamp_noise_model_s": track.estimator.jitter_s,
                   "drive_angle_sigma_rad": track.estimator.angle_sigma if track.estimator.ready else 0.0,
@@ -192,7 +209,8 @@ class TailDynamics(TwinNode):
     def on_shutdown(self) -> None:
         """Print the node's final counters (the launcher and the tests read this line)."""
         print(f"[fish_twin] tail_dynamics accepted {self.accepted} commands, {self.stream.missing} missing "
-              f"in the stream, last stamp {self._origin.text(self.stream.last_stamp)}", flush=True)
+              f"in the stream, {self.filled} states filled into its holes, "
+              f"last stamp {self._origin.text(self.stream.last_stamp)}", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

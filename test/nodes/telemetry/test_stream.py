@@ -203,3 +203,22 @@ def test_a_half_period_grid_with_every_other_message_lost_is_a_grid_of_the_perio
     stamps = np.arange(0, 8000, 2) * 1e-3          # a 1 kHz grid, the odd ticks lost
     monitor = feed(stamps)
     assert monitor.rate_hz == pytest.approx(500.0, rel=1e-9) and monitor.missing == 0
+
+
+def test_a_controller_behind_its_schedule_for_a_whole_window_gets_its_rate_back() -> None:
+    # A run of the ROS test's controller beside its hog (test_real_controller) that ran at ~320 Hz
+    # for 125 sends, then took 0.75 s to catch up: behind its 500 Hz schedule from message 3600 to
+    # 4125, a whole window. There the stamps have no floor (docs/robustness.md), and the slow
+    # sends looked like a slower sender. Back on time, the rate must come back: the twin reported
+    # 601 Hz at the end, the same stamps replayed 525 Hz, and 77 messages were counted lost.
+    steps = np.load(Path(__file__).parent / "data" / "hog_controller_behind_a_window.npz")["run"]
+    stamps = np.concatenate([[0.0], np.cumsum(steps.astype(np.float64) * 1e-9)])
+    monitor, rates = StreamMonitor(), []
+    for t in stamps:
+        monitor.add(float(t))
+        rates.append(monitor.rate_hz)
+    late = np.asarray(rates[-100:])
+    assert np.all(np.abs(late / 500.0 - 1.0) < 0.02), (late.min(), late.max())
+    early = np.asarray(rates[600:3600])
+    assert np.all(np.abs(early / 500.0 - 1.0) < 0.02), (early.min(), early.max())
+    assert monitor.missing <= 5, monitor.missing       # nothing was lost

@@ -3,8 +3,13 @@
 Each stamp [s] sits at its tick: its place in the window plus the messages counted missing since
 the window's first (a late message taken back shares its tick with the one before). A loop under
 load sends late, never early, so the lower convex hull of (tick, stamp) lies on the stamps that
-went out on time, and its chord between the vertices nearest a quarter and three quarters of the
-window is the period, whatever lag the window starts or ends in (see :mod:`.stream`).
+went out on time. The period is the median of the hull's edge slopes weighted by the ticks each
+edge spans: the edges of a catch-up (slopes below the period) or of a rising lag (above it) span
+the ticks the loop was off its schedule, the edges along the on-time stamps (and those bridging a
+lag the loop came back from) the rest, so the floor is found wherever in the window the lag is,
+as long as the loop was on time for more than half of it (see :mod:`.stream`). The chord between
+the vertices nearest ¼ and ¾ of the window, taken before, read 525 Hz for 500 on a controller
+whose catch-up filled the window's first quarter.
 
 The window is a ring of two lists (a message costs two stores); the hull is taken on demand
 over the lowest stamp of each block of 16 after the window's mean slope is taken out (a shear,
@@ -12,6 +17,8 @@ which leaves the hull's vertices where they are), so ~35 points instead of 513.
 """
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 
@@ -72,11 +79,15 @@ class StampFloor:
         tail = [blocks * BLOCK + int(np.argmin(r[blocks * BLOCK:]))] if r.size > blocks * BLOCK else []
         picks = sorted({0, r.size - 1, *lows.tolist(), *tail})
         hull = _lower_hull([(float(x[i]), float(y[i])) for i in picks])
-        u = min(hull, key=lambda v: abs(v[0] - 0.25 * span))
-        w = min(hull, key=lambda v: abs(v[0] - 0.75 * span))
-        if w[0] - u[0] < 0.25 * span:
-            u, w = hull[0], hull[-1]
-        return (w[1] - u[1]) / (w[0] - u[0])
+        edges = sorted(((y1 - y0) / (x1 - x0), x1 - x0) for (x0, y0), (x1, y1) in itertools.pairwise(hull) if x1 > x0)
+        if not edges:
+            return 0.0
+        half, covered = 0.5 * (hull[-1][0] - hull[0][0]), 0.0
+        for slope, ticks in edges:
+            covered += ticks
+            if covered >= half:
+                return slope
+        return edges[-1][0]
 
 
 def _lower_hull(points: list[tuple[float, float]]) -> list[tuple[float, float]]:

@@ -6,8 +6,9 @@ window's first. A controller's loop under load falls behind, then sends its back
 catches up over hundreds of messages, each stamped as it goes out: its steps scatter from
 microseconds to several periods, and a window can start or end hundreds of ms behind the
 schedule, but no stamp goes out before its tick. The lower convex hull of (tick, stamp) lies on
-the stamps that went out on time; its chord between the vertices nearest a quarter and three
-quarters of the window is the period, whatever lag the window starts or ends in. A median of
+the stamps that went out on time; the median of its edge slopes, weighted by the ticks each
+spans, is the period, whatever lag the window starts or ends in, as long as the sender was on
+its schedule for more than half of it (:mod:`.floor`). A median of
 steps is not: half a window of backlog 50 µs apart reads as a rate many times the sender's (a
 CI run beside a CPU hog reported 610 Hz for 500 Hz). Nor is the window's steps plus losses
 over its span, used before: it reads the change of the lag over the window wherever a catch-up
@@ -27,10 +28,14 @@ the steps right after a backlog can go unseen. A sender that slows down looks li
 messages until the median step of the last 64 exceeds 1.5 p (checked every 32 steps): the
 window then restarts at the slower rate. The period gaps and catch-ups are measured in is the
 floor's of the last check. A gap counted in a period taken too short shortens it further; the
-lag of a period up to 6 % short leaks before it counts one, and a floor more than 1.5× off the
-median of the last 64 steps that were not catch-ups is not taken (a window all behind the
-schedule has no floor: a loop 1.4 s behind, catching up, read 2× its rate and counted a loss at
-every step after). A grid of p/2 with every other message lost is taken for a grid of p (stamps cannot tell).
+lag of a period up to 6 % short leaks before it counts one, and a floor more than ``AGREE``
+(1.25×) off the median of the last 64 steps that were not catch-ups is not taken (a window all
+behind the schedule has no floor: a loop 1.4 s behind, catching up, read 2× its rate and counted
+a loss at every step after; with 1.5× a controller's catch-up after 125 slow sends gave 1.43 ms
+for 2 ms, and the losses it counted kept the rate at 601 Hz once the loop was back on time).
+When the median step says the sender slowed down, the gaps its slower steps were counted as are
+taken back: they were its new period, not losses. A grid of p/2 with every other message lost
+is taken for a grid of p (stamps cannot tell).
 
 The stamp jitter is the robust spread of the last 512 steps, catch-ups left out,
 1.4826 · MAD / √2: for stamps that scatter independently about their ticks with rms σ, the
@@ -57,6 +62,7 @@ LEAK = 1.0 / 8.0     # the lag forgets in ~8 steps: a period a few % off does no
 MIN_STEPS = 32       # steps in the window before losses are counted (its span gives the period)
 CHECK_EVERY = 32     # steps between two checks that the median step is not over GAP · p
 FLOOR_EVERY = 4      # checks between two updates of the period gaps are measured in (once the window is full)
+AGREE = 1.25         # a floor is taken for gaps when within this factor of the median of the recent paced steps
 
 
 class StreamMonitor:
@@ -88,9 +94,8 @@ class StreamMonitor:
         Each of the last 512 stamps is placed at its tick (its place in the window plus the losses
         counted since the window's first; a late message taken back shares its tick). A loop that
         runs late only raises stamps over the schedule, never below it, so the lower convex hull
-        of (tick, stamp) lies on the stamps that went out on time, and its chord between the
-        vertices nearest a quarter and three quarters of the window is the period, whatever lag
-        the window starts or ends in.
+        of (tick, stamp) lies on the stamps that went out on time; the tick-weighted median of its
+        edge slopes is the period, whatever lag the window starts or ends in.
         """
         if self._period is None:
             self._period = self._stamps.period_s()
@@ -141,11 +146,12 @@ class StreamMonitor:
         self._period = None
         if p > 0 and statistics.median(self._recent) > GAP * p:
             self._stamps.clear(keep_last=True)
+            self.missing -= self._fillable       # steps of the slower sender, counted as gaps: not lost
             self._fillable = self._uncounted = 0
             self._reference = statistics.median(self._recent)
         elif self._checks % FLOOR_EVERY == 0 or len(self._stamps) <= FLOOR_EVERY * CHECK_EVERY:
             floor, paced = self.period_s, self._paced_step()
-            if not paced > 0 or paced / GAP < floor < GAP * paced:
+            if not paced > 0 or paced / AGREE < floor < AGREE * paced:
                 self._reference = floor
         self._checks += 1
 

@@ -222,3 +222,19 @@ def test_a_controller_behind_its_schedule_for_a_whole_window_gets_its_rate_back(
     early = np.asarray(rates[600:3600])
     assert np.all(np.abs(early / 500.0 - 1.0) < 0.02), (early.min(), early.max())
     assert monitor.missing <= 5, monitor.missing       # nothing was lost
+
+
+def test_a_slow_spell_read_as_a_slower_sender_counts_nothing_lost() -> None:
+    # 200 sends of 3.5 ms on a 2 ms schedule: past 1.5 periods, so the median step says the
+    # sender slowed down, while the gaps its slow steps were counted as are still outstanding.
+    # They are taken back (the window's ticks with them), and once the loop has caught up
+    # (50 µs a message) and is back on time, the rate is its schedule's again.
+    stamps = stalling_loop(500.0, 6000, 3, 0.0, 0.0, 5e-5, slow=(2000, 2200, 3.5e-3))
+    monitor, rates = StreamMonitor(), []
+    for t in stamps:
+        monitor.add(float(t))
+        rates.append(monitor.rate_hz)
+    assert min(rates[600:]) > 0.0
+    late = np.asarray(rates[4000:])
+    assert np.all(np.abs(late / 500.0 - 1.0) < 0.02), (late.min(), late.max())
+    assert monitor.missing <= 5, monitor.missing

@@ -48,11 +48,15 @@ class StampFloor:
         if self._count < self._size:
             self._count += 1
 
-    def clear(self, keep_last: bool = False) -> None:
-        """Forget the window (all but its newest pair if ``keep_last``)."""
+    def clear(self, keep_last: bool = False, missing: int | None = None) -> None:
+        """Forget the window (all but its newest pair if ``keep_last``).
+
+        ``missing``: the kept pair's count, when the count was revised (gaps taken back).
+        """
         if keep_last and self._count:
             last = (self._next - 1) % self._size
-            self._stamps[0], self._missing[0] = self._stamps[last], self._missing[last]
+            self._stamps[0] = self._stamps[last]
+            self._missing[0] = self._missing[last] if missing is None else missing
             self._next, self._count = 1 % self._size, 1
         else:
             self._next = self._count = 0

@@ -145,8 +145,8 @@ class StreamMonitor:
         self._since_check = 0
         self._period = None
         if p > 0 and statistics.median(self._recent) > GAP * p:
-            self._stamps.clear(keep_last=True)
             self.missing -= self._fillable       # steps of the slower sender, counted as gaps: not lost
+            self._stamps.clear(keep_last=True, missing=self.missing)
             self._fillable = self._uncounted = 0
             self._reference = statistics.median(self._recent)
         elif self._checks % FLOOR_EVERY == 0 or len(self._stamps) <= FLOOR_EVERY * CHECK_EVERY:

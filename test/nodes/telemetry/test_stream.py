@@ -189,14 +189,29 @@ def test_a_loop_slower_than_its_period_for_a_while_keeps_its_rate() -> None:
     assert np.all(np.abs(rates / 500.0 - 1.0) < 0.02), (rates.min(), rates.max())
 
 
+def hog_runs() -> dict[str, np.ndarray]:
+    """Stamps [s] the 500 Hz controller of test_real_controller sent beside its CPU hog (nothing lost)."""
+    data = Path(__file__).parent / "data"
+    runs = dict(np.load(data / "hog_controller_stamps.npz"))
+    runs["behind_a_window"] = np.load(data / "hog_controller_behind_a_window.npz")["run"]
+    return {name: np.concatenate([[0.0], np.cumsum(steps.astype(np.float64) * 1e-9)])
+            for name, steps in runs.items()}
+
+
 def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
-    # The stamps the 500 Hz controller of test_real_controller sent beside its CPU hog, three runs
-    # (4500-5800 messages; 500-660 steps over 4 ms, 640-1090 under 0.2 ms, one 300 ms behind).
-    runs = np.load(Path(__file__).parent / "data" / "hog_controller_stamps.npz")
-    for name in runs.files:
-        stamps = np.concatenate([[0.0], np.cumsum(runs[name].astype(np.float64) * 1e-9)])
-        rates = rates_after(stamps, 600)
-        assert np.all(np.abs(rates / 500.0 - 1.0) < 0.02), (name, rates.min(), rates.max())
+    # Five runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1090 under 0.2 ms, up to 300 ms
+    # behind). Where the loop was within two periods of its schedule for most of the last window,
+    # the floor is the schedule's: the rate is within 2 % (within 0.9 % today). Elsewhere the
+    # stamps do not give it: in run3 the loop sent 100 messages ~4 ms apart, then caught up, and
+    # the rate read 227-760 Hz for a while (before: 0-6825 Hz, and 539 messages counted lost).
+    for name, stamps in hog_runs().items():
+        lag = stamps - np.arange(stamps.size) / 500.0
+        lag -= lag.min()
+        rates = rates_after(stamps, 0)
+        on_time = np.array([k >= 600 and np.median(lag[k - 511:k + 1]) < 4e-3 for k in range(stamps.size)])
+        assert on_time.sum() > 1500, name
+        assert np.all(np.abs(rates[on_time] / 500.0 - 1.0) < 0.02), (name, rates[on_time].min(), rates[on_time].max())
+        assert rates[-1] == pytest.approx(500.0, rel=0.02), name
 
 
 def test_a_half_period_grid_with_every_other_message_lost_is_a_grid_of_the_period() -> None:
@@ -211,8 +226,7 @@ def test_a_controller_behind_its_schedule_for_a_whole_window_gets_its_rate_back(
     # 4125, a whole window. There the stamps have no floor (docs/robustness.md), and the slow
     # sends looked like a slower sender. Back on time, the rate must come back: the twin reported
     # 601 Hz at the end, the same stamps replayed 525 Hz, and 77 messages were counted lost.
-    steps = np.load(Path(__file__).parent / "data" / "hog_controller_behind_a_window.npz")["run"]
-    stamps = np.concatenate([[0.0], np.cumsum(steps.astype(np.float64) * 1e-9)])
+    stamps = hog_runs()["behind_a_window"]
     monitor, rates = StreamMonitor(), []
     for t in stamps:
         monitor.add(float(t))

@@ -137,10 +137,13 @@ def test_a_loop_running_behind_keeps_its_rate_and_loses_nothing(seed: int) -> No
     assert monitor.catch_up > 200
 
 
-def test_heavy_random_loss_is_counted_within_a_few_percent() -> None:
+@pytest.mark.parametrize("loss", [0.2, 0.3, 0.4])
+def test_heavy_random_loss_is_counted_within_a_few_percent(loss: float) -> None:
+    # From ~25 % the floor over the gaps not yet counted is more than 1.25x the paced steps, and
+    # was never taken: 30 % read 651 Hz, 40 % 634 Hz. The steps are whole periods, mostly one.
     rng = np.random.default_rng(8)
     ticks = np.arange(20000) * 1e-3
-    keep = rng.random(ticks.size) > 0.2
+    keep = rng.random(ticks.size) > loss
     monitor = feed(ticks[keep] + rng.normal(0.0, 1e-5, int(keep.sum())))
     assert monitor.missing == pytest.approx(np.count_nonzero(~keep), rel=0.05)
     assert monitor.rate_hz == pytest.approx(1000.0, rel=1e-3)

@@ -23,7 +23,8 @@ the first's backlog extends it): each time a short step (< 0.8 p) brings the str
 period ahead of it, one of the gap's messages has arrived late, not been lost, and the count is
 taken back (a *catch-up*). The same holds after a restart (:meth:`StreamMonitor.reset`), whose
 gap is not counted. Losses count from the 33rd message (the period must be known). On a uniform
-grid (the commander's) they are counted exactly; with 20 % random loss within a few %; a loss in
+grid (the commander's) they are counted exactly; with 20–40 % random loss within 0.5 % (steps
+that are nearly all whole periods, one the most common, give the period then); a loss in
 the steps right after a backlog can go unseen. A sender that slows down looks like one losing
 messages until the median step of the last 64 exceeds 1.5 p (checked every 32 steps): the
 window then restarts at the slower rate. The period gaps and catch-ups are measured in is the
@@ -62,6 +63,8 @@ LEAK = 1.0 / 8.0     # the lag forgets in ~8 steps: a period a few % off does no
 MIN_STEPS = 32       # steps in the window before losses are counted (its span gives the period)
 CHECK_EVERY = 32     # steps between two checks that the median step is not over GAP · p
 FLOOR_EVERY = 4      # checks between two updates of the period gaps are measured in (once the window is full)
+GRID = 0.1           # a step within this fraction of a period of a whole number of periods is on a grid
+GRID_AGREE = 0.02    # ... and a floor this far off a lossy grid's period is not its period
 AGREE = 1.25         # a floor is taken for gaps when within this factor of the median of the recent paced steps
 
 
@@ -144,16 +147,36 @@ class StreamMonitor:
         # window starts again. The period gaps are measured in follows the window's.
         self._since_check = 0
         self._period = None
-        if p > 0 and statistics.median(self._recent) > GAP * p:
+        if p > 0 and statistics.median(self._recent) > GAP * p and not self._lossy_grid(p) > 0:
             self.missing -= self._fillable       # steps of the slower sender, counted as gaps: not lost
             self._stamps.clear(keep_last=True, missing=self.missing)
             self._fillable = self._uncounted = 0
             self._reference = statistics.median(self._recent)
         elif self._checks % FLOOR_EVERY == 0 or len(self._stamps) <= FLOOR_EVERY * CHECK_EVERY:
             floor, paced = self.period_s, self._paced_step()
-            if not paced > 0 or paced / AGREE < floor < AGREE * paced:
+            grid = self._lossy_grid(paced) if paced > 0 else 0.0
+            if grid > 0 and abs(floor / grid - 1.0) > GRID_AGREE:
+                # Under heavy loss the floor over gaps not yet counted is the mean step, 1/(1 − loss)
+                # periods (and a window that began before they were counted stays off), while the
+                # steps are whole periods, mostly one.
+                self._reference = grid
+            elif not paced > 0 or paced / AGREE < floor < AGREE * paced:
                 self._reference = floor
         self._checks += 1
+
+    def _lossy_grid(self, p: float) -> float:
+        """The period [s] of the grid with losses the recent steps are on, near ``p``; 0 if they are not.
+
+        On it: nearly all steps whole multiples of p, one period the most common (a sender at half
+        the rate steps two), some of two or more. Its period: the steps' sum over their multiples'.
+        """
+        on = [(step, round(step / p)) for step in self._recent
+              if step > 0.5 * p and abs(step / p - round(step / p)) < GRID]
+        multiples = [k for _, k in on]
+        if not (len(on) >= 0.9 * len(self._recent) and 1 in statistics.multimode(multiples)
+                and sum(k > 1 for k in multiples) >= 0.05 * len(on)):
+            return 0.0
+        return sum(step for step, _ in on) / sum(multiples)
 
     def _paced_step(self) -> float:
         """The median of the last 64 steps that were not catch-ups [s] (0 if none)."""

@@ -57,12 +57,23 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
             twin.spin_until(lambda: False, 1.2)                 # the commander's next report
             if stalls() == stalls_before:
                 break
-        span = [s for s in stamps if s0 <= s < s0 + 2_000_000_000]
-        where = {"commands lost before tail_dynamics": twin.node_status("tail_dynamics")[-1][2]["commands_missing"],
-                 "tail states lost before motor_power": twin.node_status("motor_power")[-1][2]["tail_states_missing"],
-                 "commander stalls": stalls(),
+        def in_span() -> list[int]:
+            return sorted(s for s in stamps if s0 <= s < s0 + 2_000_000_000)
+        span = in_span()
+        # Reliable delivery is eventual: on a loaded machine (a CI run's graph lagged 119 ms p50, 788 ms
+        # p99, and 1752 of the 2000 had come) the rest may still be on their way; they are waited for.
+        arrived = len(span)
+        if len(span) < 1998:
+            twin.spin_until(lambda: len(in_span()) >= 1998, 10)
+            span = in_span()
+        tail, motor = twin.node_status("tail_dynamics")[-1][2], twin.node_status("motor_power")[-1][2]
+        where = {"commands lost before tail_dynamics": tail["commands_missing"],
+                 "tail states lost before motor_power": motor["tail_states_missing"],
+                 "refused": {k: v for k, v in {**tail, **motor}.items() if k.startswith("refused_")},
+                 "commander stalls": stalls(), "arrived when counted": arrived,
                  "gaps here [ms]": [round((b - a) * 1e-6) for a, b in itertools.pairwise(span)
                                     if b - a > 1_500_000][:10]}
+        print(f"delivery: {len(span)} of 2000 stamps of the span, {arrived} when first counted")
         assert len(span) == pytest.approx(2000, abs=2), (len(span), where)
         twin.node.destroy_subscription(sub)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import struct
 import time
 
 import pytest
@@ -18,6 +19,12 @@ from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.qos import reliable_qos
 
 from .graph_process import alive, running_graph
+
+
+def _stamp_ns(data: bytes) -> int:
+    """header.stamp [ns] of a serialized (little-endian CDR) message with a std_msgs/Header first."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return int(sec) * 10**9 + int(nanosec)
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -44,9 +51,14 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         # every 1 ms command stamp of a 2 s span arrives here on motor/state. A span in which the
         # commander itself stalled over 200 ms (it then restarts its grid: a clean local run saw a
         # 220 ms gap, 219 "lost before tail_dynamics") is not the chain's loss: the next one is taken.
+        # A reader history of 60 s: this process takes the messages in Python, and under load it falls
+        # seconds behind what its DDS reader has received (beside two CPU hogs 4.3 s at the median,
+        # 14 s at most); a keep-last history of 5 s then overwrote the oldest (1712 messages in
+        # ~15 s came). Taken serialized, the stamp read from the CDR header (4-byte encapsulation,
+        # then int32 sec, uint32 nanosec), which spares this process deserializing each one.
         stamps: list[int] = []
-        sub = twin.node.create_subscription(JointState, "/fish/motor/state", lambda m: stamps.append(
-            m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), reliable_qos())
+        sub = twin.node.create_subscription(JointState, "/fish/motor/state", lambda data: stamps.append(
+            _stamp_ns(data)), reliable_qos(depth=60_000), raw=True)
         assert twin.spin_until(lambda: sub.get_publisher_count() > 0 and len(stamps) > 500, 20)
 
         def stalls() -> int:

@@ -57,8 +57,16 @@ demo-schedule: install
 	$(BIN)/fish-twin profile --profile $(PROFILE) --rate $(PROFILE_RATE) --skip 4 --bag out/schedule_bag \
 		--out out/profile.png
 
+# Two passes: the tests not marked `ros` in parallel (pytest-xdist, a worker a core, at most 4;
+# one BLAS thread each), then the `ros` ones one at a time, since a node graph beside another test
+# is a graph beside a CPU hog. Both run; either failing fails. Exit code 5 (nothing selected, e.g.
+# PYTEST_ARGS=test/model) is not a failure of one pass.
 test: install
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	@rc=0; \
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -m "not ros" -n auto --maxprocesses 4 \
+	  $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; \
+	$(BIN)/python -m pytest -m ros $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; \
+	exit $$rc
 	$(BIN)/ruff check src test bench launch_scripts
 	$(BIN)/mypy
 	$(BIN)/hadolint docker/Dockerfile

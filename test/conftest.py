@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import faulthandler
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -58,9 +59,19 @@ def _restore_dds_environment() -> Iterator[None]:
 def _release_claimed_domains() -> Iterator[None]:
     """Every domain a test claimed (ros_helpers.private_domain) is free again once it ends."""
     yield
-    from .ros_helpers import release_domains
+    helpers = sys.modules.get(f"{__package__}.ros_helpers")
+    if helpers is not None:
+        helpers.release_domains()
 
-    release_domains()
+
+@pytest.fixture(autouse=True)
+def _offline_tests_stay_offline(request: pytest.FixtureRequest) -> Iterator[None]:
+    """A test not marked ``ros`` must not bring up ROS 2: `make test` runs those two at a time
+    (pytest-xdist), and a graph beside another test is a graph beside a CPU hog (docs/testing.md)."""
+    before = "rclpy" in sys.modules
+    yield
+    if not before and "rclpy" in sys.modules and request.node.get_closest_marker("ros") is None:
+        pytest.fail("this test imported rclpy: mark its module `pytestmark = pytest.mark.ros`", pytrace=False)
 
 
 @pytest.fixture

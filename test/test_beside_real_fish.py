@@ -23,7 +23,7 @@ from fish_twin.nodes.qos import reliable_qos
 from .graph_process import running_graph
 from .ros_helpers import pace, private_domain, ros_context, spin_until
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 F_HZ = 6.0
 OMEGA = 2 * math.pi * F_HZ
 

@@ -24,7 +24,7 @@ from fish_twin.nodes.qos import reliable_qos
 from .graph_process import alive, running_graph
 from .ros_helpers import private_domain
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
 
 def shm_mapped(pid: int) -> bool:

@@ -21,7 +21,7 @@ from fish_twin.nodes.qos import reliable_qos
 from .graph_process import alive, running_graph
 from .ros_helpers import pace, private_domain, ros_context, spin_until
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 OMEGA = 2 * math.pi * 6.0
 N_BAD = 10_000
 

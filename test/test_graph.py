@@ -26,7 +26,7 @@ def _stamp_ns(data: bytes) -> int:
     sec, nanosec = struct.unpack_from("<iI", data, 4)
     return int(sec) * 10**9 + int(nanosec)
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 
 
 def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -> None:

@@ -1,4 +1,7 @@
-"""The house plan holds: imports run downwards only, and the model and live layers stay ROS-free."""
+"""The house plan holds: imports run downwards only, and the model and live layers stay ROS-free.
+
+And the test plan: a test module that brings up rclpy is marked ``ros`` (`make test` runs the
+others in parallel, then these one at a time: a graph must never run beside another test)."""
 
 from __future__ import annotations
 
@@ -7,7 +10,9 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "src" / "fish_twin"
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "fish_twin"
+TESTS = ROOT / "test"
 
 # What each layer may import from fish_twin (besides itself); "paths" and "interfaces" are leaves.
 ALLOWED = {
@@ -54,3 +59,84 @@ def test_imports_run_downwards(path: Path) -> None:
             assert parts[1] == layer or parts[1] in ALLOWED[layer], f"{path} imports {name} (upwards)"
         if layer in ("model", "live", "calibration", "interfaces", "paths"):
             assert parts[0] not in ROS, f"{path} imports {name}: the {layer} layer stays ROS-free"
+
+
+def _dotted(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent if path.is_relative_to(PACKAGE) else ROOT).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def _eager(tree: ast.AST) -> list[ast.AST]:
+    """The nodes of a module run when it is imported: function bodies left out."""
+    out, todo = [], [tree]
+    while todo:
+        node = todo.pop()
+        out.append(node)
+        todo += [c for c in ast.iter_child_nodes(node) if not isinstance(c, ast.FunctionDef | ast.AsyncFunctionDef)]
+    return out
+
+
+def _all_imports(path: Path, lazy: bool) -> set[str]:
+    """The modules ``path`` imports when imported (``lazy``: also inside its functions), resolved:
+    ``from a import b`` gives ``a`` and ``a.b`` (b may be a module), relative imports included."""
+    name = _dotted(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    found: set[str] = set()
+    for node in ast.walk(tree) if lazy else _eager(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+            module = ".".join([*base, *([node.module] if node.module else [])])
+            found |= {module} | {f"{module}.{a.name}" for a in node.names}
+    return found
+
+
+SOURCES = {_dotted(p): p for p in [*PACKAGE.rglob("*.py"), *TESTS.rglob("*.py")]}
+
+
+_ROS_MEMO: dict[str, bool] = {}
+# What starts ROS 2 in other processes: the launcher (and the tests' graph helper around it).
+_STARTS_ROS = {"rclpy", "fish_twin.runtime.launcher", "test.graph_process"}
+
+
+def _brings_up_ros(name: str) -> bool:
+    """Whether importing ``name`` imports rclpy or the launcher (through fish_twin's and the tests'
+    own modules, each package's ``__init__`` included; imports inside functions run only when
+    called)."""
+    parts = name.split(".")
+    for module in (".".join(parts[:k]) for k in range(1, len(parts) + 1)):
+        if module in _STARTS_ROS:
+            return True
+        if module in SOURCES and module not in _ROS_MEMO:
+            _ROS_MEMO[module] = False          # an import cycle adds nothing
+            _ROS_MEMO[module] = any(_brings_up_ros(n) for n in _all_imports(SOURCES[module], lazy=False))
+        if _ROS_MEMO.get(module, False):
+            return True
+    return False
+
+
+TEST_MODULES = sorted(TESTS.rglob("test_*.py"))
+
+
+def _marked_ros(path: Path) -> bool:
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "pytestmark" for t in node.targets):
+            return "pytest.mark.ros" in ast.unparse(node.value)
+    return False
+
+
+@pytest.mark.parametrize("path", TEST_MODULES, ids=lambda p: str(p.relative_to(TESTS)))
+def test_a_test_module_that_brings_up_ros_is_marked_ros(path: Path) -> None:
+    # its own imports inside test functions count: they run in the test
+    ros = any(_brings_up_ros(n) for n in _all_imports(path, lazy=True) | {_dotted(path)})
+    assert ros <= _marked_ros(path), f"{path.name} brings up ROS 2: add `pytestmark = pytest.mark.ros`"
+
+
+def test_the_ros_check_sees_through_helpers_and_packages() -> None:
+    assert _brings_up_ros("test.test_graph")            # via .graph_process / fish_twin.client
+    assert _brings_up_ros("fish_twin.nodes.lockstep")
+    assert not _brings_up_ros("fish_twin.model.dynamics")
+    assert not _brings_up_ros("test.model.test_dynamics")

@@ -38,7 +38,7 @@ from fish_twin.nodes.telemetry.stream import StreamMonitor
 from .graph_process import alive, running_graph
 from .ros_helpers import pace, ros_context, spin_until
 
-pytestmark = pytest.mark.timeout(200)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(200)]
 
 
 def graph_args(params: FishParams) -> list[str]:

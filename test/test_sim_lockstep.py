@@ -29,7 +29,7 @@ from fish_twin.runtime.shm_clean import held_port_mutexes
 
 from .graph_process import alive, running_graph
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
 
 def run_sim(domain: int, bag: Path, factor: str, seconds: float) -> str:

@@ -24,7 +24,7 @@ from fish_twin.model.params import FishParams
 
 from .graph_process import running_graph
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 
 # 4 s at 2 Hz (the scheduler has settled before the span compared), a ramp up to 6 Hz, a step
 # down to 3 Hz, a step up to 8 Hz.

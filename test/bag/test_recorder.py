@@ -33,7 +33,7 @@ from fish_twin.runtime.discovery import use_fast_discovery
 from ..graph_process import running_graph
 from ..ros_helpers import pace, private_domain, ros_context, spin_until
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 
 
 def start_recorder(bag: Path, domain: int) -> subprocess.Popen[str]:

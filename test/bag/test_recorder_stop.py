@@ -18,7 +18,7 @@ from fish_twin.nodes.qos import reliable_qos
 
 from ..ros_helpers import ros_context, spin_until
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
 
 def test_messages_still_queued_at_the_stop_are_in_the_bag(tmp_path: Path) -> None:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from fish_twin.bag.repeats import RepeatFilter, header_stamp_ns
 from fish_twin.interfaces import set_stamp
+
+pytestmark = pytest.mark.ros
 
 
 def joint_state(stamp_ns: int) -> bytes:

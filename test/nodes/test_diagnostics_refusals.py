@@ -11,6 +11,8 @@ from fish_twin.nodes.diagnostics import OK, Diagnostics
 
 from ..ros_helpers import ros_context
 
+pytestmark = pytest.mark.ros
+
 
 class Lines:
     """A logger stand-in that keeps the warnings."""

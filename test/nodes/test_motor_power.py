@@ -23,6 +23,8 @@ from fish_twin.nodes.stamps import StampOrigin, s_to_stamp
 
 from ..ros_helpers import ros_context, spin_until
 
+pytestmark = pytest.mark.ros
+
 F_HZ = 6.0
 OMEGA = 2 * math.pi * F_HZ
 

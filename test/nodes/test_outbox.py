@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from fish_twin.nodes.lockstep import Outbox
+
+pytestmark = pytest.mark.ros
 
 
 class Log:

@@ -17,6 +17,8 @@ from fish_twin.nodes.messages import COMMAND_JOINTS, command_from_joint_state
 from fish_twin.nodes.raw_layout import JointStateDecoder, JointStateView, RawLayout, joint_state_layout, wrench_layout
 from fish_twin.nodes.stamps import StampOrigin
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.mark.parametrize("names", [("motor",), ("aes", "pes"), ("a", "bb", "ccc"), ("a_long_joint_name", "x")])
 @pytest.mark.parametrize("frame_id", ["", "tail_base", "f"])

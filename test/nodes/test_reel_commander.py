@@ -18,6 +18,8 @@ from fish_twin.nodes.reel_commander import ReelCommander
 
 from ..ros_helpers import ros_context, spin_until
 
+pytestmark = pytest.mark.ros
+
 
 def start(context, executor, **overrides):
     node = ReelCommander(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])

@@ -20,7 +20,7 @@ from fish_twin.runtime.discovery import use_fast_discovery
 
 from ..ros_helpers import private_domain
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
 NODE = textwrap.dedent("""
     import os, signal, sys

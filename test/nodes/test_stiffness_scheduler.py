@@ -18,6 +18,8 @@ from fish_twin.nodes.stiffness_scheduler import StiffnessSchedulerNode
 
 from ..ros_helpers import ros_context, spin_until
 
+pytestmark = pytest.mark.ros
+
 
 def command(t: float, omega: float) -> JointState:
     msg = JointState()

@@ -20,6 +20,8 @@ from fish_twin.nodes.stiffness_tuner import StiffnessTuner
 
 from ..ros_helpers import ros_context, spin_until
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture
 def graph():

@@ -21,6 +21,8 @@ from fish_twin.nodes.tail_dynamics import TailDynamics
 from ..conftest import CONFIG
 from ..ros_helpers import ros_context, spin_until
 
+pytestmark = pytest.mark.ros
+
 OMEGA = 2 * math.pi * 6.0
 
 

@@ -29,7 +29,7 @@ from fish_twin.runtime.launcher import ros_env
 from ..graph_process import running_graph
 from ..ros_helpers import private_domain
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
 CONTROLLER = Path(__file__).with_name("cross_distro_controller.py")
 

@@ -25,6 +25,8 @@ from fish_twin.runtime.discovery import (
 )
 from fish_twin.runtime.launcher import ros_env
 
+pytestmark = pytest.mark.ros
+
 NS = {"d": "http://www.eprosima.com"}
 
 

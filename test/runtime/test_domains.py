@@ -17,6 +17,8 @@ from fish_twin.runtime.domains import claim_domain, domain_in_use, metatraffic_p
 
 from ..ros_helpers import ros_context
 
+pytestmark = pytest.mark.ros
+
 
 def quiet_domains() -> tuple[int, int]:
     """Domain ids whose metatraffic ports all lie above the kernel's ephemeral port range.

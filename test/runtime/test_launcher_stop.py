@@ -12,6 +12,8 @@ from fish_twin.runtime import launcher
 from fish_twin.runtime.launcher import Child, Launcher
 from fish_twin.runtime.node_list import NODES, NodeRole
 
+pytestmark = pytest.mark.ros
+
 # A child that takes 2.5 s to exit after SIGINT (a recorder writing its queues and closing its bag).
 SLOW_EXIT = ("import signal, sys, time\n"
              "signal.signal(signal.SIGINT, lambda *_: (time.sleep(2.5), sys.exit(0)))\n"

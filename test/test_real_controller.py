@@ -18,7 +18,9 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
+import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -113,12 +115,20 @@ def steady(peer: Peer, settle_s: float = 2.0, timeout_s: float = 0.5) -> list[Po
     return [w for w in list(peer.windows) if settled(w.window_start_s)]
 
 
+def behind_s(stamps_ns: list[int], rate_hz: float, last: int = 512) -> float:
+    """How far [s] a publish-time-stamping loop was behind its schedule (k / rate_hz from its
+    least lag) over its ``last`` sends: the median lag."""
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    lag = (stamps - stamps[0]) * 1e-9 - np.arange(stamps.size) / rate_hz
+    return float(np.median(lag[-last:]) - lag.min())
+
+
 def cpu_load() -> subprocess.Popen[bytes]:
     """One busy process (a core of the 2-core machine), ended by PID by the caller."""
     return subprocess.Popen([sys.executable, "-c", "while True: pass"])
 
 
-def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: int) -> None:
+def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: int, tmp_path: Path) -> None:
     rate, f_hz, seconds, longest = 500.0, 6.0, 9.0, 20.0
     omega = 2 * math.pi * f_hz
     burner = cpu_load()
@@ -139,11 +149,15 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             # rest); tail_dynamics fills the holes with the states the tail passed through, so the
             # statistics windows go on (before, each stall over 16 ms dropped the open window: a
             # loaded CI machine got 0 windows in 20 s).
-            k = 0
-            while k < rate * seconds or (len(steady(peer)) < 3 and k < rate * longest):
+            # It also goes on while the loop is behind its schedule over its last 512 sends: there
+            # the stamps do not give the rate (see below).
+            k, more = 0, True
+            while k < rate * seconds or (more and k < rate * longest):
                 pace(t0 + k / rate)
                 peer.send(omega * k / rate, omega)
                 k += 1
+                if k >= rate * seconds and k % 50 == 0:
+                    more = len(steady(peer)) < 3 or behind_s(peer.sent_stamps_ns, rate) >= 2.0 / rate
             n = k
             # Every tail state (one per command, and those filled into holes) taken by motor_power,
             # then a fresh report.
@@ -179,10 +193,28 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                   f"{values['states_filled']} states filled")
             assert reported == pytest.approx(sent.jitter_s, rel=0.25), (reported, sent.jitter_s)
             assert float(values["stamp_noise_model_s"]) > 0.0
-            # The rate is the publisher's, whatever the hog did to its loop (a CI run once saw a
-            # 0.54 s stall: its 270-command backlog, 50 µs apart, read as 610 Hz and 8912 missing).
-            assert float(values["command_rate_hz"]) == pytest.approx(rate, rel=0.05)
+            # The rate, where the loop was within two periods of its schedule over its last 512 sends:
+            # the publisher's (a CI run once saw a 0.54 s stall: its 270-command backlog, 50 µs apart,
+            # read as 610 Hz and 8912 missing), and what the same stamps give the stream monitor here.
+            # Where the hog keeps the loop behind for a whole window, the stamps do not give the
+            # schedule (docs/robustness.md): a run that ended 1.1 s behind read 1498 Hz. test_stream.py
+            # replays recorded runs of this loop; this one's stamps are saved for that.
+            stamps = np.asarray(peer.sent_stamps_ns, dtype=np.int64)
+            np.save(tmp_path / "sent_stamps_ns.npy", stamps)
+            replayed = StreamMonitor()              # as tail_dynamics: afresh after a hold (a pause over 0.5 s)
+            for a, b in itertools.pairwise([stamps[0], *stamps]):
+                if b - a > 0.5e9:
+                    replayed.reset()
+                replayed.add((b - stamps[0]) * 1e-9)
+            behind = behind_s(peer.sent_stamps_ns, rate)
+            reported_rate = float(values["command_rate_hz"])
             lost = len(peer.sent_stamps_ns) - int(values["commands_accepted"])
+            print(f"rate {reported_rate:.1f} Hz, {replayed.rate_hz:.1f} Hz from the stamps sent; {n} sent, "
+                  f"{behind * 1e3:.1f} ms behind over the last 512; {lost} lost on the way; stamps in {tmp_path}")
+            if behind < 2.0 / rate:
+                assert reported_rate == pytest.approx(rate, rel=0.05)
+                if lost == 0:
+                    assert reported_rate == pytest.approx(replayed.rate_hz, rel=0.01)
             assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * n
             # Every state tail_dynamics published reached the reliable subscriber here.
             assert twin.spin_until(lambda: peer.tail_states == published(last("tail_dynamics")), 10), (

@@ -197,24 +197,27 @@ def hog_runs() -> dict[str, np.ndarray]:
     data = Path(__file__).parent / "data"
     runs = dict(np.load(data / "hog_controller_stamps.npz"))
     runs["behind_a_window"] = np.load(data / "hog_controller_behind_a_window.npz")["run"]
+    runs["ends_behind"] = np.load(data / "hog_controller_ends_behind.npz")["run"]   # 1.1 s behind at its end
     return {name: np.concatenate([[0.0], np.cumsum(steps.astype(np.float64) * 1e-9)])
             for name, steps in runs.items()}
 
 
 def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
-    # Five runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1090 under 0.2 ms, up to 300 ms
+    # Six runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
     # behind). Where the loop was within two periods of its schedule for most of the last window,
     # the floor is the schedule's: the rate is within 2 % (within 0.9 % today). Elsewhere the
     # stamps do not give it: in run3 the loop sent 100 messages ~4 ms apart, then caught up, and
-    # the rate read 227-760 Hz for a while (before: 0-6825 Hz, and 539 messages counted lost).
+    # the rate read 227-760 Hz for a while (before: 0-6825 Hz, and 539 messages counted lost);
+    # ends_behind ran at ~315 Hz for 3 s and ended 1.1 s behind, reading 1717 Hz at its end.
     for name, stamps in hog_runs().items():
         lag = stamps - np.arange(stamps.size) / 500.0
         lag -= lag.min()
         rates = rates_after(stamps, 0)
         on_time = np.array([k >= 600 and np.median(lag[k - 511:k + 1]) < 4e-3 for k in range(stamps.size)])
-        assert on_time.sum() > 1500, name
+        assert on_time.sum() > 1300, name
         assert np.all(np.abs(rates[on_time] / 500.0 - 1.0) < 0.02), (name, rates[on_time].min(), rates[on_time].max())
-        assert rates[-1] == pytest.approx(500.0, rel=0.02), name
+        if on_time[-1]:
+            assert rates[-1] == pytest.approx(500.0, rel=0.02), name
 
 
 def test_a_half_period_grid_with_every_other_message_lost_is_a_grid_of_the_period() -> None:

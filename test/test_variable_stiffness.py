@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.profile import read_profile_run
 from fish_twin.cli.main import main
@@ -57,6 +58,14 @@ def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, 
     # A scheduler that lagged on a loaded machine has its setpoints act late: 115 ms once, the
     # power variance then 19.5 % off the offline run's timing (bag/profile.py).
     assert live.applied and live.applied[0][0] <= start, live.applied[:3]
+    # The graph waits on discovery (run_twin's discovery_waits), not on luck: the bag holds the
+    # commander's first command (φm = 0), and the first κ1 is installed at the start, not when
+    # motor_power happens to match the scheduler (a CI run: most likely ~4.4 s late, the first κ1 at 4.378 s).
+    with AnyReader([bag]) as reader:
+        commands = [c for c in reader.connections if c.topic == "/fish/reel/command"]
+        _, _, raw = next(reader.messages(connections=commands))
+        assert reader.deserialize(raw, commands[0].msgtype).position[0] == 0.0
+    assert live.applied[0][0] < 1.0, live.applied[:3]
     carried = {round(k, 12) for _, k in live.stamped} | {round(live.applied[0][1], 12)}
     extra = {round(k, 12) for _, k in live.applied} - carried
     assert not extra, ("motor_power installed κ1 values no recorded setpoint carried",   # only setpoints

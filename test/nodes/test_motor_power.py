@@ -157,3 +157,19 @@ def test_diagnostics_flag_torque_and_power_limits(params, graph) -> None:
     assert spin_until(executor, lambda: len(flagged()) > 0), [st.message for r in reports for st in r.status]
     values = {kv.key: kv.value for kv in flagged()[0].values}
     assert float(values["peak_torque"]) > params.motor.torque_max
+
+
+def test_it_awaits_the_publishers_it_is_told_to() -> None:
+    """``await_publishers`` (set by the launcher): the topics none of whose publishers its
+    subscriptions matched yet, until one comes; run_node prints the ready line only then."""
+    with ros_context() as (context, executor, _):
+        node = MotorPower(context=context, parameter_overrides=[
+            Parameter("follow_aes_stiffness_command", value=True),
+            Parameter("await_publishers", value="tail/joint_states, tuner/aes_stiffness_command")])
+        executor.add_node(node)
+        assert node.awaiting() == ["/tail/joint_states", "/tuner/aes_stiffness_command"]
+        peer = Node("peer", context=context)
+        peer.create_publisher(JointState, "tail/joint_states", 10)
+        assert spin_until(executor, lambda: node.awaiting() == ["/tuner/aes_stiffness_command"], 20)
+        peer.create_publisher(Float64, "tuner/aes_stiffness_command", latched_qos())
+        assert spin_until(executor, lambda: node.awaiting() == [], 20)

@@ -149,3 +149,28 @@ def test_a_stall_over_200_commands_restarts_the_grid_and_is_counted() -> None:
         assert node.stalls == stalls + 1 and node.last_sent_ns == now[0]
         assert node.diagnostic_report()[2]["stalls"] == stalls + 1
         node.destroy_node()
+
+
+def test_the_first_command_waits_for_the_subscribers_the_graph_has() -> None:
+    """``await_subscribers``: nothing is sent before that many subscriptions matched on reel/command
+    (a subscriber discovered late would miss the start), then every command from the first; with
+    fewer, the commander starts after ``await_timeout_s`` all the same."""
+    with ros_context() as (context, executor, _):
+        node = ReelCommander(context=context, parameter_overrides=[
+            Parameter("rate_hz", value=500.0), Parameter("await_subscribers", value=1)])
+        executor.add_node(node)
+        spin_until(executor, lambda: False, timeout_s=1.0)
+        assert node.sent == 0 and node.awaiting() == ["1 more subscriptions on /reel/command"]
+        got: list[JointState] = []
+        peer = Node("probe", context=context)
+        peer.create_subscription(JointState, "reel/command", got.append, reliable_qos(20000))
+        executor.add_node(peer)
+        assert spin_until(executor, lambda: len(got) >= 50, timeout_s=20), node.sent
+        assert node.awaiting() == []
+        assert got[0].position[0] == 0.0                                   # φm at the first command
+        stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got])
+        assert np.all(np.diff(stamps) == 2_000_000)
+        late = ReelCommander(context=context, parameter_overrides=[
+            Parameter("await_subscribers", value=5), Parameter("await_timeout_s", value=0.5)])
+        executor.add_node(late)
+        assert spin_until(executor, lambda: late.sent > 0, timeout_s=10) and late.awaiting()

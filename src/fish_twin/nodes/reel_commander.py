@@ -66,6 +66,9 @@ SPECS = (
               choices=("both", "motor", "reel")),
     ParamSpec("burst", 3, "wall mode: commands published together per wake-up (their stamps stay on the "
               "rate_hz grid); >1 trades latency for CPU in every subscriber", "commands", 1, 100),
+    ParamSpec("await_subscribers", 0, "wall mode: subscriptions matched on reel/command before the first command "
+              "(the launcher sets its graph's count), waiting at most await_timeout_s", "subscriptions", 0, 1000,
+              read_only=True),
     ParamSpec("start_phase", 0.0, "motor angle at the first command", "rad", 0.0, 2.0 * math.pi,
               read_only=True),
 )
@@ -127,7 +130,16 @@ class ReelCommander(TwinNode):
             self._thread = threading.Thread(target=self._run_wall, name="reel_commander", daemon=True)
             self._thread.start()
 
+    def awaiting(self) -> list[str]:
+        """Besides the publishers awaited, in wall mode ``await_subscribers`` matched on reel/command."""
+        short = 0 if self._sim else self.param("await_subscribers") - self._pub.get_subscription_count()
+        return super().awaiting() + ([f"{short} more subscriptions on {self._pub.topic_name}"] if short > 0 else [])
+
     def _run_wall(self) -> None:
+        # The first command waits on discovery: a subscriber matched later misses the start.
+        deadline = time.monotonic() + float(self.param("await_timeout_s"))
+        while self.awaiting() and time.monotonic() < deadline and not self._stop.is_set() and self.context.ok():
+            self._stop.wait(0.01)
         catch_up = guarded(self, self._catch_up)
         while not self._stop.is_set() and self.context.ok():
             with self._lock:

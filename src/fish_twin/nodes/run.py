@@ -17,6 +17,22 @@ from fish_twin.runtime.stop_signals import record_stop_signals
 __all__ = ["run_node"]
 
 
+def _await_discovery(node: Node, executor: SingleThreadedExecutor, stopped: Callable[[], bool]) -> None:
+    """Spin until ``node.awaiting()`` (a TwinNode's) is empty, a stop, or ``await_timeout_s``.
+
+    Its callbacks run meanwhile; a timeout is logged and the node starts all the same.
+    """
+    awaiting = getattr(node, "awaiting", None)
+    if awaiting is None:
+        return
+    deadline = time.monotonic() + float(node.get_parameter("await_timeout_s").value)
+    while (left := awaiting()) and not stopped() and ok() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    if left and not stopped() and ok():
+        node.get_logger().warning(f"still waiting for {', '.join(left)} after "  # type: ignore[no-untyped-call,unused-ignore]
+                                  f"{node.get_parameter('await_timeout_s').value:g} s: starting all the same")
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Standard main(): init, build the node, print a ready line, spin single-threaded, shut down.
 
@@ -40,6 +56,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             print(f"[fish_twin] cannot start: {exc}", file=sys.stderr, flush=True)
             return 2
         executor.add_node(node)
+        _await_discovery(node, executor, lambda: stop.requested)
         print(f"[fish_twin] ready: {node.get_fully_qualified_name()}", flush=True)
         if not stop.requested:
             executor.spin()

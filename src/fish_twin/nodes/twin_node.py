@@ -154,6 +154,12 @@ class TwinNode(Node):
         super().__init__(name, **kwargs)
         self.declare_parameter("params_file", "", ParameterDescriptor(
             description="fish parameter file (default config/fish.yaml)", read_only=True))
+        self.declare_parameter("await_publishers", "", ParameterDescriptor(
+            description="topics (comma-separated) whose publishers this node waits to have matched before "
+                        "its ready line (the launcher sets them for the graph it starts)", read_only=True))
+        self.declare_parameter("await_timeout_s", 15.0, ParameterDescriptor(
+            description="the longest wait for await_publishers [s]; then the node starts all the same, warning",
+            read_only=True))
         path = self.get_parameter("params_file").value or None
         self.fish: FishParams = load_params(path)
         resolved = specs(self.fish) if callable(specs) else specs
@@ -183,6 +189,16 @@ class TwinNode(Node):
     def param(self, name: str) -> Any:
         """The current value of parameter ``name``."""
         return self.get_parameter(name).value
+
+    def awaiting(self) -> list[str]:
+        """What the node still waits for before it is ready (DDS discovery takes ~3 s at times).
+
+        The topics of ``await_publishers`` on which none of its subscriptions has matched a publisher yet.
+        """
+        wanted = [self.resolve_topic_name(t.strip()) for t in str(self.param("await_publishers")).split(",")
+                  if t.strip()]
+        matched = {s.topic_name for s in self.subscriptions if s.get_publisher_count() > 0}
+        return [t for t in wanted if t not in matched]
 
     def publisher(self, msg_type: Any, topic: Topic) -> Any:
         """A publisher on a topic of the table, with the table's QoS, overridable by ``qos_overrides``."""

@@ -100,16 +100,25 @@ class Launcher:
         self._say(f"[run_twin] started {child.entry.name} (pid {child.process.pid})"
                   + ("" if shared_memory else ", without shared memory"))
 
-    def start_all(self) -> None:
+    def start_all(self, last: Sequence[NodeRole] = (), ready_timeout_s: float = 30.0) -> None:
         """Start every node (after removing shared-memory files of killed processes).
 
         Held port mutexes are looked for here too, before the graph runs (a participant would
-        hang on one left held by a killed process).
+        hang on one left held by a killed process). The nodes of a role in ``last`` start once
+        the others are ready (at most ``ready_timeout_s`` [s] later), unless a stop came meanwhile.
         """
         clean_zombie_shm()
         clean_stuck_port_mutexes()
-        for child in self.children:
+        first = [c for c in self.children if c.entry.role not in last]
+        for child in first:
             self.start(child)
+        deadline = time.monotonic() + ready_timeout_s
+        for child in first:
+            while not child.ready.is_set() and not self._stopping.is_set() and time.monotonic() < deadline:
+                child.ready.wait(0.05)
+        for child in self.children:
+            if child.entry.role in last and not self._stopping.is_set():
+                self.start(child)
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Wait until every node printed its ready line; False after ``timeout_s`` [s]."""
@@ -268,6 +277,26 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def discovery_waits(*, commander: bool, schedule: bool, record: bool) -> list[str]:
+    """Wall-time ``--param`` overrides by which the graph waits on DDS discovery, not on time.
+
+    Each node's ready line waits for the publishers it takes from the others (motor_power the
+    tail states and, with ``schedule``, the scheduler's setpoints; the recorder the chain), and
+    the commander's first command for every subscriber the graph has on reel/command. A CI run
+    whose motor_power (most likely) matched the scheduler ~4.4 s late installed its first κ1 at 4.378 s.
+    """
+    motor = ["tail/joint_states"] + (["tuner/aes_stiffness_command", "tuner/aes_stiffness_setpoint"]
+                                     if schedule else [])
+    waits = [f"motor_power:await_publishers:='{','.join(motor)}'"]
+    if record:
+        recorded = ["tail/joint_states", "motor/state", "motor/power_stats"] + (
+            ["aes/stiffness", "tuner/aes_stiffness_setpoint"] if schedule else [])
+        waits.append(f"bag_recorder:await_publishers:='{','.join(recorded)}'")
+    if commander:
+        waits.append(f"reel_commander:await_subscribers:={1 + int(schedule) + int(record)}")
+    return waits
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
     args = build_parser().parse_args(argv)
@@ -293,6 +322,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # command on a frequency step another time); lockstep needs it to be lossless.
         for node in ("tail_dynamics", "stiffness_scheduler"):
             overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
+    if not args.sim:
+        overrides += discovery_waits(commander=not args.no_commander, schedule=args.schedule,
+                                     record=args.record is not None)
     if args.sim:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:
@@ -323,7 +355,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"discovery={describe_discovery(env)} namespace={args.namespace}")
     code = 0
     try:
-        launcher.start_all()
+        # wall time: the commander starts once the rest of the graph is connected (its first command
+        # then waits for its own subscribers); in sim mode lockstep holds it until its consumers ack
+        launcher.start_all(last=() if args.sim else (NodeRole.COMMANDER,), ready_timeout_s=args.ready_timeout)
         if launcher.wait_ready(args.ready_timeout):
             launcher._say("[run_twin] all nodes ready")
         else:

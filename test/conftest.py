@@ -64,16 +64,6 @@ def _release_claimed_domains() -> Iterator[None]:
         helpers.release_domains()
 
 
-@pytest.fixture(autouse=True)
-def _offline_tests_stay_offline(request: pytest.FixtureRequest) -> Iterator[None]:
-    """A test not marked ``ros`` must not bring up ROS 2: `make test` runs those two at a time
-    (pytest-xdist), and a graph beside another test is a graph beside a CPU hog (docs/testing.md)."""
-    before = "rclpy" in sys.modules
-    yield
-    if not before and "rclpy" in sys.modules and request.node.get_closest_marker("ros") is None:
-        pytest.fail("this test imported rclpy: mark its module `pytestmark = pytest.mark.ros`", pytrace=False)
-
-
 @pytest.fixture
 def domain(monkeypatch: pytest.MonkeyPatch) -> int:
     """A private ROS domain for a graph test, set in this process's environment (the client's too)."""

@@ -1,7 +1,7 @@
 """The house plan holds: imports run downwards only, and the model and live layers stay ROS-free.
 
-And the test plan: a test module that brings up rclpy is marked ``ros`` (`make test` runs the
-others in parallel, then these one at a time: a graph must never run beside another test)."""
+And the test plan: a test module that brings up rclpy or the launcher is marked ``ros`` (`make
+test` runs the others in parallel, then these one at a time: a graph never runs beside another test)."""
 
 from __future__ import annotations
 

@@ -22,7 +22,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from fish_twin.interfaces import SIM_DONE
+from fish_twin.interfaces import (
+    AES_STIFFNESS,
+    MOTOR_POWER_STATS,
+    MOTOR_STATE,
+    SIM_DONE,
+    TAIL_JOINT_STATES,
+    TUNER_AES_COMMAND,
+    TUNER_AES_SETPOINT,
+)
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, without_shared_memory
 from fish_twin.runtime.domains import DomainClaim, claim_domain
@@ -285,13 +293,13 @@ def discovery_waits(*, commander: bool, schedule: bool, record: bool) -> list[st
     the commander's first command for every subscriber the graph has on reel/command. A CI run
     whose motor_power (most likely) matched the scheduler ~4.4 s late installed its first κ1 at 4.378 s.
     """
-    motor = ["tail/joint_states"] + (["tuner/aes_stiffness_command", "tuner/aes_stiffness_setpoint"]
-                                     if schedule else [])
-    waits = [f"motor_power:await_publishers:='{','.join(motor)}'"]
+    setpoints = [TUNER_AES_COMMAND, TUNER_AES_SETPOINT] if schedule else []
+    motor = [TAIL_JOINT_STATES, *setpoints]
+    waits = [f"motor_power:await_publishers:='{','.join(t.name for t in motor)}'"]
     if record:
-        recorded = ["tail/joint_states", "motor/state", "motor/power_stats"] + (
-            ["aes/stiffness", "tuner/aes_stiffness_setpoint"] if schedule else [])
-        waits.append(f"bag_recorder:await_publishers:='{','.join(recorded)}'")
+        recorded = [TAIL_JOINT_STATES, MOTOR_STATE, MOTOR_POWER_STATS] + (
+            [AES_STIFFNESS, TUNER_AES_SETPOINT] if schedule else [])
+        waits.append(f"bag_recorder:await_publishers:='{','.join(t.name for t in recorded)}'")
     if commander:
         waits.append(f"reel_commander:await_subscribers:={1 + int(schedule) + int(record)}")
     return waits

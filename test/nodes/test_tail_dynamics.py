@@ -102,6 +102,37 @@ def test_bad_commands_are_refused_and_state_kept(graph) -> None:
     assert spin_until(executor, lambda: len(received) == 11)
 
 
+@pytest.mark.parametrize("graph", [[Parameter("command_timeout_s", value=0.2)]], indirect=True)
+def test_a_hold_restarts_the_tail_only_after_a_gap_in_the_stamps(params, graph) -> None:
+    """No command for command_timeout_s is a hold. The next command restarts the tail from rest
+    only if its stamp says the stream stopped; a late stream whose stamps go on goes on."""
+    node, pub, received, executor = graph
+    stamps = [3.0 + k * 1e-3 for k in range(200)]
+    for t in stamps[:100]:
+        pub.publish(command(t))
+    assert spin_until(executor, lambda: len(received) == 100)
+    assert spin_until(executor, lambda: node.holding, 5)
+    for t in stamps[100:]:
+        pub.publish(command(t))
+    assert spin_until(executor, lambda: len(received) == 200) and not node.holding
+    offline = TailIntegrator(params, params.pes_stiffness, max_gap_s=0.2)
+    origin = StampOrigin()
+    for t, msg in zip(stamps, received, strict=True):
+        sample = offline.push(Command(origin.seconds(msg.header.stamp), motor_angle=(OMEGA * t) % (2 * math.pi),
+                                      motor_speed=OMEGA))
+        assert msg.effort[0] == pytest.approx(float(sample.loads.joint_torque), rel=1e-12, abs=1e-12)
+    assert node.diagnostic_report()[2]["stream_restarts"] == 0
+    # A stamp 0.3 s on (over the timeout) after another hold: from rest.
+    assert spin_until(executor, lambda: node.holding, 5)
+    pub.publish(command(stamps[-1] + 0.3))
+    assert spin_until(executor, lambda: len(received) == 201)
+    t = stamps[-1] + 0.3
+    fresh = offline.push(Command(origin.seconds(received[-1].header.stamp), motor_angle=(OMEGA * t) % (2 * math.pi),
+                                 motor_speed=OMEGA))
+    assert fresh is not None and fresh.restarted
+    assert received[-1].effort[0] == pytest.approx(float(fresh.loads.joint_torque), rel=1e-12, abs=1e-12)
+
+
 def test_parameters_are_validated(graph) -> None:
     node, *_ = graph
     bad = node.set_parameters([Parameter("pes_stiffness", value=-1.0)])[0]

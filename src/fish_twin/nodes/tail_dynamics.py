@@ -7,8 +7,9 @@ about the tail base). Inside a hole in the stamps (an interval longer than
 :data:`~fish_twin.live.tail_integrator.FILL_AFTER` stream periods: a sender that stalled, then
 sent its backlog) it also publishes the states the tail passed through, one per period, stamped
 with their times (``states_filled`` in /diagnostics). The tail starts from rest. Hold: if no
-command arrives for ``command_timeout_s``, nothing is published, the hold is reported in
-/diagnostics, and the next command restarts the tail from rest.
+command arrives for ``command_timeout_s``, nothing is published and the hold is reported in
+/diagnostics. The next command restarts the tail from rest if its stamp is more than
+``command_timeout_s`` after the last one's; a stream that was only late (its stamps go on) goes on.
 """
 
 from __future__ import annotations
@@ -116,9 +117,11 @@ class TailDynamics(TwinNode):
             return
         idle = (self.get_clock().now().nanoseconds - self._last_receive_ns) * 1e-9
         if idle > self.param("command_timeout_s"):
+            # The tail's state stays: whether the stream stopped or was only late, the next stamp says
+            # (the integrator restarts from rest after a stamp gap over command_timeout_s). A graph
+            # starved of CPU for 0.53 s here restarted a continuous stream from rest.
             self.holding = True
-            self._integrator.reset()
-            self.get_logger().warning(f"no command for {idle:.2f} s: hold (next command restarts from rest)")
+            self.get_logger().warning(f"no command for {idle:.2f} s: hold")
 
     def on_command(self, msg: JointState | JointStateView) -> None:
         """One ``reel/command``: integrate the tail to its stamp and publish, or refuse it."""
@@ -150,7 +153,8 @@ class TailDynamics(TwinNode):
             self._fill_spacing_s = self.stream.period_s
         if self.holding:
             self.holding = False
-            self.get_logger().info("commands resumed: tail restarted from rest")
+            self.get_logger().info("commands resumed: " + ("tail restarted from rest" if sample.restarted
+                                                            else "the stream goes on from its last stamp"))
         self.accepted += 1
         if len(samples) > 1:
             origin = self._origin.origin_ns or 0

@@ -55,3 +55,41 @@ def test_a_speed_step_is_reacquired() -> None:
         est.update_motor_speed(w)
     assert est.inflations >= 1
     assert est.estimate().speed == pytest.approx(OMEGA, rel=1e-6)
+
+
+def test_a_phase_the_angles_contradict_for_longer_than_a_backlog_lasts_is_reacquired() -> None:
+    # An estimate 2.8 rad off the commands while the rates agree: its angles look like late stamps
+    # (a stalled publisher's backlog) and are skipped, but a backlog lasts no longer than max_late_s.
+    # Before that bound an estimate left 2.8 rad off (test_real_streams' late_after_start) stayed so.
+    est = DriveEstimator(0.58, max_late_s=0.5)
+    est.start(0.0, 2.8, OMEGA, angle_sigma=1e-3, speed_sigma=1e-6)
+    offsets = []
+    for k in range(1, 1001):
+        t = k * 2e-3
+        est.predict(t)
+        est.update_motor_speed(OMEGA)
+        est.update_motor_angle((OMEGA * t) % (2 * math.pi))
+        offsets.append(est.estimate().angle - OMEGA * t)
+    assert est.phase_reacquisitions == 1
+    assert 240 <= est.late_stamps <= 260                     # 0.5 s of 2 ms commands, then taken
+    assert max(abs(o) for o in offsets[300:]) < 1e-6
+    assert est.estimate().speed == pytest.approx(OMEGA, rel=1e-9)
+
+
+def test_a_backlog_within_max_late_s_is_skipped_and_the_phase_kept() -> None:
+    # A 500 Hz loop stalls from 1.0 s to 1.2 s, then sends its 100 owed ticks 20 µs apart (tick
+    # 600's slot passes meanwhile: lost) and goes on on time. The backlog's angles are late stamps:
+    # skipped (no re-acquisition inside max_late_s), and the drive stays on the schedule ω t.
+    est = DriveEstimator(0.58, max_late_s=0.5)
+    est.start(0.0, 0.0, OMEGA, angle_sigma=1e-3, speed_sigma=1e-6)
+    ticks = [*range(1, 500), *range(500, 600), *range(601, 1000)]
+    worst = 0.0
+    for k in ticks:
+        t = 1.2 + (k - 500) * 2e-5 if 500 <= k < 600 else k * 2e-3
+        est.predict(t)
+        est.update_motor_speed(OMEGA)
+        est.update_motor_angle((OMEGA * k * 2e-3) % (2 * math.pi))
+        worst = max(worst, abs(est.estimate().angle - OMEGA * t))
+    assert est.phase_reacquisitions == 0
+    assert est.late_stamps >= 90
+    assert worst < 0.01                          # rad: 0.27 ms of the motion at 6 Hz

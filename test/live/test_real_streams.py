@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 
-from fish_twin.live.command import Command, CommandRejected
+from fish_twin.live.command import Command, CommandRejected, DriveTrack
 from fish_twin.live.motor_from_tail import MotorFromTail
 from fish_twin.live.power_window import PowerStats, PowerWindow
 from fish_twin.live.tail_integrator import TailIntegrator
@@ -24,6 +24,8 @@ from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness, pes_stiffness
+
+from ..nodes.telemetry.recorded_runs import RATE_HZ, hog_runs
 
 F_HZ = 6.0
 T0 = 1234.5          # stamps are epoch-like, far from zero
@@ -281,3 +283,52 @@ def test_the_filled_states_are_those_of_the_unbroken_stream(params: FishParams) 
     counts = [len(short.push_filled(cmd, 1e-3)) for k, cmd in enumerate(tick_stream(params, 1000.0, 1.0))
               if not 500 < k < 504]
     assert counts.count(1) == len(counts)
+
+
+def recorded(stamps: np.ndarray) -> Iterator[Command]:
+    """A recorded controller's commands: its stamps [s, from 0], tick k's exact φm and ω."""
+    w = 2 * math.pi * F_HZ
+    for k, t in enumerate(stamps):
+        yield Command(T0 + float(t), motor_angle=(w * k / RATE_HZ) % (2 * math.pi), motor_speed=w)
+
+
+def phase_offsets(params: FishParams, stamps: np.ndarray) -> np.ndarray:
+    """How far [rad] the estimated drive is from the commands at each stamp where the loop was on
+    its schedule (from 1 s on, the median lag over its last 512 sends under 4 ms).
+
+    Command k holds the values of its tick τ_k = s0 + k / RATE_HZ (s0: the least stamp − k / RATE_HZ)
+    and is stamped ℓ_k ≥ 0 after it. A drive on the commands is φ(t) = ω (t − s0 − L), with L the
+    stream's typical lag; the offset is ω times the distance of the L the estimate implies at each
+    stamp from the lags' [5th percentile, median]."""
+    w = 2 * math.pi * F_HZ
+    lag = stamps - np.arange(stamps.size) / RATE_HZ
+    s0 = float(lag.min())
+    lag -= s0
+    track, implied = DriveTrack(params), []
+    for cmd in recorded(stamps):
+        track.push(cmd)
+        behind = w * (cmd.stamp_s - T0 - s0) - track.estimator.estimate().angle
+        implied.append(((behind + math.pi) % (2 * math.pi) - math.pi) / w)
+    on_time = np.array([k >= RATE_HZ and np.median(lag[max(k - 511, 0):k + 1]) < 4e-3
+                        for k in range(stamps.size)])
+    lo, hi = np.percentile(lag[on_time], [5, 50])
+    est = np.asarray(implied)[on_time]
+    return w * np.maximum(np.maximum(lo - est, est - hi), 0.0)
+
+
+@pytest.mark.parametrize("run", sorted(hog_runs()))
+def test_recorded_controller_streams_give_the_steady_state_and_the_commanded_phase(params: FishParams,
+                                                                                   run: str) -> None:
+    # test_real_controller's 500 Hz controller beside its CPU hog, stamped at publish time: 0-20 ms
+    # late, bursts of backlog, some runs up to 1.4 s behind. Every window from 1 s on is the steady
+    # state's, and where the loop is on its schedule the drive's phase is the commands'. Before the
+    # rates were fused ahead of the angles, late_after_start's second stamp (2.8 ms late) set α to
+    # −18.6 rad/s²: the drive ended 2.8 rad off the commands, and a burst at 7.1 s moved it by 0.8 rad
+    # (windows 5 % off in mean power: a failure of test_real_controller); run0 was 0.35 rad off.
+    stamps = hog_runs()[run]
+    windows, refused = live_windows(params, recorded(stamps), skip_s=1.0, fill_s=1.0 / RATE_HZ)
+    assert refused == 0
+    assert len(windows) >= 6
+    assert_matches_offline(params, windows, tol=0.005, kappa_tol=0.005)
+    offsets = phase_offsets(params, stamps)
+    assert np.percentile(offsets, 99) < 0.01, (np.median(offsets), np.percentile(offsets, 99), offsets.max())

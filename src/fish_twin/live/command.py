@@ -82,7 +82,7 @@ class DriveTrack:
         self.max_angle = max_angle
         self.a = params.transmission.eccentric_ratio
         self._reach = math.asin(self.a)          # the eccentric's largest reel angle (M1) [rad]
-        self.estimator = DriveEstimator(self.a)
+        self.estimator = DriveEstimator(self.a, max_late_s=max_gap_s)
         self._last: float | None = None          # stamp of the newest accepted command [s]
         self._previous: float | None = None      # the one before (start of the current interval)
         self._pending: Command | None = None      # a first command that did not fix φm and ω
@@ -170,15 +170,18 @@ class DriveTrack:
         return StreamEvent.CONTINUED
 
     def _fuse(self, cmd: Command) -> None:
+        # Rates first: they do not depend on the stamp's timing at constant speed, so they pin ω and
+        # α before a late stamp's angle is weighed (angle first, one 2.8 ms late stamp right after
+        # the start set α to -18.6 rad/s², and the drive's phase ended 2.8 rad off the commands).
         est = self.estimator
-        if cmd.motor_angle is not None:
-            est.update_motor_angle(cmd.motor_angle)
-        if cmd.reel_angle is not None:
-            est.update_reel_angle(cmd.reel_angle)
         if cmd.motor_speed is not None:
             est.update_motor_speed(cmd.motor_speed)
         if cmd.reel_rate is not None:
             est.update_reel_rate(cmd.reel_rate)
+        if cmd.motor_angle is not None:
+            est.update_motor_angle(cmd.motor_angle)
+        if cmd.reel_angle is not None:
+            est.update_reel_angle(cmd.reel_angle)
 
     def _start(self, cmd: Command) -> StreamEvent:
         """Initialise the estimate from one command (or two, when one does not fix φm and ω)."""

@@ -19,7 +19,10 @@ followed exactly and a jittery one is smoothed. Runs of large innovations (a rea
 speed the model did not predict) inflate the covariance so the filter re-acquires, unless the
 stream's own rates still agree with the estimate: then the angles are off because their stamps
 are late: clipped (and learnt as jitter), or skipped beyond 10σ (a stalled publisher sending
-its backlog at once). The drive
+its backlog at once). A backlog lasts no longer than a stall the stream survives
+(``max_late_s``): angles off for longer mean that the estimate's phase is, and it is re-acquired
+(its angle made uncertain, its speed kept). Rates are fused before the angles of the same
+command: at constant speed they do not depend on the stamp's timing. The drive
 between two commands is the posterior's polynomial, so φ, ω and α are mutually consistent:
 raw stamps are never differentiated.
 """
@@ -71,6 +74,9 @@ class DriveEstimator:
         faster; smaller smooths more.
     value_noise : float
         Noise floor of an angle value [rad] (and of a rate value, relative to |ω|).
+    max_late_s : float
+        Longest run [s of stamps] of angles taken for late stamps (a backlog): beyond it the
+        estimate's phase is re-acquired. The stream's own gap limit (a longer stall restarts it).
     """
 
     _OUTLIER = 16.0          # normalised innovation squared of a 4σ outlier
@@ -78,8 +84,10 @@ class DriveEstimator:
     _MEMORY = 500            # messages the learnt noise averages over (1 s at 500 Hz)
     _FAR = 100.0             # 10σ: an angle this far off while the rates agree is a late stamp, skipped
 
-    def __init__(self, eccentric_ratio: float, *, jerk_density: float = 1.0, value_noise: float = 1e-7) -> None:
+    def __init__(self, eccentric_ratio: float, *, jerk_density: float = 1.0, value_noise: float = 1e-7,
+                 max_late_s: float = 0.5) -> None:
         self.a = eccentric_ratio
+        self.max_late_s = max_late_s
         self.q = jerk_density
         self.value_noise = value_noise
         self.x: list[float] | None = None
@@ -94,6 +102,8 @@ class DriveEstimator:
         self._period = 1e-3               # typical time between updates [s], learnt
         self.inflations = 0
         self.late_stamps = 0               # angle measurements skipped as late stamps
+        self.phase_reacquisitions = 0      # angle runs the late-stamp rule could not explain
+        self._late_since: float | None = None   # stamp [s] of the first angle of the current skipped run
 
     @property
     def ready(self) -> bool:
@@ -119,6 +129,7 @@ class DriveEstimator:
         """Forget the stream (the learnt jitter is kept: it belongs to the source)."""
         self.x = None
         self._runs.clear()
+        self._late_since = None
 
     def start(self, t: float, angle: float, speed: float, *, angle_sigma: float, speed_sigma: float) -> None:
         """Initialise at ``t`` [s] with φm [rad] and ω [rad/s] and their uncertainties; α = 0 ± 100 rad/s²."""
@@ -126,6 +137,7 @@ class DriveEstimator:
         self.t = t
         self.p = [[angle_sigma**2, 0.0, 0.0], [0.0, speed_sigma**2, 0.0], [0.0, 0.0, 1e4]]
         self._runs.clear()
+        self._late_since = None
 
     def predict(self, t: float) -> None:
         """Advance the state and covariance to ``t`` [s] (t ≥ the last update)."""
@@ -180,10 +192,25 @@ class DriveEstimator:
         # Angles off while the stream's own rates agree with the estimate: late stamps (a stalled
         # publisher sending its backlog), not a change of speed. Those are only clipped.
         timing = channel == "angle" and self._rate_consistent and self.t - self._rate_seen < 0.1
-        if run >= self._RUN and timing and innovation * innovation > self._FAR * s:
+        # Far: beyond 10σ, and more than a command period's motion (a backlog is at least a
+        # period late; a clean stream's σ is so small that a few mrad are 10σ).
+        far = (run >= self._RUN and timing and innovation * innovation > self._FAR * s
+               and abs(innovation) > abs(rate) * self._period)
+        if far and self._late():
             self.late_stamps += 1          # a stalled source's backlog: the angle says nothing about φm(t)
             return
-        if run >= self._RUN and not timing:
+        if channel == "angle":
+            self._late_since = None
+        if far:
+            # Off for longer than a backlog lasts: not late stamps, the estimate's phase is off
+            # (angles taken first after the start could leave it locked 2.8 rad away). Re-acquire it.
+            self.p[0][0] += (innovation / (hrow[0] if abs(hrow[0]) > 1e-3 else 1e-3)) ** 2
+            self._runs[channel] = (0.0, 0)
+            self.phase_reacquisitions += 1
+            p = self.p
+            ph = _times(p, hrow)
+            s = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2] + noise
+        elif run >= self._RUN and not timing:
             # A run of same-signed outliers is a change the model did not predict (a speed step):
             # make the state that uncertain, then take the measurement in full.
             self._inflate(channel, innovation, hrow)
@@ -215,6 +242,16 @@ class DriveEstimator:
         n01, n02, n12 = p[0][1] - k0 * h1, p[0][2] - k0 * h2, p[1][2] - k1 * h2
         self.p = [[max(p[0][0] - k0 * h0, 1e-30), n01, n02], [n01, max(p[1][1] - k1 * h1, 1e-30), n12],
                   [n02, n12, max(p[2][2] - k2 * h2, 1e-30)]]
+
+    def _late(self) -> bool:
+        """Whether an angle far off the estimate can still be a late stamp.
+
+        Only while the run of them is no longer than ``max_late_s`` [s]: a stall's backlog (a
+        longer stall restarts the stream).
+        """
+        if self._late_since is None:
+            self._late_since = self.t
+        return self.t - self._late_since <= self.max_late_s
 
     def _inflate(self, channel: str, innovation: float, hrow: tuple[float, float, float]) -> None:
         """Widen the covariance so that ``innovation`` is plausible (after a run of outliers)."""

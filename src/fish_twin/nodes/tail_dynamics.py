@@ -106,7 +106,8 @@ class TailDynamics(TwinNode):
         old = self._integrator
         self._integrator = self._make_integrator()
         self._integrator.track, self._integrator.state = old.track, old.state
-        self._integrator.track.max_gap_s = self.param("command_timeout_s")
+        self._integrator.track.max_gap_s = self._integrator.track.estimator.max_late_s = \
+            self.param("command_timeout_s")
 
     def _end_burst(self) -> None:
         self._received.end_burst()

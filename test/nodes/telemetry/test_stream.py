@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fish_twin.nodes.telemetry.stream import MIN_STEPS, StreamMonitor
+
+from .recorded_runs import hog_runs
 
 
 def feed(stamps: np.ndarray) -> StreamMonitor:
@@ -192,18 +193,8 @@ def test_a_loop_slower_than_its_period_for_a_while_keeps_its_rate() -> None:
     assert np.all(np.abs(rates / 500.0 - 1.0) < 0.02), (rates.min(), rates.max())
 
 
-def hog_runs() -> dict[str, np.ndarray]:
-    """Stamps [s] the 500 Hz controller of test_real_controller sent beside its CPU hog (nothing lost)."""
-    data = Path(__file__).parent / "data"
-    runs = dict(np.load(data / "hog_controller_stamps.npz"))
-    runs["behind_a_window"] = np.load(data / "hog_controller_behind_a_window.npz")["run"]
-    runs["ends_behind"] = np.load(data / "hog_controller_ends_behind.npz")["run"]   # 1.1 s behind at its end
-    return {name: np.concatenate([[0.0], np.cumsum(steps.astype(np.float64) * 1e-9)])
-            for name, steps in runs.items()}
-
-
 def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
-    # Six runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
+    # Seven runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
     # behind). Where the loop was within two periods of its schedule for most of the last window,
     # the floor is the schedule's: the rate is within 2 % (within 0.9 % today). Elsewhere the
     # stamps do not give it: in run3 the loop sent 100 messages ~4 ms apart, then caught up, and

@@ -80,6 +80,8 @@ def test_a_backlog_within_max_late_s_is_skipped_and_the_phase_kept() -> None:
     # A 500 Hz loop stalls from 1.0 s to 1.2 s, then sends its 100 owed ticks 20 µs apart (tick
     # 600's slot passes meanwhile: lost) and goes on on time. The backlog's angles are late stamps:
     # skipped (no re-acquisition inside max_late_s), and the drive stays on the schedule ω t.
+    # Before: angles fused first, it ended 1.1 rad off; rates first, every later angle was skipped
+    # (491), the phase held 4 mrad off by the speed alone.
     est = DriveEstimator(0.58, max_late_s=0.5)
     est.start(0.0, 0.0, OMEGA, angle_sigma=1e-3, speed_sigma=1e-6)
     ticks = [*range(1, 500), *range(500, 600), *range(601, 1000)]
@@ -91,5 +93,5 @@ def test_a_backlog_within_max_late_s_is_skipped_and_the_phase_kept() -> None:
         est.update_motor_angle((OMEGA * k * 2e-3) % (2 * math.pi))
         worst = max(worst, abs(est.estimate().angle - OMEGA * t))
     assert est.phase_reacquisitions == 0
-    assert est.late_stamps >= 90
+    assert 90 <= est.late_stamps <= 100                # the backlog's, and no later angle
     assert worst < 0.01                          # rad: 0.27 ms of the motion at 6 Hz

@@ -59,11 +59,28 @@ def messages(bag: Path) -> dict[str, list[bytes]]:
     return out
 
 
+SECONDS = 6.0
+"""Simulated seconds of each run (stamps 1 ms, 2 ms, …)."""
+
+
+@pytest.fixture(scope="module")
+def max_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """One run as fast as it goes, shared by the loss test and the repeat test: (bag, launcher output)."""
+    from .ros_helpers import private_domain
+
+    bag = tmp_path_factory.mktemp("sim_max") / "bag"
+    return bag, run_sim(private_domain(), bag, "max", SECONDS)
+
+
 @pytest.mark.parametrize("factor", ["20", "max"])
 def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: int, tmp_path: Path,
-                                                     factor: str) -> None:
-    seconds = 6.0
-    output = run_sim(domain, tmp_path / "bag", factor, seconds)
+                                                     factor: str, request: pytest.FixtureRequest) -> None:
+    seconds = SECONDS
+    if factor == "max":
+        bag, output = request.getfixturevalue("max_run")
+    else:
+        bag = tmp_path / "bag"
+        output = run_sim(domain, bag, factor, seconds)
     n = round(seconds * 1000)                              # stamps 1 ms, 2 ms, …, 6 s
     assert counter(output, r"reel_commander sent (\d+) commands") == n
     assert counter(output, r"tail_dynamics accepted (\d+) commands") == n
@@ -73,7 +90,7 @@ def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: i
     print(f"achieved ×{factor_seen:.2f} (requested {factor})")
     if factor != "max" and factor_seen < 0.9 * float(factor):   # out of reach: said once, in the log
         assert output.count(f"below the requested ×{factor}") == 1, output[-3000:]
-    recorded = messages(tmp_path / "bag")
+    recorded = messages(bag)
     # The graph's numbers are the live layer's, run offline on the same commands (bit for bit).
     integrator, motor = TailIntegrator(params, params.pes_stiffness), MotorFromTail(params)
     window = PowerWindow(6, aes_stiffness=params.aes_stiffness, pes_stiffness=params.pes_stiffness)
@@ -100,10 +117,9 @@ def test_nothing_is_lost_and_the_recorder_keeps_up(params: FishParams, domain: i
     assert np.allclose(live_power, powers, rtol=1e-12, atol=1e-12)
 
 
-def test_two_runs_give_the_same_bag(domain: int, tmp_path: Path) -> None:
-    run_sim(domain, tmp_path / "a", "max", 5.0)
-    run_sim(domain, tmp_path / "b", "max", 5.0)
-    a, b = messages(tmp_path / "a"), messages(tmp_path / "b")
+def test_two_runs_give_the_same_bag(max_run: tuple[Path, str], domain: int, tmp_path: Path) -> None:
+    run_sim(domain, tmp_path / "b", "max", SECONDS)
+    a, b = messages(max_run[0]), messages(tmp_path / "b")
     assert sorted(a) == sorted(b)
     for topic in a:
         assert a[topic] == b[topic], topic

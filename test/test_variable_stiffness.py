@@ -37,9 +37,11 @@ GRID = [1.0 + 0.25 * k for k in range(37)]          # stiffness_scheduler's defa
 def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "profile_bag"
+    # 16 s from "all nodes ready": the profile's 13 s, the last window past it, and the commander's
+    # own wait for its subscribers.
     # The launcher subscribes reliably to its own commander: a command lost on the step to 8 Hz
     # changes the drive estimate's transient there (peak power 188 W instead of 208 W in a CI run).
-    with running_graph(domain, "--schedule", "--profile", PROFILE, "--record", str(bag), "--duration", "20",
+    with running_graph(domain, "--schedule", "--profile", PROFILE, "--record", str(bag), "--duration", "16",
                        "--param", f"reel_commander:rate_hz:={RATE_HZ}") as graph:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
         assert graph.proc.wait(60) == 0, graph.output()

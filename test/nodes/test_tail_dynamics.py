@@ -121,7 +121,8 @@ def test_a_hold_restarts_the_tail_only_after_a_gap_in_the_stamps(params, graph) 
         sample = offline.push(Command(origin.seconds(msg.header.stamp), motor_angle=(OMEGA * t) % (2 * math.pi),
                                       motor_speed=OMEGA))
         assert msg.effort[0] == pytest.approx(float(sample.loads.joint_torque), rel=1e-12, abs=1e-12)
-    assert node.diagnostic_report()[2]["stream_restarts"] == 0
+    report = node.diagnostic_report()[2]
+    assert (report["stream_restarts"], report["late_stamps_skipped"], report["drive_phase_reacquisitions"]) == (0, 0, 0)
     # A stamp 0.3 s on (over the timeout) after another hold: from rest.
     assert spin_until(executor, lambda: node.holding, 5)
     pub.publish(command(stamps[-1] + 0.3))

@@ -201,21 +201,17 @@ class DriveEstimator:
             return
         if channel == "angle":
             self._late_since = None
-        if far:
-            # Off for longer than a backlog lasts: not late stamps, the estimate's phase is off
-            # (angles taken first after the start could leave it locked 2.8 rad away). Re-acquire it.
-            self.p[0][0] += (innovation / (hrow[0] if abs(hrow[0]) > 1e-3 else 1e-3)) ** 2
-            self._runs[channel] = (0.0, 0)
-            self.phase_reacquisitions += 1
-            p = self.p
-            ph = _times(p, hrow)
-            s = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2] + noise
-        elif run >= self._RUN and not timing:
+        if far or (run >= self._RUN and not timing):
             # A run of same-signed outliers is a change the model did not predict (a speed step):
-            # make the state that uncertain, then take the measurement in full.
-            self._inflate(channel, innovation, hrow)
+            # make the state that uncertain, then take the measurement in full. Far off for longer
+            # than a backlog lasts, with the rates agreeing: the estimate's phase is off (angles
+            # fused first after the start once left it 2.8 rad away); only the phase is widened.
+            self._inflate(channel, innovation, hrow, phase_only=far)
             self._runs[channel] = (0.0, 0)
-            self.inflations += 1
+            if far:
+                self.phase_reacquisitions += 1
+            else:
+                self.inflations += 1
             p = self.p
             ph = _times(p, hrow)
             s = hrow[0] * ph[0] + hrow[1] * ph[1] + hrow[2] * ph[2] + noise
@@ -253,13 +249,19 @@ class DriveEstimator:
             self._late_since = self.t
         return self.t - self._late_since <= self.max_late_s
 
-    def _inflate(self, channel: str, innovation: float, hrow: tuple[float, float, float]) -> None:
-        """Widen the covariance so that ``innovation`` is plausible (after a run of outliers)."""
+    def _inflate(self, channel: str, innovation: float, hrow: tuple[float, float, float], *,
+                 phase_only: bool = False) -> None:
+        """Widen the covariance so that ``innovation`` is plausible (after a run of outliers).
+
+        ``phase_only``: the angle's variance alone (the speed agrees with the estimate).
+        """
         p = self.p
         if channel == "angle":
             gain = abs(hrow[0]) if abs(hrow[0]) > 1e-3 else 1e-3
             dphi = innovation / gain
             p[0][0] += dphi * dphi
+            if phase_only:
+                return
             p[1][1] += (dphi / (self._RUN * self._period)) ** 2
         else:
             gain = abs(hrow[1]) if abs(hrow[1]) > 1e-3 else 1e-3

@@ -195,6 +195,8 @@ class TailDynamics(TwinNode):
                   "stamp_noise_model_s": track.estimator.jitter_s,
                   "drive_angle_sigma_rad": track.estimator.angle_sigma if track.estimator.ready else 0.0,
                   "stamp_offset_s": self._offset_s, "stream_restarts": track.restarts,
+                  "late_stamps_skipped": track.estimator.late_stamps,
+                  "drive_phase_reacquisitions": track.estimator.phase_reacquisitions,
                   "duplicates": track.duplicates, "holding": self.holding,
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}

@@ -7,6 +7,7 @@ import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -19,6 +20,19 @@ CONFIG = ROOT / "config"
 HARD_TIMEOUT_MARGIN_S = 60.0
 """Seconds past a test's pytest-timeout at which faulthandler ends the run (see below)."""
 
+HARD_TIMEOUT_DIR = ROOT / ".pytest_cache" / "hard-timeout"
+"""Where a hard timeout's tracebacks go, one file per test process (`make test` prints them)."""
+
+_hard_timeout_log: list[Any] = []
+
+
+def _hard_timeout_file() -> Any:
+    """This process's file for the watchdog's tracebacks (opened once, emptied for each test)."""
+    if not _hard_timeout_log:
+        HARD_TIMEOUT_DIR.mkdir(parents=True, exist_ok=True)
+        _hard_timeout_log.append(open(HARD_TIMEOUT_DIR / f"{os.getpid()}.txt", "w+"))
+    return _hard_timeout_log[0]
+
 
 @pytest.fixture(autouse=True)
 def _hard_timeout(request: pytest.FixtureRequest) -> Iterator[None]:
@@ -28,13 +42,23 @@ def _hard_timeout(request: pytest.FixtureRequest) -> Iterator[None]:
     (rcl_publisher_fini → ResourceEvent::unregister_timer, against PDP::removeWriterProxyData on a
     receive thread; eProsima/Fast-DDS#6502) hung `make test` for 18 minutes past the 240 s timeout of
     test_kill_9_and_respawn. faulthandler's watchdog is a C thread that needs no GIL; the graph's
-    launcher stops its nodes when the test process dies (test/graph_process.py).
+    launcher stops its nodes when the test process dies (test/graph_process.py). Its tracebacks go
+    to a file: pytest captures file descriptor 2 during a test, and a process that ends there
+    takes what it wrote with it (a clean CI run ended so, in the same test, with no output).
     """
     marker = request.node.get_closest_marker("timeout")
     limit = float(marker.args[0]) if marker and marker.args else float(request.config.getini("timeout") or 120)
-    faulthandler.dump_traceback_later(limit + HARD_TIMEOUT_MARGIN_S, exit=True)
+    log = _hard_timeout_file()
+    log.seek(0)
+    log.truncate()
+    log.write(f"hard timeout: {request.node.nodeid} ran {HARD_TIMEOUT_MARGIN_S:.0f} s past its "
+              f"{limit:.0f} s timeout; every thread:\n")
+    log.flush()
+    faulthandler.dump_traceback_later(limit + HARD_TIMEOUT_MARGIN_S, exit=True, file=log)
     yield
     faulthandler.cancel_dump_traceback_later()
+    log.seek(0)
+    log.truncate()
 
 
 _DDS_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_DEFAULT_PROFILES_FILE",

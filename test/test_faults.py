@@ -89,6 +89,9 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
         assert twin.spin_until(lambda: recorded_commands() > 1000, 60), \
             (recorded_commands(), twin.node_status("bag_recorder")[-3:], killed_recorder_at,
              [line for line in graph.output().splitlines() if "bag_recorder" in line])
+        # The client leaves before the graph stops: destroying its publishers while the stopping nodes'
+        # departures are being processed can deadlock Fast DDS 2.14 (eProsima/Fast-DDS#6502; docs/robustness.md).
+        twin.close()
         assert graph.stop() == 0
     print(f"recovery after kill -9 (s): {[round(r, 2) for r in recoveries]}, "
           f"median {statistics.median(recoveries):.2f}")

@@ -144,4 +144,7 @@ def test_graph_survives_malformed_input(params: FishParams, monkeypatch) -> None
         assert stats.power_var == pytest.approx(float(quad.variance(k1)), rel=1e-3)
         assert stats.power_mean == pytest.approx(float((pa + k1 * pb).mean()), rel=1e-3)
         assert all(alive(p) for p in pids)
+        # The client leaves before the graph stops: destroying its publishers while the stopping nodes'
+        # departures are being processed can deadlock Fast DDS 2.14 (eProsima/Fast-DDS#6502; docs/robustness.md).
+        twin.close()
         assert graph.stop() == 0

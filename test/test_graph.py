@@ -121,6 +121,9 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
 
         pids = [pid for p in graph.pids.values() for pid in p]
         assert len(pids) == 4
+        # The client leaves before the graph stops: destroying its publishers while the stopping nodes'
+        # departures are being processed can deadlock Fast DDS 2.14 (eProsima/Fast-DDS#6502; docs/robustness.md).
+        twin.close()
         code = graph.stop()
     assert code == 0, graph.output()
     errors = [line for line in graph.output().splitlines() if "[fish_twin]" in line and "ready" not in line]

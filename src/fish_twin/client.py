@@ -59,6 +59,7 @@ class TwinClient:
 
     def __init__(self, namespace: str = "/fish", node_name: str = "twin_client") -> None:
         self.namespace = namespace.rstrip("/")
+        self._closed = False
         use_fast_discovery(os.environ)      # before the participant exists (see fish_twin.runtime.discovery)
         self._context = Context()
         rclpy.init(context=self._context)
@@ -82,7 +83,10 @@ class TwinClient:
         self.close()
 
     def close(self) -> None:
-        """Destroy the client's node and shut its private context down."""
+        """Destroy the client's node and shut its private context down (again: nothing)."""
+        if self._closed:
+            return
+        self._closed = True
         self._executor.shutdown()
         self.node.destroy_node()
         try_shutdown(context=self._context)

@@ -141,6 +141,9 @@ def test_live_bag_analysis_reproduces_the_tuner(tmp_path: Path, monkeypatch, cap
         twin.wait_for_stats(count=3, timeout_s=60)
         live = twin.tune()["aes_stiffness_optimal"]
         twin.wait_for_stats(count=3, timeout_s=60)     # the recorder, started with the graph, records on
+        # The client leaves before the graph stops: destroying its publishers while the stopping nodes'
+        # departures are being processed can deadlock Fast DDS 2.14 (eProsima/Fast-DDS#6502; docs/robustness.md).
+        twin.close()
         code = graph.stop()
     assert code == 0, graph.output()
     capsys.readouterr()

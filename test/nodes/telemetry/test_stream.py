@@ -194,18 +194,25 @@ def test_a_loop_slower_than_its_period_for_a_while_keeps_its_rate() -> None:
 
 
 def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
-    # Seven runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
+    # Eight runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
     # behind). Where the loop was within two periods of its schedule for most of the last window,
     # the floor is the schedule's: the rate is within 2 % (within 0.9 % today). Elsewhere the
     # stamps do not give it: in run3 the loop sent 100 messages ~4 ms apart, then caught up, and
     # the rate read 227-760 Hz for a while (before: 0-6825 Hz, and 539 messages counted lost);
     # ends_behind ran at ~315 Hz for 3 s and ended 1.1 s behind, reading 1717 Hz at its end.
+    # caught_up_fast caught up from 0.63 s behind at ~730 Hz, a period the monitor took; back on
+    # time, its 2 ms steps were 1.45 of it, under a slowdown's 1.5, and their jitter counted as losses
+    # kept the floor as short: 727 Hz and 746 "missing" to its end, 3.5 s on time (a CI failure of
+    # test_real_controller). Now the window restarts after STUCK floor checks of paced steps over
+    # SLOWER times the period: there the window is that of the last 768 sends, not 512.
     for name, stamps in hog_runs().items():
         lag = stamps - np.arange(stamps.size) / 500.0
         lag -= lag.min()
         rates = rates_after(stamps, 0)
-        on_time = np.array([k >= 600 and np.median(lag[k - 511:k + 1]) < 4e-3 for k in range(stamps.size)])
-        assert on_time.sum() > 1300, name
+        span = 768 if name == "caught_up_fast" else 512
+        on_time = np.array([k >= 600 and np.median(lag[max(k - span + 1, 0):k + 1]) < 4e-3
+                            for k in range(stamps.size)])
+        assert on_time.sum() > (600 if name == "caught_up_fast" else 1300), name
         assert np.all(np.abs(rates[on_time] / 500.0 - 1.0) < 0.02), (name, rates[on_time].min(), rates[on_time].max())
         if on_time[-1]:
             assert rates[-1] == pytest.approx(500.0, rel=0.02), name

@@ -35,8 +35,12 @@ behind the schedule has no floor: a loop 1.4 s behind, catching up, read 2× its
 a loss at every step after; with 1.5× a controller's catch-up after 125 slow sends gave 1.43 ms
 for 2 ms, and the losses it counted kept the rate at 601 Hz once the loop was back on time).
 When the median step says the sender slowed down, the gaps its slower steps were counted as are
-taken back: they were its new period, not losses. A grid of p/2 with every other message lost
-is taken for a grid of p (stamps cannot tell).
+taken back: they were its new period, not losses. Between the two factors a period can stick: a
+loop that caught up at ~730 Hz for a second left 1.375 ms for 2 ms, its paced 2 ms steps then
+1.45 of it, and their jitter counted as losses kept the floor as short (727 Hz and 746 "missing"
+for 3.5 s on time). So when the paced steps are over ``SLOWER`` (1.375×) both the floor and the
+period at ``STUCK`` (4) floor checks in a row, the window restarts at the paced step.
+A grid of p/2 with every other message lost is taken for a grid of p (stamps cannot tell).
 
 The stamp jitter is the robust spread of the last 512 steps, catch-ups left out,
 1.4826 · MAD / √2: for stamps that scatter independently about their ticks with rms σ, the
@@ -66,6 +70,8 @@ FLOOR_EVERY = 4      # checks between two updates of the period gaps are measure
 GRID = 0.1           # a step within this fraction of a period of a whole number of periods is on a grid
 GRID_AGREE = 0.02    # ... and a floor this far off a lossy grid's period is not its period
 AGREE = 1.25         # a floor is taken for gaps when within this factor of the median of the recent paced steps
+SLOWER = 0.5 * (AGREE + GAP)   # paced steps this much over the period, at STUCK floor checks in a row: ...
+STUCK = 4            # ... the window restarts at the paced step (neither the floor nor a slowdown was taken)
 
 
 class StreamMonitor:
@@ -82,6 +88,7 @@ class StreamMonitor:
         self._excluded = 0.0         # stamp time left out of the rate: restarts' stops [s]
         self._since_check = 0
         self._checks = 0
+        self._slower = 0             # floor checks in a row whose paced steps were over AGREE× the period
         self._recent: deque[float] = deque(maxlen=2 * CHECK_EVERY)   # every step, catch-ups too
         self._reference = 0.0        # the period gaps are measured in [s], updated at checks (FLOOR_EVERY)
         self._period: float | None = None   # period_s, kept until the next check or restart
@@ -148,10 +155,7 @@ class StreamMonitor:
         self._since_check = 0
         self._period = None
         if p > 0 and statistics.median(self._recent) > GAP * p and not self._lossy_grid(p) > 0:
-            self.missing -= self._fillable       # steps of the slower sender, counted as gaps: not lost
-            self._stamps.clear(keep_last=True, missing=self.missing)
-            self._fillable = self._uncounted = 0
-            self._reference = statistics.median(self._recent)
+            self._restart_window(statistics.median(self._recent))
         elif self._checks % FLOOR_EVERY == 0 or len(self._stamps) <= FLOOR_EVERY * CHECK_EVERY:
             floor, paced = self.period_s, self._paced_step()
             grid = self._lossy_grid(paced) if paced > 0 else 0.0
@@ -162,7 +166,20 @@ class StreamMonitor:
                 self._reference = grid
             elif not paced > 0 or paced / AGREE < floor < AGREE * paced:
                 self._reference = floor
+                self._slower = 0
+            elif paced > SLOWER * max(floor, p):
+                self._slower += 1
+                if self._slower >= STUCK:
+                    self._slower = 0
+                    self._restart_window(paced)
         self._checks += 1
+
+    def _restart_window(self, period: float) -> None:
+        """Start the window again, gaps measured in ``period`` [s]: those still outstanding were its steps."""
+        self.missing -= self._fillable       # steps of the slower sender, counted as gaps: not lost
+        self._stamps.clear(keep_last=True, missing=self.missing)
+        self._fillable = self._uncounted = 0
+        self._reference = period
 
     def _lossy_grid(self, p: float) -> float:
         """The period [s] of the grid with losses the recent steps are on, near ``p``; 0 if they are not.

@@ -39,7 +39,8 @@ taken back: they were its new period, not losses. Between the two factors a peri
 loop that caught up at ~730 Hz for a second left 1.375 ms for 2 ms, its paced 2 ms steps then
 1.45 of it, and their jitter counted as losses kept the floor as short (727 Hz and 746 "missing"
 for 3.5 s on time). So when the paced steps are over ``SLOWER`` (1.375×) both the floor and the
-period at ``STUCK`` (4) floor checks in a row, the window restarts at the paced step.
+period at ``STUCK`` (4) floor checks since the floor was last taken, the window restarts at the
+paced step.
 A grid of p/2 with every other message lost is taken for a grid of p (stamps cannot tell).
 
 The stamp jitter is the robust spread of the last 512 steps, catch-ups left out,
@@ -70,8 +71,8 @@ FLOOR_EVERY = 4      # checks between two updates of the period gaps are measure
 GRID = 0.1           # a step within this fraction of a period of a whole number of periods is on a grid
 GRID_AGREE = 0.02    # ... and a floor this far off a lossy grid's period is not its period
 AGREE = 1.25         # a floor is taken for gaps when within this factor of the median of the recent paced steps
-SLOWER = 0.5 * (AGREE + GAP)   # paced steps this much over the period, at STUCK floor checks in a row: ...
-STUCK = 4            # ... the window restarts at the paced step (neither the floor nor a slowdown was taken)
+SLOWER = 0.5 * (AGREE + GAP)   # paced steps this much over the floor and period, at STUCK floor checks ...
+STUCK = 4            # ... since the floor was last taken: the window restarts at the paced step
 
 
 class StreamMonitor:
@@ -88,7 +89,7 @@ class StreamMonitor:
         self._excluded = 0.0         # stamp time left out of the rate: restarts' stops [s]
         self._since_check = 0
         self._checks = 0
-        self._slower = 0             # floor checks in a row whose paced steps were over AGREE× the period
+        self._slower = 0             # floor checks since the floor was last taken with paced steps over SLOWER×
         self._recent: deque[float] = deque(maxlen=2 * CHECK_EVERY)   # every step, catch-ups too
         self._reference = 0.0        # the period gaps are measured in [s], updated at checks (FLOOR_EVERY)
         self._period: float | None = None   # period_s, kept until the next check or restart

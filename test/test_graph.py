@@ -3,8 +3,10 @@ offline model, tune and apply, refused parameters, clean shutdown with no orphan
 
 from __future__ import annotations
 
+import ast
 import itertools
 import os
+import re
 import struct
 import time
 
@@ -17,6 +19,8 @@ from fish_twin.model.params import FishParams
 from fish_twin.model.steady_state import periodic_steady_state
 from fish_twin.model.stiffness import VarianceQuadratic
 from fish_twin.nodes.qos import reliable_qos
+from fish_twin.runtime.launcher import GRACE_S
+from fish_twin.runtime.teardown import TEARDOWN_EXIT
 
 from .graph_process import alive, running_graph
 
@@ -126,11 +130,19 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         twin.close()
         code = graph.stop()
     assert code == 0, graph.output()
-    errors = [line for line in graph.output().splitlines() if "[fish_twin]" in line and "ready" not in line]
-    assert "exit codes {'reel_commander': 0, 'tail_dynamics': 0, 'motor_power': 0, 'stiffness_tuner': 0}" \
-        in graph.output(), errors
-    # Every node's final counters reach the launcher's output before it reports the stop.
+    # Every node exits 0, but one that ended itself at its teardown deadline: it had stopped and
+    # printed its final report, then Fast DDS's teardown hung (eProsima/Fast-DDS#6502; a CI run under
+    # Kilted, motor_power). Never the launcher's SIGKILL.
     out = graph.output()
+    errors = [line for line in out.splitlines() if "[fish_twin]" in line and "ready" not in line]
+    codes = ast.literal_eval(re.search(r"\[run_twin\] stopped; exit codes (\{.*\})", out).group(1))
+    assert set(codes) == {"reel_commander", "tail_dynamics", "motor_power", "stiffness_tuner"}, codes
+    hung = [name for name, c in codes.items() if c == TEARDOWN_EXIT]
+    assert all(c == 0 for name, c in codes.items() if name not in hung), (codes, errors)
+    for name in hung:
+        print(f"{name} ended itself at its teardown deadline")
+        assert f"[run_twin] {name} (pid" in out and "hung in the middleware's teardown" in out, out[-3000:]
+    # Every node's final counters reach the launcher's output before it reports the stop.
     stopped = out.index("[run_twin] stopped;")
     for final in ("reel_commander sent", "tail_dynamics accepted", "motor_power published"):
         assert 0 <= out.find(final) < stopped, (final, out[-2000:])
@@ -149,5 +161,5 @@ def test_launcher_stops_everything_on_sigterm(domain: int) -> None:
         code = graph.proc.wait(10)
         elapsed = time.monotonic() - t0
     assert code == 0
-    assert elapsed < 3.0, f"stop took {elapsed:.2f} s"   # 1.5 s grace, then SIGKILL
+    assert elapsed < GRACE_S + 1.5, f"stop took {elapsed:.2f} s"   # the grace, then SIGKILL
     assert not [pid for pid in pids if alive(pid)]

@@ -2,7 +2,8 @@
 
 A node whose callback sends itself the signal and then goes on working must finish that
 callback, run ``on_shutdown`` and exit 0 — the property the bag recorder needs so that a stop
-never leaves a half-written record in the bag.
+never leaves a half-written record in the bag. A node whose entities' teardown then hangs
+(Fast DDS#6502) ends itself at the teardown deadline, after its final report.
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
 
 from fish_twin.runtime.discovery import use_fast_discovery
+from fish_twin.runtime.teardown import TEARDOWN_DEADLINE_S, TEARDOWN_EXIT
 
 from ..ros_helpers import private_domain
 
@@ -51,10 +54,21 @@ NODE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
-def test_a_stop_signal_never_interrupts_a_callback(tmp_path: Path, sig: str) -> None:
+# As NODE, but destroying it hangs in C with the GIL held, as rcl_publisher_fini does in Fast DDS#6502.
+HUNG_TEARDOWN = NODE.replace("raise SystemExit", textwrap.dedent("""
+    class HungWorker(Worker):
+        def destroy_node(self):
+            import ctypes
+            ctypes.PyDLL(None).sleep(30)
+
+    Worker = HungWorker
+    raise SystemExit"""))
+assert HUNG_TEARDOWN != NODE
+
+
+def run_worker(tmp_path: Path, source: str, sig: str) -> tuple[subprocess.Popen[str], str]:
     script = tmp_path / "worker.py"
-    script.write_text(NODE, encoding="utf-8")
+    script.write_text(source, encoding="utf-8")
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     use_fast_discovery(env)
     proc = subprocess.Popen([sys.executable, str(script), sig], env=env, stdout=subprocess.PIPE,
@@ -65,6 +79,21 @@ def test_a_stop_signal_never_interrupts_a_callback(tmp_path: Path, sig: str) -> 
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
+    return proc, out
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_stop_signal_never_interrupts_a_callback(tmp_path: Path, sig: str) -> None:
+    proc, out = run_worker(tmp_path, NODE, sig)
     assert proc.returncode == 0, out
     counts = dict(item.split("=") for item in out.split("\n")[-2].split())
     assert counts["started"] == counts["finished"] == "3", out
+
+
+def test_a_node_hung_in_its_teardown_ends_itself_after_its_final_report(tmp_path: Path) -> None:
+    start = time.monotonic()
+    proc, out = run_worker(tmp_path, HUNG_TEARDOWN, "SIGINT")
+    assert proc.returncode == TEARDOWN_EXIT, out
+    assert "started=3 finished=3" in out, out                  # on_shutdown ran before the teardown
+    assert "Timeout" in out and "destroy_node" in out, out      # every thread's traceback, the hung step named
+    assert time.monotonic() - start < TEARDOWN_DEADLINE_S + 25, out

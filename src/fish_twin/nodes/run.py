@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rclpy.utilities import ok, try_shutdown
 
 from fish_twin.runtime.stop_signals import record_stop_signals
+from fish_twin.runtime.teardown import teardown_deadline
 
 __all__ = ["run_node"]
 
@@ -39,8 +40,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     Ctrl-C/SIGINT and SIGTERM end the spin between callbacks, never inside one: the handlers
     installed here before ``rclpy.init`` only record the signal, and rclpy's own handler (SIGINT
     and SIGTERM) shuts the context down and wakes the executor. Then ``on_shutdown`` runs (bags
-    close, …). Exit code 0 after a stop signal, even if rclpy raises while the context is going
-    down; 1 only for an error while running; 2 if the node cannot start.
+    close, …), then the node's entities are destroyed within a deadline
+    (:func:`~fish_twin.runtime.teardown.teardown_deadline`). Exit code 0 after a stop signal, even
+    if rclpy raises while the context is going down; 1 only for an error while running; 2 if the
+    node cannot start; ended by ``SIGALRM`` if the middleware's teardown hung past the deadline.
     """
     stop = record_stop_signals()
     rclpy.init(args=list(args) if args is not None else None)
@@ -72,15 +75,22 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             print(f"[fish_twin] stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             code = 1
     finally:
-        steps: list[Callable[[], Any]] = []
         if node is not None:
-            steps += [getattr(node, "on_shutdown", lambda: None), lambda: executor.remove_node(node),
-                      node.destroy_node]
-        steps += [executor.shutdown, try_shutdown]
-        for step in steps:
-            try:
-                step()
-            except Exception as exc:
-                print(f"[fish_twin] while shutting down: {type(exc).__name__}: {exc}", file=sys.stderr,
-                      flush=True)
+            _shut_down_step(getattr(node, "on_shutdown", lambda: None))
+        # The node has saved its state and reported; what is left is the middleware's teardown,
+        # which can deadlock in Fast DDS: bounded (fish_twin.runtime.teardown).
+        with teardown_deadline():
+            steps: list[Callable[[], Any]] = []
+            if node is not None:
+                steps += [lambda: executor.remove_node(node), node.destroy_node]
+            for step in [*steps, executor.shutdown, try_shutdown]:
+                _shut_down_step(step)
     return code
+
+
+def _shut_down_step(step: Callable[[], Any]) -> None:
+    """Run one step of the shut-down; an error is printed and the next step runs all the same."""
+    try:
+        step()
+    except Exception as exc:
+        print(f"[fish_twin] while shutting down: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)

@@ -36,12 +36,15 @@ from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, 
 from fish_twin.runtime.domains import DomainClaim, claim_domain
 from fish_twin.runtime.node_list import NODES, NodeEntry, NodeRole
 from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
+from fish_twin.runtime.teardown import TEARDOWN_DEADLINE_S, TEARDOWN_EXIT
 
 __all__ = ["Launcher", "main"]
 
 READY = "[fish_twin] ready:"
-GRACE_S = 1.5
-"""Seconds a node has to exit after SIGINT before SIGKILL."""
+GRACE_S = TEARDOWN_DEADLINE_S + 1.0
+"""Seconds a node has to exit after SIGINT before SIGKILL: longer than its own teardown deadline
+(:mod:`fish_twin.runtime.teardown`), so a node hung in the middleware's teardown ends itself and
+leaves its threads' tracebacks in the log."""
 RECORDER_GRACE_S = 30.0
 """The same for the bag recorder: it writes what its queues still hold and closes the bag (the
 metadata.yaml readers need). At 1.5 s a loaded run killed it after it had closed its bag, and a
@@ -193,6 +196,11 @@ class Launcher:
         for child in self.children:
             if child.pump is not None:
                 child.pump.join(max(0.0, deadline - time.monotonic()))
+        for child in self.children:
+            if child.process is not None and child.process.returncode == TEARDOWN_EXIT:
+                self._say(f"[run_twin] {child.entry.name} (pid {child.process.pid}) stopped, then hung "
+                          f"in the middleware's teardown: it ended itself after {TEARDOWN_DEADLINE_S:g} s "
+                          "(SIGALRM; its threads' tracebacks are above; docs/robustness.md)")
         if self._scratch is not None:
             self._scratch.cleanup()
             self._scratch = None

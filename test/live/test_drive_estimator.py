@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from fish_twin.live.command import Command, DriveTrack
 from fish_twin.live.drive_estimator import DriveEstimator
+from fish_twin.model.params import FishParams
 
 OMEGA = 2 * math.pi * 6.0
 
@@ -95,3 +97,38 @@ def test_a_backlog_within_max_late_s_is_skipped_and_the_phase_kept() -> None:
     assert est.phase_reacquisitions == 0
     assert 90 <= est.late_stamps <= 100                # the backlog's, and no later angle
     assert worst < 0.01                          # rad: 0.27 ms of the motion at 6 Hz
+
+
+def _speed_change(t: float, w1: float, w2: float, t_step: float, ramp_s: float) -> tuple[float, float]:
+    """(φm [rad], ω [rad/s]) of a drive at w1 that ramps linearly to w2 over ramp_s from t_step."""
+    if t < t_step:
+        return w1 * t, w1
+    d = min(t - t_step, ramp_s)
+    phi = w1 * t_step + w1 * d + 0.5 * (w2 - w1) / ramp_s * d * d + w2 * max(t - t_step - ramp_s, 0.0)
+    return phi, w1 + (w2 - w1) * d / ramp_s
+
+
+@pytest.mark.parametrize(("w2", "ramp_s"), [(0.8 * OMEGA, 1e-3), (0.8 * OMEGA, 0.2), (1.2 * OMEGA, 1e-3),
+                                            (0.5 * OMEGA, 0.05), (0.0, 0.3)],
+                         ids=["step_down", "ramp_down", "step_up", "halved_in_50ms", "to_rest"])
+def test_a_stream_of_angles_alone_follows_its_changes_of_speed(params: FishParams, w2: float, ramp_s: float) -> None:
+    # Angles without speeds at 500 Hz, stamped 0-0.3 ms late: slow-downs (steps, ramps, to rest) and
+    # a speed-up. Nothing but the angles says the speed changed, so a rule that takes angles behind
+    # the estimate for late stamps must not take a slow-down for one (an envelope-based rule that
+    # helped stalled publishers left these drives up to π rad and 100 rad/s off).
+    rng = np.random.default_rng(1)
+    track = DriveTrack(params)
+    angle_err, speed_err = [], []
+    for k in range(4000):
+        t = k * 2e-3
+        stamp = t + abs(rng.normal(0.0, 1e-4))
+        phi, w = _speed_change(t, OMEGA, w2, 3.0, ramp_s)
+        track.push(Command(1000.0 + stamp, motor_angle=phi % (2 * math.pi)))
+        if t > 0.5:
+            est = track.estimate()
+            off = est.angle - _speed_change(stamp, OMEGA, w2, 3.0, ramp_s)[0]
+            angle_err.append(abs((off + math.pi) % (2 * math.pi) - math.pi))
+            speed_err.append(abs(est.speed - w))
+    assert max(angle_err) < 0.05, (max(angle_err), np.percentile(angle_err, 99))
+    assert np.mean(speed_err) < 0.1, np.mean(speed_err)
+    assert track.estimator.late_stamps == 0

@@ -20,6 +20,7 @@ from fish_twin.nodes.tail_dynamics import TailDynamics
 
 from ..conftest import CONFIG
 from ..ros_helpers import ros_context, spin_until
+from .telemetry.recorded_runs import hog_runs
 
 pytestmark = pytest.mark.ros
 
@@ -194,3 +195,20 @@ def test_packed_and_converted_publishing_give_the_same_messages(monkeypatch) -> 
     assert packed[0] == converted[0]
     assert packed[1] == converted[1]
     assert packed[1][5].header.frame_id == "tail_base" and packed[1][5].wrench.torque.z != 0.0
+
+
+@pytest.mark.parametrize("speed", [OMEGA, None], ids=["with_speed", "angles_alone"])
+def test_jittery_stamps_are_reported_and_a_stream_without_speed_is_told_to_send_it(graph, speed) -> None:
+    """A recorded controller's last 1000 stamps beside a CPU hog (jitter 0.58 of its 2 ms period, over
+    0.3): WARN. Without a speed field the twin cannot tell a late stamp from a change of speed, and
+    says what would: the speed."""
+    node, pub, received, executor = graph
+    stamps = hog_runs()["run0_steps_ns"][4750:5750]
+    for start in range(0, stamps.size, 500):
+        for k in range(start, min(start + 500, stamps.size)):
+            pub.publish(command(10.0 + float(stamps[k]), phase=(OMEGA * k * 2e-3) % (2 * math.pi), speed=speed))
+        assert spin_until(executor, lambda start=start: len(received) >= min(start + 500, stamps.size) - 1, 20)
+    level, message, values = node.diagnostic_report()
+    assert level == tail_dynamics.WARN and "jitter" in message, (message, values)
+    assert ("send the motor speed" in message) == (speed is None), message
+    assert values["commands_without_rates"] == (0 if speed is not None else stamps.size)

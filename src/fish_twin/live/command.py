@@ -90,6 +90,8 @@ class DriveTrack:
         self._after: DriveEstimate | None = None    # the estimate at the newest command
         self.restarts = 0
         self.duplicates = 0
+        self.without_rates = 0                   # accepted commands that carried no motor speed or reel rate
+        self.last_had_rates = False              # whether the newest accepted one did
 
     @property
     def ready(self) -> bool:
@@ -156,6 +158,9 @@ class DriveTrack:
         """Accept a command (or raise :class:`CommandRejected` and keep the state)."""
         self._check_values(cmd)
         restart = self._check_order(cmd.stamp_s)
+        self.last_had_rates = cmd.motor_speed is not None or cmd.reel_rate is not None
+        if not self.last_had_rates:
+            self.without_rates += 1
         if restart:
             if self._last is not None:
                 self.restarts += 1

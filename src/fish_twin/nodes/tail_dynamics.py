@@ -197,6 +197,7 @@ class TailDynamics(TwinNode):
                   "stamp_offset_s": self._offset_s, "stream_restarts": track.restarts,
                   "late_stamps_skipped": track.estimator.late_stamps,
                   "drive_phase_reacquisitions": track.estimator.phase_reacquisitions,
+                  "commands_without_rates": track.without_rates,
                   "duplicates": track.duplicates, "holding": self.holding,
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}
@@ -204,8 +205,14 @@ class TailDynamics(TwinNode):
             return ERROR, "integrator diverged (NaN guard restarted the tail)", values
         period = self.stream.period_s
         if period > 0 and jitter > ABSORBABLE_JITTER * period:
-            return WARN, (f"command stamps jitter by {1e3 * jitter:.3g} ms rms, over {ABSORBABLE_JITTER:g} of the "
-                          f"{1e3 * period:.3g} ms period: the drive estimate may lag or reorder commands"), values
+            text = (f"command stamps jitter by {1e3 * jitter:.3g} ms rms, over {ABSORBABLE_JITTER:g} of the "
+                    f"{1e3 * period:.3g} ms period: ")
+            if not track.last_had_rates:
+                # Without a rate a late stamp reads as a change of speed: a stalled publisher's angles
+                # alone put the drive up to 1.5 rad off and power windows far off (docs/robustness.md).
+                return WARN, text + ("the commands carry no speed, so late stamps cannot be told from "
+                                     "changes of speed: send the motor speed (JointState velocity)"), values
+            return WARN, text + "the drive estimate may lag or reorder commands", values
         if self.holding:
             return WARN, "hold: command stream stopped", values
         if self._last_receive_ns is None:

@@ -5,8 +5,9 @@ destroys its ROS entities. Fast DDS can deadlock there: a receive thread that re
 peer's writer holds the discovery mutex and waits for the event thread, which waits for that
 mutex (eProsima/Fast-DDS#6502, open; ``docs/robustness.md``). The main thread then waits in
 ``rcl_publisher_fini`` for ever, holding the GIL, so no Python thread, timer or signal handler
-can run again. A CI run under Kilted saw it: motor_power printed its final counters and was
-SIGKILLed by the launcher 1.5 s later.
+can run again (gdb showed this in a test process). A CI run under Kilted saw a node hang after
+its report: motor_power printed its final counters and was SIGKILLed by the launcher 1.5 s
+later (no traceback, so where it hung is inferred).
 
 :func:`teardown_deadline` therefore arms two things that need no GIL:
 

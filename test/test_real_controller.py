@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -269,8 +270,11 @@ def test_degraded_stream_incompatible_qos_and_stale_tune(params: FishParams, dom
 
         # An incompatible pair: a transient-local reader of the volatile tail/joint_states.
         t_bad = time.monotonic()
+        # Its own incompatible-QoS callback: rclpy's default one calls the deprecated logger.warn
+        # (a DeprecationWarning in every Kilted run).
         peer.node.create_subscription(JointState, "/fish/tail/joint_states", lambda _: None, QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda _: None))
 
         def qos_error() -> bool:
             for _stamp, level, values in twin.node_status("tail_dynamics"):

@@ -135,7 +135,9 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
     # Kilted, motor_power). Never the launcher's SIGKILL.
     out = graph.output()
     errors = [line for line in out.splitlines() if "[fish_twin]" in line and "ready" not in line]
-    codes = ast.literal_eval(re.search(r"\[run_twin\] stopped; exit codes (\{.*\})", out).group(1))
+    stop_line = re.search(r"\[run_twin\] stopped; exit codes (\{.*\})", out)
+    assert stop_line, out[-2000:]
+    codes = ast.literal_eval(stop_line.group(1))
     assert set(codes) == {"reel_commander", "tail_dynamics", "motor_power", "stiffness_tuner"}, codes
     hung = [name for name, c in codes.items() if c == TEARDOWN_EXIT]
     assert all(c == 0 for name, c in codes.items() if name not in hung), (codes, errors)

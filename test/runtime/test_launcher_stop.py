@@ -18,7 +18,7 @@ from fish_twin.runtime.teardown import TEARDOWN_EXIT
 
 pytestmark = pytest.mark.ros
 
-SLOW_S = launcher.GRACE_S + 1.0
+SLOW_S = launcher.GRACE_S + 0.5
 # A child that takes SLOW_S to exit after SIGINT (a recorder writing its queues and closing its bag).
 SLOW_EXIT = ("import signal, sys, time\n"
              f"signal.signal(signal.SIGINT, lambda *_: (time.sleep({SLOW_S}), sys.exit(0)))\n"

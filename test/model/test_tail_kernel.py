@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fish_twin.model import steady_state, tail_kernel
+from fish_twin.model import from_rest, steady_state, tail_kernel
 from fish_twin.model.design import Mission, design
 from fish_twin.model.params import FishParams, Hydrodynamics
 from fish_twin.model.tail import TailConstants
@@ -35,6 +35,23 @@ def test_the_kernel_integrates_as_the_numpy_path(morison_params: FishParams, rea
     for a, b in zip(numpy_path[:2], kernel[:2], strict=True):
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(np.stack(kernel[2]), np.stack(numpy_path[2]), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.skipif(not tail_kernel.AVAILABLE, reason="numba not installed")
+@pytest.mark.parametrize(("reactive", "pes_damping"), [(False, 0.0), (True, 2e-3)])
+def test_from_rest_runs_through_the_kernel_as_through_the_numpy_path(
+        morison_params: FishParams, reactive_params: FishParams, reactive: bool, pes_damping: float,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Many frequencies on one grid: each condition's drive tabulated at the stage times, ω = 1."""
+    p = (reactive_params if reactive else morison_params).replace(**{"spine.pes_damping": pes_damping})
+    f, k2 = [1.5, 4.0, 6.0, 9.0, 4.0], [0.164, 1.31, 10.51, 3.0, 0.164]
+    kernel = from_rest.from_rest_batch(p, f, k2, 0.7)
+    monkeypatch.setattr(tail_kernel, "AVAILABLE", False)
+    numpy_path = from_rest.from_rest_batch(p, f, k2, 0.7)
+    assert kernel.theta2.shape == numpy_path.theta2.shape == (5, kernel.time.size)
+    assert np.max(np.abs(numpy_path.theta_s)) > 0.05                       # the fin moved
+    np.testing.assert_allclose(kernel.theta2, numpy_path.theta2, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(kernel.theta_s, numpy_path.theta_s, rtol=1e-12, atol=1e-12)
 
 
 def test_the_design_does_not_depend_on_the_threads(params: FishParams) -> None:

@@ -32,7 +32,7 @@ from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.errors import TargetError
 from fish_twin.model.from_rest import from_rest_batch
 from fish_twin.model.params import FishParams
-from fish_twin.model.steady_state import default_steps_per_cycle, periodic_steady_state
+from fish_twin.model.steady_state import periodic_steady_state, steps_per_cycle_each
 from fish_twin.model.stiffness import (
     VarianceQuadratic,
     aes_stiffness_bounds,
@@ -299,7 +299,7 @@ def _steady_stats(params: FishParams, conditions: Sequence[Condition],
                   warm: WarmStart | None, solved: WarmStart) -> _Steady:
     f = np.array([c[0] for c in conditions])
     k2 = np.array([c[1] for c in conditions])
-    need = np.array([default_steps_per_cycle(params, fi, ki) for fi, ki in zip(f, k2, strict=True)])
+    need = steps_per_cycle_each(params, f, k2)
     # Group conditions whose step counts are within 2× of each other: each group is one batch.
     order = np.argsort(need)
     groups: list[list[int]] = []

@@ -36,8 +36,8 @@ from fish_twin.model.tail import (
 )
 from fish_twin.model.transmission import aes_energy, motor_power, motor_torque, power_split
 
-__all__ = ["MIN_STEPS_PER_CYCLE", "Trajectory", "default_steps_per_cycle",
-           "periodic_steady_state", "settle_from_rest", "simulate_from_rest"]
+__all__ = ["MIN_STEPS_PER_CYCLE", "Trajectory", "default_steps_per_cycle", "periodic_steady_state",
+           "settle_from_rest", "simulate_from_rest", "steps_per_cycle_each"]
 
 MIN_STEPS_PER_CYCLE = 256
 """Fewest RK4 steps per motor cycle: enough to resolve P_m's harmonics for the statistics."""
@@ -116,13 +116,17 @@ def _as_batch(frequency_hz: Any, pes_stiffness: Any) -> tuple[np.ndarray, np.nda
     return f.astype(float).copy(), k2.astype(float).copy()
 
 
-def default_steps_per_cycle(params: FishParams, frequency_hz: Any, pes_stiffness: Any) -> int:
-    """Steps per cycle N (even) that keep ω_n h ≤ FIN_STEP_LIMIT and N ≥ 256 for every condition."""
+def steps_per_cycle_each(params: FishParams, frequency_hz: Any, pes_stiffness: Any) -> np.ndarray:
+    """Each condition's own N (even, ≥ 256) keeping ω_n h ≤ FIN_STEP_LIMIT, as an int array (B,)."""
     f, k2 = _as_batch(frequency_hz, pes_stiffness)
     tc = TailConstants.from_params(params)
-    n = int(np.ceil(np.max(1.0 / (f * max_fin_step(tc, k2)))))        # T / h_max
-    n = max(MIN_STEPS_PER_CYCLE, n)
-    return n + (n % 2)
+    n = np.maximum(MIN_STEPS_PER_CYCLE, np.ceil(1.0 / (f * max_fin_step(tc, k2))).astype(int))   # T / h_max
+    return np.asarray(n + (n % 2), dtype=int)
+
+
+def default_steps_per_cycle(params: FishParams, frequency_hz: Any, pes_stiffness: Any) -> int:
+    """Steps per cycle N (even) that keep ω_n h ≤ FIN_STEP_LIMIT and N ≥ 256 for every condition."""
+    return int(np.max(steps_per_cycle_each(params, frequency_hz, pes_stiffness)))
 
 
 class _Stages(Sequence[FinDrive]):

@@ -17,6 +17,7 @@ Every function is elementwise over numpy arrays (or floats) of broadcastable sha
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -34,6 +35,13 @@ FIN_STEP_LIMIT = 0.25
 
 One rule for every integrator (steady state, from rest, live): RK4 on the free row M7 is then
 accurate to ~1e-6 per fin period and far inside its stability limit (ω_n h ≈ 2.8)."""
+
+
+@functools.lru_cache(maxsize=16)
+def _gauss_legendre(n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Gauss–Legendre nodes and weights on [−1, 1] (computed once per n)."""
+    nodes, weights = np.polynomial.legendre.leggauss(n)
+    return tuple(float(x) for x in nodes), tuple(float(w) for w in weights)
 
 
 def max_fin_step(tc: TailConstants, pes_stiffness: Any) -> Any:
@@ -86,9 +94,9 @@ class TailConstants:
         reactive = params.model.hydrodynamics is Hydrodynamics.MORISON_REACTIVE
         if reactive:
             r = params.reactive
-            nodes, weights = np.polynomial.legendre.leggauss(r.gauss_points)
-            points = tuple(float(x) for x in 0.5 * r.fin_length * (nodes + 1.0))
-            wts = tuple(float(w) for w in 0.5 * weights)
+            nodes, weights = _gauss_legendre(r.gauss_points)
+            points = tuple(0.5 * r.fin_length * (x + 1.0) for x in nodes)
+            wts = tuple(0.5 * w for w in weights)
             edge, half_mte = r.fin_length, 0.5 * r.trailing_edge_added_mass
         else:
             points, wts, edge, half_mte = (l2p.com_distance,), (1.0,), l2p.com_distance, 0.0

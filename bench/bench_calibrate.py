@@ -4,6 +4,8 @@ Side by side in one run (the machine is shared and noisy, so ratios matter more 
 - one evaluation of the 25 paper targets: every steady condition (f, κ2) of the targets in
   step-count batches vs. one steady state per condition, and warm-started from nearby
   parameters (as each Jacobian column is) vs. cold;
+- the from-rest runs of the targets (every condition on one time grid): the compiled kernel,
+  one call per condition, vs. the numpy batch path;
 - one calibration (from MODEL.md §8, config/start/) of the 10 free parameters of
   config/calibrate_morison.yaml against the 25
   targets, with the Jacobian on 2 processes and on 1 (target: < 2 min on 2 cores);
@@ -28,6 +30,8 @@ from bench_common import save_report
 
 from fish_twin.calibration.fit import CalibrationData, calibrate, parse_free
 from fish_twin.calibration.targets import METRICS, evaluate, load_targets, target_conditions
+from fish_twin.model import tail_kernel
+from fish_twin.model.from_rest import from_rest_batch
 from fish_twin.model.params import load_params
 from fish_twin.model.steady_state import periodic_steady_state
 
@@ -64,6 +68,19 @@ def main() -> int:
         lambda: [periodic_steady_state(params, f, k2) for f, k2 in conds], repeats=1)
     report["ratio_one_by_one_over_batched"] = report["steady_states_one_by_one_s"] / report["evaluation_batched_s"]
     report["ratio_cold_over_warm"] = report["evaluation_batched_s"] / report["evaluation_warm_s"]
+    rest = sorted({c for t in targets.items if METRICS[t.metric].kind == "from_rest"
+                   for c in target_conditions(params, targets, t)})
+    report["from_rest_conditions"] = len(rest)
+    if tail_kernel.AVAILABLE:
+        def run_rest() -> None:
+            from_rest_batch(params, [c[0] for c in rest], [c[1] for c in rest], targets.from_rest_window_s)
+        report["from_rest_kernel_s"] = median_time(run_rest)
+        tail_kernel.AVAILABLE = False
+        try:
+            report["from_rest_numpy_s"] = median_time(run_rest)
+        finally:
+            tail_kernel.AVAILABLE = True
+        report["ratio_from_rest_numpy_over_kernel"] = report["from_rest_numpy_s"] / report["from_rest_kernel_s"]
     tracemalloc.start()
     evaluate(params, targets)
     report["evaluation_peak_traced_mb"] = tracemalloc.get_traced_memory()[1] / 1e6

@@ -108,6 +108,26 @@ def test_cv_regularised_fit_predicts_kept_back_items_better_and_keeps_the_rest_a
     assert np.all(sigma_kept < 0.7 / math.sqrt(best.strength) * 1.5)
 
 
+def test_the_difference_from_the_start_carries_its_standard_error(world) -> None:
+    """Δ MSE = mean(e² − e_start²) over units with std/√n: a clear gain is many SE below 0, none is 0 ± 0."""
+    w = world
+    cv = cross_validate(w["train"], w["u0"], w["units"], make_splits(w["units"], 5, seed=0), M, prior=w["prior"],
+                        strengths=(0.0, 3.0, math.inf))
+    assert cv.start is not None
+    for s in cv.scores:
+        d = np.square(s.unit_errors) - np.square(cv.start.unit_errors)
+        mean, se = s.versus(cv.start)
+        assert mean == pytest.approx(float(np.mean(d)), abs=1e-15)
+        assert se == pytest.approx(float(np.std(d, ddof=1)) / math.sqrt(M), rel=1e-12)
+        assert mean == pytest.approx(s.cv_error ** 2 - cv.start.cv_error ** 2, abs=1e-12)
+    keep = next(s for s in cv.scores if math.isinf(s.strength))
+    assert keep.versus(cv.start) == (0.0, 0.0)
+    mean, se = cv.best.versus(cv.start)
+    assert mean < -3.0 * se < 0.0, (mean, se)      # the strong directions start 0.3 off: fitting helps, clearly
+    summary = cv.summary()["mse_minus_start"]
+    assert summary["inf"] == [0.0, 0.0] and summary["3"] == [round(v, 6) for v in cv.scores[1].versus(cv.start)]
+
+
 def test_prior_residuals_are_zero_at_the_centre_and_scale_with_the_width(world) -> None:
     prior: Prior = world["prior"].with_strength(4.0)
     u_c = np.array([p.coordinate(c) for p, c in zip(prior.free, prior.centres, strict=True)])

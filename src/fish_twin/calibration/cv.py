@@ -151,6 +151,18 @@ class StrengthScore:
         """``λ=0.3`` or ``λ=0 K=2``."""
         return _label(self.strength, self.directions)
 
+    def versus(self, other: StrengthScore) -> tuple[float, float]:
+        """Paired difference of mean squared held-out error against ``other``, and its standard error.
+
+        d_i = e_i² − o_i² over the units (the same units, the same folds): mean(d) < 0 means this
+        candidate predicts better. The standard error std(d)/√n treats units as independent; units
+        held out by one fit are not quite, so it is a lower bound when folds are large.
+        """
+        d = np.square(np.asarray(self.unit_errors)) - np.square(np.asarray(other.unit_errors))
+        if d.size < 2:
+            return float(np.mean(d)) if d.size else math.nan, math.nan
+        return float(np.mean(d)), float(np.std(d, ddof=1) / math.sqrt(d.size))
+
     def group_errors(self, units: Sequence[Unit]) -> dict[str, float]:
         """RMS held-out error per group."""
         out: dict[str, list[float]] = {}
@@ -196,6 +208,8 @@ class CrossValidation:
         return {"scheme": self.scheme, "folds": len(self.folds), "units": len(self.units), **start,
                 "strengths": sorted({s.strength for s in self.scores}), "chosen_strength": best.strength, **chosen,
                 "cv_error": {key(s): round(s.cv_error, 6) for s in self.scores},
+                **({} if self.start is None else {"mse_minus_start": {
+                    key(s): [round(v, 6) for v in s.versus(self.start)] for s in self.scores}}),
                 "train_error": {key(s): round(s.train_error, 6) for s in self.scores},
                 "validation_cost": {key(s): round(sum(s.validation_cost), 6) for s in self.scores},
                 "fold_costs": {f.name: {"train": round(t, 6), "validation": round(v, 6)}

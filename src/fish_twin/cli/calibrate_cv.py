@@ -101,8 +101,14 @@ def fit_with_cv(args: argparse.Namespace, params: FishParams, free: list[FreePar
                             progress=progress, directions=directions)
         strength, chosen = cv.best.strength, cv.best.directions
         if math.isinf(strength):
+            fitted = [s for s in cv.scores if not math.isinf(s.strength)]
+            runner_up = ""
+            if fitted and cv.start is not None:
+                b = min(fitted, key=lambda s: s.cv_error)
+                runner_up = "; the best fit, {}, {:.4f}: Δ MSE {:+.4f} ± {:.4f}".format(
+                    b.label, b.cv_error, *b.versus(cv.start))
             progress(f"cross-validation keeps the start (λ = inf): no fit predicts the held-out items better than "
-                     f"it does (held-out error {cv.best.cv_error:.4f})")
+                     f"it does (held-out error {cv.best.cv_error:.4f}{runner_up})")
         elif cv.start is not None and cv.best.cv_error >= cv.start.cv_error:
             progress(f"WARNING: the best held-out error ({cv.best.cv_error:.4f} at {cv.best.label}) is not below "
                      f"the start's own ({cv.start.cv_error:.4f}): this calibration does not predict better than "
@@ -123,20 +129,24 @@ def cv_table(cv: CrossValidation) -> str:
     head = "λ, K directions" if subspace else "prior strength λ"
     out = [f"cross-validation: {cv.scheme}, {len(cv.folds)} folds over {len(cv.units)} units "
            f"({cv.wall_s:.0f} s)",
-           f"{head:>17} {'train rms':>10} {'CV rms':>9}  worst group (CV rms)"]
+           f"{head:>17} {'train rms':>10} {'CV rms':>9} {'Δ MSE vs start ± SE':>21}  worst group (CV rms)"]
     if cv.start is not None:
         g, e = cv.start.worst_group(cv.units)
-        out.append(f"{'start, no fit':>17} {'':>10} {cv.start.cv_error:>9.4f}  {g} ({e:.3f})")
+        out.append(f"{'start, no fit':>17} {'':>10} {cv.start.cv_error:>9.4f} {'':>21}  {g} ({e:.3f})")
     for s in cv.scores:
         g, e = s.worst_group(cv.units)
         mark = "  <- chosen" if s is cv.best else ""
         name = s.label if subspace else f"{s.strength:g}"
-        out.append(f"{name:>17} {s.train_error:>10.4f} {s.cv_error:>9.4f}  {g} ({e:.3f}){mark}")
+        diff = "" if cv.start is None else "{:+.4f} ± {:.4f}".format(*s.versus(cv.start))
+        out.append(f"{name:>17} {s.train_error:>10.4f} {s.cv_error:>9.4f} {diff:>21}  {g} ({e:.3f}){mark}")
     best = cv.best
     if best.train_cost:
         out.append(f"per fold at {best.label}: fitted (train) cost ½Σr² / held-out (validation) cost ½Σr², weighted:")
         out += [f"  {f.name:<24} {t:>10.5g} / {v:.5g}"
                 for f, t, v in zip(cv.folds, best.train_cost, best.validation_cost, strict=True)]
+    if cv.start is not None:
+        out.append("Δ MSE vs start: mean over units of (held-out error² − start error²), < 0 predicts better; "
+                   "± its paired standard error over units")
     out.append(f"held-out error per unit at {best.label} (ln model/target; rms for a recording):")
     out += [f"  {u.label:<24} {u.group:<22} {e:+.4f}" for u, e in zip(cv.units, best.unit_errors, strict=True)]
     return "\n".join(out)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fish_twin.model.analysis import (
+    aes_max_frequency,
     cycle_metrics,
     max_safe_frequency,
     stiffness_map,
@@ -77,6 +78,8 @@ def test_max_safe_frequency(params: FishParams) -> None:
         peak = cycle_peak(periodic_steady_state(params, f, k2).motor_power(k1))
         assert peak == pytest.approx(limit, rel=1e-5)
     assert result.peak_power_saved > 0.0
+    # The AES's f_max alone (tune's intervals) is the same search, without the rigid one.
+    assert aes_max_frequency(params, k2) == pytest.approx(result.aes_frequency_hz, rel=1e-12)
 
 
 def test_printed_model_numbers_are_unchanged(md8_params: FishParams) -> None:

@@ -37,6 +37,7 @@ __all__ = [
     "Objective",
     "StiffnessMap",
     "TuneResult",
+    "aes_max_frequency",
     "amplitude",
     "cycle_metrics",
     "from_rest_amplitudes",
@@ -338,15 +339,62 @@ class MaxFrequency:
     convention: str
 
 
-def _peak_powers(params: FishParams, f: np.ndarray, k2: float, convention: ModelConvention | None
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(peak P_m with κ1*(f), peak P_m rigid, κ1*(f), mean thrust) for each frequency."""
-    traj = periodic_steady_state(params, f, k2)
+def _peak_powers(params: FishParams, f: np.ndarray, k2: float, convention: ModelConvention | None,
+                 initial_state: tuple[np.ndarray, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """(peak P_m with κ1*(f), peak P_m rigid, κ1*(f), mean thrust, steady (q2(0), q̇2(0))) per frequency."""
+    traj = periodic_steady_state(params, f, k2, initial_state=initial_state)
     a, b = traj.power_split(convention)
     quad = VarianceQuadratic.from_samples(a, b)
     k_star = np.asarray(optimal_aes_stiffness(quad, *aes_stiffness_bounds(params, f, k2, traj)))
+    state = (np.asarray(traj.state.q2)[:, 0], np.asarray(traj.state.q2_rate)[:, 0])
     return (cycle_peak(a + k_star[:, None] * b), cycle_peak(a), k_star,
-            np.mean(traj.loads.force_x, axis=-1))
+            np.mean(traj.loads.force_x, axis=-1), state)
+
+
+class _PeakSearch:
+    """The first frequency of a grid where a peak power passes P_allow, refined by Brent's method (M20).
+
+    The grid is one batch; each refinement step starts its shooting from the steady state of the
+    nearest frequency solved so far (q̇2 scaled by the ratio of frequencies), not from scratch.
+    """
+
+    def __init__(self, params: FishParams, pes_stiffness: float, f_low: float, f_high: float,
+                 convention: ModelConvention | None) -> None:
+        self.params, self.k2, self.convention = params, float(pes_stiffness), convention
+        self.limit = params.motor.power_allowable
+        self.grid = np.linspace(f_low, f_high, 40)
+        peak_aes, peak_rigid, _, _, (q, v) = _peak_powers(params, self.grid, self.k2, convention)
+        self.peaks = (peak_aes, peak_rigid)
+        self.solved: list[tuple[float, float, float]] = [(float(f), float(a), float(b))
+                                                         for f, a, b in zip(self.grid, q, v, strict=True)]
+
+    def at(self, f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """_peak_powers at one frequency [Hz], warm-started from the nearest one solved."""
+        near, q, v = min(self.solved, key=lambda s: abs(s[0] - f))
+        out = _peak_powers(self.params, np.array([f]), self.k2, self.convention,
+                           initial_state=(np.array([q]), np.array([v * f / near])))
+        self.solved.append((f, float(out[4][0][0]), float(out[4][1][0])))
+        return out[:4]
+
+    def first_crossing(self, column: int) -> tuple[float, bool]:
+        """(frequency [Hz], reached) for the AES at κ1*(f) (column 0) or the rigid spine (1)."""
+        over = np.nonzero(self.peaks[column] > self.limit)[0]
+        if over.size == 0:
+            return float(self.grid[-1]), False
+        i = int(over[0])
+        if i == 0:
+            return float(self.grid[0]), True
+
+        def excess(x: float) -> float:
+            return float(self.at(x)[column][0] - self.limit)
+        return float(brentq(excess, self.grid[i - 1], self.grid[i], xtol=1e-6)), True
+
+
+def aes_max_frequency(params: FishParams, pes_stiffness: float, *, f_low: float = 0.5, f_high: float = 20.0,
+                      convention: ModelConvention | None = None) -> float:
+    """f_max [Hz] with the AES at κ1*(f) alone (M20): :func:`max_safe_frequency`'s ``aes_frequency_hz``."""
+    return _PeakSearch(params, pes_stiffness, f_low, f_high, convention).first_crossing(0)[0]
 
 
 def max_safe_frequency(params: FishParams, pes_stiffness: float, *, f_low: float = 0.5,
@@ -355,26 +403,12 @@ def max_safe_frequency(params: FishParams, pes_stiffness: float, *, f_low: float
 
     A batch over a grid brackets the first crossing; Brent's method refines it to 1e-6 Hz.
     """
-    limit = params.motor.power_allowable
-    grid = np.linspace(f_low, f_high, 40)
-    peak_aes, peak_rigid, _, _ = _peak_powers(params, grid, pes_stiffness, convention)
-
-    def solve(column: int, peaks: np.ndarray) -> tuple[float, bool]:
-        over = np.nonzero(peaks > limit)[0]
-        if over.size == 0:
-            return float(grid[-1]), False
-        i = int(over[0])
-        if i == 0:
-            return float(grid[0]), True
-
-        def excess(x: float) -> float:
-            return float(_peak_powers(params, np.array([x]), pes_stiffness, convention)[column][0] - limit)
-        return float(brentq(excess, grid[i - 1], grid[i], xtol=1e-6)), True
-
-    f_aes, aes_ok = solve(0, peak_aes)
-    f_rig, rig_ok = solve(1, peak_rigid)
-    _, _, ka, ta = _peak_powers(params, np.array([f_aes]), pes_stiffness, convention)
-    pr_at_rig, rigid_peak, _, tr = _peak_powers(params, np.array([f_rig]), pes_stiffness, convention)
+    search = _PeakSearch(params, pes_stiffness, f_low, f_high, convention)
+    limit = search.limit
+    f_aes, aes_ok = search.first_crossing(0)
+    f_rig, rig_ok = search.first_crossing(1)
+    _, _, ka, ta = search.at(f_aes)
+    pr_at_rig, rigid_peak, _, tr = search.at(f_rig)
     conv = params.model.model_convention if convention is None else convention
     return MaxFrequency(
         pes_stiffness=float(pes_stiffness), power_allowable=limit,

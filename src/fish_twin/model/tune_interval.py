@@ -3,7 +3,8 @@
 A user picks a spring from κ1*: how sure the calibrated model is matters. The intervals come
 from :func:`fish_twin.model.uncertainty.propagate` (sigma points along the covariance's
 principal directions) applied to :func:`fish_twin.model.analysis.tune` (M14/M15, M17–M19) and
-:func:`fish_twin.model.analysis.max_safe_frequency` (M20) at the same condition.
+:func:`fish_twin.model.analysis.aes_max_frequency` (M20, the AES's f_max of ``max_safe_frequency``) at the
+same condition.
 
 Sigma points are a linearisation: they hold while a 1σ step changes each output by less than a
 factor e (:data:`DETERMINED_LN_SIGMA`). A plain fit (λ = 0) of parameters the data do not pin
@@ -18,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from fish_twin.model.analysis import Objective, max_safe_frequency, tune
+from fish_twin.model.analysis import Objective, aes_max_frequency, tune
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.stiffness import aes_stiffness, aes_thickness
 from fish_twin.model.uncertainty import ParameterUncertainty, propagate
@@ -51,7 +52,7 @@ def tune_intervals(params: FishParams, frequency_hz: float, pes_stiffness: float
         out = {"aes_stiffness_optimal": r.aes_stiffness_optimal,
                "aes_thickness_optimal_mm": r.aes_thickness_optimal * 1e3}
         if max_frequency:
-            out["max_frequency_hz"] = max_safe_frequency(p, pes_stiffness, convention=convention).aes_frequency_hz
+            out["max_frequency_hz"] = aes_max_frequency(p, pes_stiffness, convention=convention)
         return out
 
     intervals = propagate(params, outputs)

@@ -19,6 +19,7 @@ SINGLE_RUNS = {
     "ends_behind": "hog_controller_ends_behind.npz",              # ~315 Hz for 3 s, 1.1 s behind at its end
     "late_after_start": "hog_controller_late_after_start.npz",    # its 2nd stamp 2.8 ms late; 20 ms at most
     "caught_up_fast": "hog_controller_caught_up_fast.npz",        # 0.63 s behind, caught up at ~730 Hz
+    "short_after_catch_up": "hog_controller_short_period_after_catch_up.npz",   # read 541.9 Hz on time
 }
 
 

@@ -218,6 +218,29 @@ def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
             assert rates[-1] == pytest.approx(500.0, rel=0.02), name
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_controller_beside_a_cpu_hog_losing_one_message_in_a_hundred(seed: int) -> None:
+    # The nine recorded hog runs, 1 % of their messages dropped at random (best effort on a real link).
+    # Before SHORTER, a floor up to 1.25x below the paced steps was taken for gaps: a period short by
+    # over EARLY·LEAK (6.25 %) counts a false gap from each one's leaking lag, and its ticks keep the
+    # floor short. run3 then read a wrong rate for 88 % of its on-time readings (seeds 1, 2; 298 and
+    # 333 counted lost too many), short_after_catch_up for 72 % (all three seeds). What is left: with seed
+    # 1 caught_up_fast is off for 45 % of them and counts 164 too many (before: the same, 151).
+    for i, (name, stamps) in enumerate(hog_runs().items()):
+        keep = np.random.default_rng(1000 * seed + i + 10).random(stamps.size) > 0.01
+        keep[:40] = True
+        lag = stamps - np.arange(stamps.size) / 500.0
+        lag = (lag - lag.min())[keep]
+        monitor, rates = StreamMonitor(), []
+        for t in stamps[keep]:
+            monitor.add(float(t))
+            rates.append(monitor.rate_hz)
+        on_time = np.array([k >= 600 and np.median(lag[max(k - 511, 0):k + 1]) < 4e-3 for k in range(lag.size)])
+        off = np.abs(np.asarray(rates)[on_time] / 500.0 - 1.0) > 0.02
+        assert off.mean() < 0.5, (name, off.mean())
+        assert monitor.missing == pytest.approx(np.count_nonzero(~keep), abs=0.05 * stamps.size), name
+
+
 def test_a_half_period_grid_with_every_other_message_lost_is_a_grid_of_the_period() -> None:
     stamps = np.arange(0, 8000, 2) * 1e-3          # a 1 kHz grid, the odd ticks lost
     monitor = feed(stamps)

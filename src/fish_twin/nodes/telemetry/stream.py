@@ -29,8 +29,11 @@ the steps right after a backlog can go unseen. A sender that slows down looks li
 messages until the median step of the last 64 exceeds 1.5 p (checked every 32 steps): the
 window then restarts at the slower rate. The period gaps and catch-ups are measured in is the
 floor's of the last check. A gap counted in a period taken too short shortens it further; the
-lag of a period up to 6 % short leaks before it counts one, and a floor more than ``AGREE``
-(1.25×) off the median of the last 64 steps that were not catch-ups is not taken (a window all
+lag of a period up to 6 % short leaks before it counts one (``EARLY`` · ``LEAK``), so a floor more
+than ``SHORTER`` (1.0625×) below the median of the last 64 steps that were not catch-ups is not
+taken for gaps: a period 9 % short after a catch-up at ~550 Hz made each counted gap count the next
+(541.9 Hz and 188 "missing" on time, none lost). Above them a floor more than ``AGREE``
+(1.25×) off is not taken (a window all
 behind the schedule has no floor: a loop 1.4 s behind, catching up, read 2× its rate and counted
 a loss at every step after; with 1.5× a controller's catch-up after 125 slow sends gave 1.43 ms
 for 2 ms, and the losses it counted kept the rate at 601 Hz once the loop was back on time).
@@ -70,7 +73,8 @@ CHECK_EVERY = 32     # steps between two checks that the median step is not over
 FLOOR_EVERY = 4      # checks between two updates of the period gaps are measured in (once the window is full)
 GRID = 0.1           # a step within this fraction of a period of a whole number of periods is on a grid
 GRID_AGREE = 0.02    # ... and a floor this far off a lossy grid's period is not its period
-AGREE = 1.25         # a floor is taken for gaps when within this factor of the median of the recent paced steps
+AGREE = 1.25         # a floor is taken for gaps when within this factor of the median of the recent paced steps ...
+SHORTER = 1.0 + EARLY * LEAK   # ... and, below them, within this one (a period shorter leaks into false gaps)
 SLOWER = 0.5 * (AGREE + GAP)   # paced steps this much over the floor and period, at STUCK floor checks ...
 STUCK = 4            # ... since the floor was last taken: the window restarts at the paced step
 
@@ -165,7 +169,7 @@ class StreamMonitor:
                 # periods (and a window that began before they were counted stays off), while the
                 # steps are whole periods, mostly one.
                 self._reference = grid
-            elif not paced > 0 or paced / AGREE < floor < AGREE * paced:
+            elif not paced > 0 or paced / SHORTER < floor < AGREE * paced:
                 self._reference = floor
                 self._slower = 0
             elif paced > SLOWER * max(floor, p):

@@ -194,7 +194,7 @@ def test_a_loop_slower_than_its_period_for_a_while_keeps_its_rate() -> None:
 
 
 def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
-    # Eight runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
+    # Nine runs (4500-5800 messages; 500-660 steps over 4 ms, 640-1260 under 0.2 ms, up to 1.4 s
     # behind). Where the loop was within two periods of its schedule for most of the last window,
     # the floor is the schedule's: the rate is within 2 % (within 0.9 % today). Elsewhere the
     # stamps do not give it: in run3 the loop sent 100 messages ~4 ms apart, then caught up, and
@@ -205,6 +205,9 @@ def test_a_controllers_stamps_beside_a_cpu_hog_give_its_rate() -> None:
     # kept the floor as short: 727 Hz and 746 "missing" to its end, 3.5 s on time (a CI failure of
     # test_real_controller). Now the window restarts after STUCK floor checks of paced steps over
     # SLOWER times the period: there the window is that of the last 768 sends, not 512.
+    # short_after_catch_up kept a period 9 % short after a catch-up at ~550 Hz, within AGREE: 541.9 Hz
+    # and 188 "missing" on time (a local run of test_real_controller); now a floor more than SHORTER
+    # below the paced steps is not taken for gaps.
     for name, stamps in hog_runs().items():
         lag = stamps - np.arange(stamps.size) / 500.0
         lag -= lag.min()

@@ -32,11 +32,11 @@ floor's of the last check. A gap counted in a period taken too short shortens it
 lag of a period up to 6 % short leaks before it counts one (``EARLY`` · ``LEAK``), so a floor more
 than ``SHORTER`` (1.0625×) below the median of the last 64 steps that were not catch-ups is not
 taken for gaps: a period 9 % short after a catch-up at ~550 Hz made each counted gap count the next
-(541.9 Hz and 188 "missing" on time, none lost). Above them a floor more than ``AGREE``
-(1.25×) off is not taken (a window all
-behind the schedule has no floor: a loop 1.4 s behind, catching up, read 2× its rate and counted
-a loss at every step after; with 1.5× a controller's catch-up after 125 slow sends gave 1.43 ms
-for 2 ms, and the losses it counted kept the rate at 601 Hz once the loop was back on time).
+(541.9 Hz and 188 "missing" on time, none lost). Above them a floor more than ``AGREE`` (1.25×)
+off is not taken (a window all behind the schedule has no floor: a loop 1.4 s behind, catching
+up, read 2× its rate and counted a loss at every step after; with 1.5× a controller's catch-up
+after 125 slow sends gave 1.43 ms for 2 ms, and the losses it counted kept the rate at 601 Hz
+once the loop was back on time).
 When the median step says the sender slowed down, the gaps its slower steps were counted as are
 taken back: they were its new period, not losses. Between the two factors a period can stick: a
 loop that caught up at ~730 Hz for a second left 1.375 ms for 2 ms, its paced 2 ms steps then

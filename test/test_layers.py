@@ -97,25 +97,31 @@ def _all_imports(path: Path, lazy: bool) -> set[str]:
 SOURCES = {_dotted(p): p for p in [*PACKAGE.rglob("*.py"), *TESTS.rglob("*.py")]}
 
 
-_ROS_MEMO: dict[str, bool] = {}
 # What starts ROS 2 in other processes: the launcher (and the tests' graph helper around it).
-_STARTS_ROS = {"rclpy", "fish_twin.runtime.launcher", "test.graph_process"}
+_STARTS_ROS = frozenset({"rclpy", "fish_twin.runtime.launcher", "test.graph_process"})
+_MEMO: dict[tuple[frozenset[str], str], bool] = {}
+
+
+def _reaches(name: str, targets: frozenset[str]) -> bool:
+    """Whether importing ``name`` imports one of ``targets`` (or a submodule), through fish_twin's
+    and the tests' own modules, each package's ``__init__`` included; imports inside functions run
+    only when called."""
+    parts = name.split(".")
+    for module in (".".join(parts[:k]) for k in range(1, len(parts) + 1)):
+        if module in targets:
+            return True
+        key = (targets, module)
+        if module in SOURCES and key not in _MEMO:
+            _MEMO[key] = False                 # an import cycle adds nothing
+            _MEMO[key] = any(_reaches(n, targets) for n in _all_imports(SOURCES[module], lazy=False))
+        if _MEMO.get(key, False):
+            return True
+    return False
 
 
 def _brings_up_ros(name: str) -> bool:
-    """Whether importing ``name`` imports rclpy or the launcher (through fish_twin's and the tests'
-    own modules, each package's ``__init__`` included; imports inside functions run only when
-    called)."""
-    parts = name.split(".")
-    for module in (".".join(parts[:k]) for k in range(1, len(parts) + 1)):
-        if module in _STARTS_ROS:
-            return True
-        if module in SOURCES and module not in _ROS_MEMO:
-            _ROS_MEMO[module] = False          # an import cycle adds nothing
-            _ROS_MEMO[module] = any(_brings_up_ros(n) for n in _all_imports(SOURCES[module], lazy=False))
-        if _ROS_MEMO.get(module, False):
-            return True
-    return False
+    """Whether importing ``name`` imports rclpy or the launcher."""
+    return _reaches(name, _STARTS_ROS)
 
 
 TEST_MODULES = sorted(TESTS.rglob("test_*.py"))
@@ -140,3 +146,23 @@ def test_the_ros_check_sees_through_helpers_and_packages() -> None:
     assert _brings_up_ros("fish_twin.nodes.lockstep")
     assert not _brings_up_ros("fish_twin.model.dynamics")
     assert not _brings_up_ros("test.model.test_dynamics")
+
+
+# The nodes on the command → power chain need no optimiser and no compiled kernel: importing
+# scipy.optimize and numba (through model.stiffness or model.design) cost motor_power and the
+# reel commander ~2 s of start-up each, and every graph start waited for them.
+LIGHT_NODES = ["fish_twin.nodes.tail_dynamics", "fish_twin.nodes.motor_power", "fish_twin.nodes.reel_commander",
+               "fish_twin.nodes.bag_recorder"]
+HEAVY = frozenset({"scipy", "numba", "fish_twin.model.steady_state", "fish_twin.model.stiffness",
+                   "fish_twin.model.design", "fish_twin.model.analysis"})
+
+
+@pytest.mark.parametrize("name", LIGHT_NODES)
+def test_the_chains_nodes_start_without_scipy_or_the_solver(name: str) -> None:
+    assert not _reaches(name, HEAVY), f"{name} imports scipy, numba or the steady-state solver at start-up"
+
+
+def test_the_import_check_sees_the_solver_behind_a_model_module() -> None:
+    assert _reaches("fish_twin.nodes.stiffness_tuner", HEAVY)
+    assert _reaches("fish_twin.model.mission_profile", frozenset({"fish_twin.model.mission"}))
+    assert not _reaches("fish_twin.model.spine", HEAVY)

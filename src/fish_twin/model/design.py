@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fish_twin.model.cycles import cycle_peak
-from fish_twin.model.errors import FishTwinError
+from fish_twin.model.mission import Mission, MissionError
 from fish_twin.model.params import FishParams, ModelConvention
 from fish_twin.model.steady_state import default_steps_per_cycle, periodic_steady_state
 from fish_twin.model.stiffness import (
@@ -43,10 +43,6 @@ __all__ = ["DesignObjective", "DesignPoint", "DesignResult", "Mission", "Mission
            "schedule"]
 
 
-class MissionError(FishTwinError, ValueError):
-    """A mission or design request that cannot be met or makes no sense (the message says why)."""
-
-
 class DesignObjective(str, enum.Enum):
     """What the mission's spines minimise."""
 
@@ -56,28 +52,6 @@ class DesignObjective(str, enum.Enum):
     """max_i max_t P_m,i [W] (the motor's limit, M20)."""
     MEAN_POWER = "mean-power"
     """Σ w_i mean(P_m,i) [W] (independent of κ1)."""
-
-
-@dataclass(frozen=True)
-class Mission:
-    """Tail-beat frequencies [Hz] and their time weights (normalised to sum 1)."""
-
-    frequencies_hz: tuple[float, ...]
-    weights: tuple[float, ...]
-
-    @classmethod
-    def of(cls, frequencies_hz: Sequence[float], weights: Sequence[float]) -> Mission:
-        """A validated mission; raises :class:`MissionError` with the reason."""
-        f = [float(x) for x in frequencies_hz]
-        w = [float(x) for x in weights]
-        if not f or len(f) != len(w):
-            raise MissionError(f"a mission needs as many weights as frequencies (got {len(f)} and {len(w)})")
-        if any(not math.isfinite(x) or x <= 0 for x in f):
-            raise MissionError(f"mission frequencies must be finite and > 0 Hz, got {f}")
-        if any(not math.isfinite(x) or x < 0 for x in w) or not sum(w) > 0:
-            raise MissionError(f"mission weights must be finite, >= 0 and sum to a positive number, got {w}")
-        total = sum(w)
-        return cls(tuple(f), tuple(x / total for x in w))
 
 
 @dataclass(frozen=True)

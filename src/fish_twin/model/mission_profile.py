@@ -16,7 +16,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from fish_twin.model.design import Mission, MissionError
+from fish_twin.model.mission import Mission, MissionError
 
 __all__ = ["FrequencyProfile"]
 

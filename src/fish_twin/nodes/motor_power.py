@@ -48,7 +48,7 @@ from fish_twin.live.motor_from_tail import MAX_GAP_S, MotorFromTail
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerStats, PowerWindow
 from fish_twin.live.setpoint_timing import SetpointTiming
 from fish_twin.model.params import FishParams, ModelConvention
-from fish_twin.model.stiffness import aes_stiffness, aes_thickness
+from fish_twin.model.spine import aes_stiffness, aes_thickness
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
 from fish_twin.nodes.lockstep import LockstepAck, Outbox
 from fish_twin.nodes.messages import joint_map

@@ -22,8 +22,8 @@ from rclpy.clock_type import ClockType
 from sensor_msgs.msg import JointState
 
 from fish_twin.interfaces import NS_PER_S, REEL_COMMAND, set_stamp
-from fish_twin.model.design import MissionError
 from fish_twin.model.kinematics import reel_from_motor
+from fish_twin.model.mission import MissionError
 from fish_twin.model.mission_profile import FrequencyProfile
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.parameters import ParamSpec

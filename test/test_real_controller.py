@@ -76,9 +76,11 @@ class Peer:
         self.node = Node("controller", context=context)
         self.pub = self.node.create_publisher(JointState, "/fish/reel/command", qos)
         self.tail_states = 0
+        self.tail_states_lost = 0                 # reported lost by DDS (the writer gave them up)
         self.windows: list[PowerStats] = []
         self.sent_stamps_ns: list[int] = []
-        self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos())
+        self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos(),
+                                      event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
         self.node.create_subscription(Float64MultiArray, "/fish/motor/power_stats", self._on_stats,
                                       latched_qos(depth=100))
         self.executor = SingleThreadedExecutor(context=context)
@@ -93,6 +95,9 @@ class Peer:
 
     def _on_tail(self, _: JointState) -> None:
         self.tail_states += 1
+
+    def _on_lost(self, event) -> None:
+        self.tail_states_lost = event.total_count
 
     def _on_stats(self, msg: Float64MultiArray) -> None:
         self.windows.append(PowerStats.from_list(list(msg.data)))
@@ -225,7 +230,7 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * n
             # Every state tail_dynamics published reached the reliable subscriber here.
             assert twin.spin_until(lambda: peer.tail_states == published(last("tail_dynamics")), 10), (
-                peer.tail_states, last("tail_dynamics"))
+                peer.tail_states, f"{peer.tail_states_lost} reported lost", last("tail_dynamics"))
             assert int(values["commands_accepted"]) > 0.95 * n
             assert_windows_match(params, steady(peer), f_hz, least=3)
             peer.executor.shutdown()

@@ -64,7 +64,7 @@ from fish_twin.nodes.run import run_node
 from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.telemetry.latency import LatencyHistogram
 from fish_twin.nodes.telemetry.stream import StreamMonitor
-from fish_twin.nodes.twin_node import TwinNode
+from fish_twin.nodes.twin_node import TwinNode, take_queued
 
 
 def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
@@ -349,9 +349,14 @@ class MotorPower(TwinNode):
 
 
     def on_shutdown(self) -> None:
-        """Print the node's final counters (the launcher and the tests read this line)."""
+        """Print the node's final counters (the launcher and the tests read this line).
+
+        With them, how many tail states were still queued unread at the stop (taken and dropped):
+        a few at most, unless the executor stopped waking for them (a deaf motor_power).
+        """
+        queued = take_queued(self._tail_sub, lambda _: None, 100_000) if self._tail_sub is not None else 0
         print(f"[fish_twin] motor_power published {self.samples} samples, {self.stream.missing} tail states "
-              f"missing in the stream; latency from command stamp "
+              f"missing in the stream, {queued} queued unread at the stop; latency from command stamp "
               f"p50 {1e3 * self.latency.quantile(0.5):.3f} ms p99 {1e3 * self.latency.quantile(0.99):.3f} ms "
               f"max {1e3 * self.latency.max_s:.3f} ms; last stamp {self._origin.text(self.stream.last_stamp)}",
               flush=True)

@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
+.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-startup bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
 
 install: $(STAMP)
 
@@ -83,7 +83,7 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-design bench-streams bench-graph bench-sim bench-publish bench-chain bench-bags bench-faults bench-calibrate bench-cv
+bench: bench-model bench-design bench-streams bench-graph bench-startup bench-sim bench-publish bench-chain bench-bags bench-faults bench-calibrate bench-cv
 
 bench-model: install
 	@mkdir -p bench/results
@@ -96,6 +96,12 @@ bench-streams: install
 bench-graph: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_graph.py --json bench/results/graph.json
+
+# Node imports (time, peak memory) and a default graph's time to "all nodes ready";
+# BASE=COMMIT measures that commit too, alternately (make bench-startup BASE=47212e7).
+bench-startup: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_startup.py $(if $(BASE),--base $(BASE)) --json bench/results/startup.json
 
 bench-bags: install
 	@mkdir -p bench/results

@@ -1,4 +1,4 @@
-"""Spine stiffness: thickness ↔ κ, bounds (M17, M18), optimal AES stiffness (M13–M16, M19).
+"""Spine stiffness: bounds (M17, M18), optimal AES stiffness (M13–M16, M19); thickness ↔ κ from :mod:`.spine`.
 
 The variance of P_m = A + κ1·B is the convex quadratic var A + 2κ1 cov(A,B) + κ1² var B (M13),
 so its bounded minimiser is exact in closed form (M14); the peak-to-peak objective is convex and

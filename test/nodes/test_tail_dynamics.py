@@ -115,7 +115,10 @@ def test_a_hold_restarts_the_tail_only_after_a_gap_in_the_stamps(params, graph) 
     assert spin_until(executor, lambda: node.holding, 5)
     for t in stamps[100:]:
         pub.publish(command(t))
-    assert spin_until(executor, lambda: len(received) == 200) and not node.holding
+    # Not holding once the node has handled them: by the time their states are back here the node
+    # may have been idle for command_timeout_s and be holding again (a CI run on a slow machine).
+    assert spin_until(executor, lambda: node.accepted == 200) and not node.holding
+    assert spin_until(executor, lambda: len(received) == 200)
     offline = TailIntegrator(params, params.pes_stiffness, max_gap_s=0.2)
     origin = StampOrigin()
     for t, msg in zip(stamps, received, strict=True):

@@ -1,4 +1,5 @@
-"""Helpers shared by the benchmark scripts: process CPU time, the JSON report, the graph runner.
+"""Helpers shared by the benchmark scripts: process CPU time, the JSON report, the graph runner,
+a base commit's worktree.
 
 The graph runner is a test helper (``test/graph_process.py``): the repository root goes on
 ``sys.path`` so that the benchmarks use the same one.
@@ -8,7 +9,11 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from test.graph_process import alive, running_graph
 
-__all__ = ["alive", "cpu_seconds", "running_graph", "save_report"]
+ROOT = Path(__file__).resolve().parents[1]
+
+__all__ = ["alive", "base_worktree", "cpu_seconds", "running_graph", "save_report"]
 
 TICKS = os.sysconf("SC_CLK_TCK")
 
@@ -32,3 +39,25 @@ def save_report(report: dict[str, Any], path: str | None) -> None:
     if path:
         with open(path, "w", encoding="utf-8") as fh:
             json.dump(report, fh, indent=2)
+
+
+@contextmanager
+def base_worktree(commit: str) -> Iterator[Path]:
+    """A detached git worktree of ``commit`` (the "before" of a side-by-side run), in a temporary
+    directory; on exit the worktree is removed from git and the directory from disk.
+
+    Its sources are byte-compiled first, as this tree's already are: a fresh checkout otherwise
+    pays for compiling every module on its first import (measured: the stiffness tuner's import
+    3.09 s against 1.45 s for the same commit, in the first round).
+    """
+    with tempfile.TemporaryDirectory(prefix="fish_twin_base_") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit], check=True,
+                       capture_output=True)
+        try:
+            subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "src"), str(tree / "test")],
+                           check=True, capture_output=True)
+            yield tree
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False,
+                           capture_output=True)

@@ -47,13 +47,14 @@ def old_steady_state(base: str) -> Any:
     """The steady-state module as it was at ``base`` (imports resolve against today's package)."""
     text = subprocess.run(["git", "-C", str(ROOT), "show", f"{base}:src/fish_twin/model/steady_state.py"],
                           check=True, capture_output=True, text=True).stdout
-    path = Path(tempfile.mkdtemp()) / "steady_state_old.py"
-    path.write_text(text, encoding="utf-8")
-    spec = importlib.util.spec_from_file_location("steady_state_old", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["steady_state_old"] = module          # dataclasses look their module up
-    spec.loader.exec_module(module)
+    with tempfile.TemporaryDirectory(prefix="fish_twin_bench_") as tmp:
+        path = Path(tmp) / "steady_state_old.py"
+        path.write_text(text, encoding="utf-8")
+        spec = importlib.util.spec_from_file_location("steady_state_old", path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["steady_state_old"] = module          # dataclasses look their module up
+        spec.loader.exec_module(module)
     return module
 
 

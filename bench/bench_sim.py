@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench_common import cpu_seconds, running_graph, save_report
+from bench_common import base_worktree, cpu_seconds, running_graph, save_report
 
 from fish_twin.runtime.domains import claim_domain
 
@@ -53,9 +53,11 @@ def run(seconds: float, record: bool, factor: str, params: Path | str | None = N
     args = ["--sim", "--real-time-factor", factor, "--sim-duration", str(seconds)]
     if params is not None:
         args += ["--fish-params", str(params)]
-    bag = Path(tempfile.mkdtemp()) / "bag"
-    if record:
-        args += ["--record", str(bag)]
+    with tempfile.TemporaryDirectory(prefix="fish_twin_bench_") as tmp:     # the bag goes with it
+        return _measured_run(domain, args + (["--record", str(Path(tmp) / "bag")] if record else []), record)
+
+
+def _measured_run(domain: int, args: list[str], record: bool) -> dict[str, Any]:
     with running_graph(domain, *args) as graph:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
         pids = {name: p[-1] for name, p in graph.pids.items()}
@@ -122,19 +124,14 @@ def main() -> int:
 
 def compare(args: argparse.Namespace) -> int:
     """Each case from ``--base`` and from this tree, interleaved; factors and CPU side by side."""
-    base = Path(tempfile.mkdtemp(prefix="fish_twin_base_")) / "tree"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.base], check=True,
-                   capture_output=True)
     report: dict[str, Any] = {"seconds": args.seconds, "base": args.base, "runs": {}}
-    try:
+    with base_worktree(args.base) as base:
         for record in (False, True):
             name = "max, with recorder" if record else "max"
             for _ in range(args.repeats):
                 for label, tree in (("before", base), ("after", ROOT)):
                     report["runs"].setdefault(f"{name} {label}", []).append(
                         run_in(tree, args.seconds, record, None))
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
     for key, runs in report["runs"].items():
         factors = [r["factor"] for r in runs]
         cpu = {k: statistics.median(r["cpu"][k] for r in runs) for k in runs[0]["cpu"]}

@@ -9,13 +9,13 @@ Usage: python bench/bench_startup.py [--rounds 3] [--base COMMIT] [--json FILE]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -80,22 +80,13 @@ def main() -> int:
     if args.child:
         _child(args.child)
         return 0
-    from bench_common import save_report
-    trees = {"after": ROOT}
-    base: Path | None = None
-    if args.base:
-        base = Path(tempfile.mkdtemp(prefix="fish_twin_base_")) / "tree"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.base], check=True,
-                       capture_output=True)
-        trees = {"before": base, "after": ROOT}
-    report: dict[str, Any] = {"base": args.base, **{name: [] for name in trees}}
-    try:
+    from bench_common import base_worktree, save_report
+    with base_worktree(args.base) if args.base else contextlib.nullcontext(None) as base:
+        trees = {"before": base, "after": ROOT} if base is not None else {"after": ROOT}
+        report: dict[str, Any] = {"base": args.base, **{name: [] for name in trees}}
         for _ in range(args.rounds):
             for name, tree in trees.items():
                 report[name].append(measure(tree))
-    finally:
-        if base is not None:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
     for name in trees:
         runs = report[name]
         imports = ", ".join(f"{n} {statistics.median(r['import_s'][n] for r in runs):.2f} s "

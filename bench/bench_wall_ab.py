@@ -16,11 +16,10 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-from bench_common import save_report
+from bench_common import base_worktree, save_report
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVER = ("import json, sys; sys.path.insert(0, {bench!r}); import bench_graph; "
@@ -44,16 +43,11 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    base = Path(tempfile.mkdtemp(prefix="fish_twin_base_")) / "tree"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.base], check=True,
-                   capture_output=True)
     report: dict[str, Any] = {"base": args.base, "before": [], "after": []}
-    try:
+    with base_worktree(args.base) as base:
         for _ in range(args.repeats):
             report["before"].append(run(base, args.seconds))
             report["after"].append(run(ROOT, args.seconds))
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
     for name in ("before", "after"):
         for r in report[name]:
             cpu = ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(r["cpu_per_node"].items()))

@@ -62,13 +62,13 @@ demo-schedule: install
 # is a graph beside a CPU hog. Both run; either failing fails. Exit code 5 (nothing selected, e.g.
 # PYTEST_ARGS=test/model) is not a failure of one pass. A test that hangs past its timeout (a
 # Fast DDS deadlock holding the GIL) ends its pass; its threads' tracebacks are printed after it
-# (test/conftest.py).
+# (test/conftest.py). The `ros` pass lists its ten slowest tests (the budget is ~8 minutes a pass pair).
 test: install
 	@rc=0; hang=.pytest_cache/hard-timeout; rm -rf $$hang; \
 	hangs() { for f in $$hang/*.txt; do [ -s "$$f" ] && { echo "== $$f"; cat "$$f"; } >&2; done; rm -rf $$hang; }; \
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -m "not ros" -n auto --maxprocesses 4 \
 	  $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; hangs; \
-	$(BIN)/python -m pytest -m ros $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; hangs; \
+	$(BIN)/python -m pytest -m ros --durations=10 $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; hangs; \
 	exit $$rc
 	$(BIN)/ruff check src test bench launch_scripts
 	$(BIN)/mypy

@@ -17,6 +17,7 @@
   ros__parameters:
     max_step_s: 0.0            # s, 0 = automatic
     command_timeout_s: 0.5     # s
+    command_stamps: header     # header | receive: time commands on arrival (a controller that does not stamp)
     # QoS of a topic an outside node connects to, through ROS 2's standard qos_overrides
     # (read once at start; the topic's fully qualified name, so with the namespace). Every table
     # topic offers reliability, durability, history and depth. reel/command is subscribed best

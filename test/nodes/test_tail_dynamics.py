@@ -3,8 +3,11 @@ refuses bad commands without losing its state, and validates its parameters."""
 
 from __future__ import annotations
 
+import itertools
 import math
+import time
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -12,14 +15,17 @@ from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from fish_twin.live.command import Command
+from fish_twin.interfaces import stamp_ns
+from fish_twin.live.command import Command, CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator
+from fish_twin.model.kinematics import reel_from_motor
 from fish_twin.nodes import tail_dynamics
+from fish_twin.nodes.messages import command_from_joint_state
 from fish_twin.nodes.stamps import StampOrigin, s_to_stamp
 from fish_twin.nodes.tail_dynamics import TailDynamics
 
 from ..conftest import CONFIG
-from ..ros_helpers import ros_context, spin_until
+from ..ros_helpers import pace, ros_context, spin_until
 from .telemetry.recorded_runs import hog_runs
 
 pytestmark = pytest.mark.ros
@@ -215,3 +221,67 @@ def test_jittery_stamps_are_reported_and_a_stream_without_speed_is_told_to_send_
     assert level == tail_dynamics.WARN and "jitter" in message, (message, values)
     assert ("send the motor speed" in message) == (speed is None), message
     assert values["commands_without_rates"] == (0 if speed is not None else stamps.size)
+
+
+def unstamped(phase: float) -> JointState:
+    """A command as many controllers send it: header.stamp left at zero."""
+    return JointState(name=["motor"], position=[phase], velocity=[OMEGA])
+
+
+def test_unstamped_commands_are_refused_by_default(graph) -> None:
+    node, pub, received, executor = graph
+    for k in range(5):
+        pub.publish(unstamped(0.1 * k))
+    assert spin_until(executor, lambda: node.diagnostics.refused["zero_stamp"] == 5)
+    assert not received and node.accepted == 0
+    assert node.diagnostic_report()[2]["command_stamps"] == "header"
+    with pytest.raises(CommandRejected, match="set tail_dynamics' command_stamps to receive"):   # the way out
+        command_from_joint_state(unstamped(0.0), StampOrigin())
+
+
+@pytest.mark.parametrize("graph", [[Parameter("command_stamps", value="receive")]], indirect=True)
+def test_receive_time_drives_the_tail_from_unstamped_commands(params, graph) -> None:
+    """``command_stamps: receive``: a controller that never stamps drives the tail. Each command's
+    state is stamped with its receive time (strictly increasing, between the first send and the
+    last receipt); up to the first hole the node filled (a stall of this loop), the states are
+    exactly the model's integration of the commands at those times; and θ1 follows the commanded
+    motor angle (q1 = g·asin(a sin φm)/2, M1–M2)."""
+    node, pub, received, executor = graph
+    n, rate = 400, 500.0
+    phases: list[float] = []
+    own: list[int] = []                   # index in ``received`` of each command's own state
+    before = time.time_ns()
+    t0 = time.monotonic()
+    for k in range(n):
+        pace(t0 + k / rate)
+        # The motor angle at the send, as a controller measures it (a loop that falls behind its
+        # schedule sends late angles, not the schedule's).
+        phases.append((OMEGA * (time.monotonic() - t0)) % (2 * math.pi))
+        pub.publish(unstamped(phases[-1]))
+        assert spin_until(executor, lambda k=k: node.accepted > k and len(received) == node.accepted + node.filled,
+                          5)                                       # taken on arrival, one by one
+        own.append(len(received) - 1)
+    after = time.time_ns()
+    assert not node.diagnostics.refused
+    states = [received[i] for i in own]
+    stamps = [stamp_ns(m.header.stamp) for m in received]
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    assert before <= stamps[0] and stamps[-1] <= after
+    offline = TailIntegrator(params, params.pes_stiffness)
+    origin = StampOrigin()
+    exact = 0
+    for k, (phase, msg) in enumerate(zip(phases, states, strict=True)):
+        if own[k] != k:                   # a hole was filled before this command: RK4 steps differ from here
+            break
+        sample = offline.push(Command(origin.seconds(msg.header.stamp), motor_angle=phase, motor_speed=OMEGA))
+        assert msg.effort[0] == pytest.approx(float(sample.loads.joint_torque), rel=1e-12, abs=1e-12)
+        assert msg.position[0] == pytest.approx(float(sample.loads.theta1), rel=1e-12, abs=1e-15)
+        exact = k + 1
+    assert exact >= 64                    # no hole is filled before the stream's period is known
+    a, g = params.transmission.eccentric_ratio, params.transmission.reel_ratio
+    theta1_error = [abs(msg.position[0] - 0.5 * g * float(reel_from_motor(phase, OMEGA, a).angle))
+                    for phase, msg in zip(phases, states, strict=True)]
+    # A receive time lags its send by the delay to the take (here ~0.1–1 ms: ω·1 ms = 0.038 rad of
+    # motor angle, ≤ 0.012 rad of θ1); the median over the last half keeps a stall of this loop out.
+    assert float(np.median(theta1_error[n // 2:])) < 0.01, np.percentile(theta1_error[n // 2:], [50, 90, 100])
+    assert node.diagnostic_report()[2]["command_stamps"] == "receive"

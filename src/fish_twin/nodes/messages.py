@@ -38,15 +38,21 @@ def joint_map(msg: JointState, allowed: tuple[str, ...]
             for i, name in enumerate(names)}
 
 
-def command_from_joint_state(msg: Any, origin: StampOrigin) -> Command:
+def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | None = None) -> Command:
     """A ``reel/command`` JointState → :class:`Command` (time relative to ``origin``).
 
+    ``receive_ns`` [ns since the clock's epoch], when given, times the command instead of its
+    header stamp (``command_stamps: receive``), which is then not read at all.
     Raises CommandRejected with a reason.
     """
     joints = joint_map(msg, COMMAND_JOINTS)
-    if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
-        raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp)")
-    stamp = origin.seconds(msg.header.stamp)
+    if receive_ns is not None:
+        stamp = origin.seconds_of_ns(receive_ns)
+    elif msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
+        raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp): stamp the commands, "
+                                            "or set tail_dynamics' command_stamps to receive to time them on arrival")
+    else:
+        stamp = origin.seconds(msg.header.stamp)
     motor = joints.get("motor")
     reel = joints.get("reel")
     return Command(stamp_s=stamp,

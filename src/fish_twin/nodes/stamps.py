@@ -50,7 +50,10 @@ class StampOrigin:
 
     def seconds(self, stamp: Stamp) -> float:
         """``stamp`` as seconds since the origin (set by the first stamp seen)."""
-        ns = stamp_ns(stamp)
+        return self.seconds_of_ns(stamp_ns(stamp))
+
+    def seconds_of_ns(self, ns: int) -> float:
+        """A time ``ns`` [ns since the clock's epoch] as seconds since the origin (the first one seen)."""
         if self.origin_ns is None:
             self.origin_ns = ns - ns % 1_000_000_000
         return (ns - self.origin_ns) * 1e-9

@@ -10,6 +10,9 @@ with their times (``states_filled`` in /diagnostics). The tail starts from rest.
 command arrives for ``command_timeout_s``, nothing is published and the hold is reported in
 /diagnostics. The next command restarts the tail from rest if its stamp is more than
 ``command_timeout_s`` after the last one's; a stream that was only late (its stamps go on) goes on.
+A command's time is its header stamp; an unset (zero) stamp is refused, unless ``command_stamps``
+is ``receive``: every command is then timed by its receive time on the node's clock, and its
+states are stamped with that time.
 """
 
 from __future__ import annotations
@@ -53,6 +56,9 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("max_step_s", 0.0, "largest internal RK4 substep; 0 = automatic (ω_n h ≤ 0.25)", "s",
                   0.0, 0.01),
         ParamSpec("command_timeout_s", 0.5, "no command for this long = hold", "s", 0.01, 60.0),
+        ParamSpec("command_stamps", "header", "time each command by its header.stamp, or by its receive time on "
+                  "this node's clock (for controllers that leave the stamp unset; the times then carry the "
+                  "transport's delay and jitter); wall-time mode only", choices=("header", "receive")),
     )
 
 
@@ -94,8 +100,32 @@ class TailDynamics(TwinNode):
         self._last_receive_ns: int | None = None
         self._received = BurstClock(self)          # the receive time of the burst being drained
         self._offset_s = 0.0                   # receive time − stamp, averaged [s]
+        self._receive_stamps = False           # command_stamps: receive
+        self._last_receive_stamp_ns = 0
+        self._set_stamp_source()
         self.create_timer(0.05, self._check_timeout)
         self.add_post_set_parameters_callback(lambda _: self._rebuild())
+
+    def _set_stamp_source(self) -> None:
+        receive = self.param("command_stamps") == "receive"
+        if receive and self.lockstep.enabled:
+            # Sim mode acknowledges each command by its stamp (lockstep.py): the commander's own.
+            self.get_logger().error("command_stamps: receive is for wall-time mode; in sim mode the "
+                                    "commander's stamps are used")
+            receive = False
+        if receive != self._receive_stamps:
+            self.get_logger().info("commands timed by their " + ("receive time" if receive else "header stamps"))
+        self._receive_stamps = receive
+
+    def _receive_stamp_ns(self) -> int:
+        """The node's clock now [ns], strictly after the last receive stamp (command_stamps: receive).
+
+        Read for each command, not once per burst (:class:`BurstClock`): commands taken in one
+        wake-up would otherwise share a time and all but the first be refused as out of order.
+        """
+        ns = max(self.get_clock().now().nanoseconds, self._last_receive_stamp_ns + 1)
+        self._last_receive_stamp_ns = ns
+        return ns
 
     def _make_integrator(self) -> TailIntegrator:
         return TailIntegrator(self.fish, self.param("pes_stiffness"), max_step_s=self.param("max_step_s"),
@@ -108,6 +138,7 @@ class TailDynamics(TwinNode):
         self._integrator.track, self._integrator.state = old.track, old.state
         self._integrator.track.max_gap_s = self._integrator.track.estimator.max_late_s = \
             self.param("command_timeout_s")
+        self._set_stamp_source()
 
     def _end_burst(self) -> None:
         self._received.end_burst()
@@ -132,8 +163,9 @@ class TailDynamics(TwinNode):
             self._out.handled(stamp_ns(msg.header.stamp))
 
     def _on_command(self, msg: JointState | JointStateView) -> None:
+        receive_ns = self._receive_stamp_ns() if self._receive_stamps else None
         try:
-            command = command_from_joint_state(msg, self._origin)
+            command = command_from_joint_state(msg, self._origin, receive_ns)
             samples = self._integrator.push_filled(command, self._fill_spacing_s)
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
@@ -143,7 +175,8 @@ class TailDynamics(TwinNode):
             self.diagnostics.refuse("diverged", str(exc))
             return
         self._last_receive_ns = self._received.now_ns()
-        self._offset_s += 0.01 * ((self._last_receive_ns - stamp_ns(msg.header.stamp)) * 1e-9 - self._offset_s)
+        used_ns = receive_ns if receive_ns is not None else stamp_ns(msg.header.stamp)
+        self._offset_s += 0.01 * ((self._last_receive_ns - used_ns) * 1e-9 - self._offset_s)
         if not samples:                        # a first motor angle without speed: nothing to show yet
             return
         sample = samples[-1]
@@ -163,7 +196,10 @@ class TailDynamics(TwinNode):
                 ns = origin + round(inside.stamp_s * 1e9)
                 self._publish(ns // 1_000_000_000, ns % 1_000_000_000, inside)
             self.filled += len(samples) - 1
-        self._publish(msg.header.stamp.sec, msg.header.stamp.nanosec, sample)
+        if receive_ns is not None:
+            self._publish(receive_ns // 1_000_000_000, receive_ns % 1_000_000_000, sample)
+        else:
+            self._publish(msg.header.stamp.sec, msg.header.stamp.nanosec, sample)
 
     def _publish(self, sec: int, nanosec: int, s: TailSample) -> None:
         ld = s.loads
@@ -199,6 +235,7 @@ class TailDynamics(TwinNode):
                   "drive_phase_reacquisitions": track.estimator.phase_reacquisitions,
                   "commands_without_rates": track.without_rates,
                   "duplicates": track.duplicates, "holding": self.holding,
+                  "command_stamps": "receive" if self._receive_stamps else "header",
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}
         if self.diverged:

@@ -5,6 +5,7 @@ bad values are refused."""
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -173,3 +174,30 @@ def test_it_awaits_the_publishers_it_is_told_to() -> None:
         assert spin_until(executor, lambda: node.awaiting() == ["/tuner/aes_stiffness_command"], 20)
         peer.create_publisher(Float64, "tuner/aes_stiffness_command", latched_qos())
         assert spin_until(executor, lambda: node.awaiting() == [], 20)
+
+
+def test_unstamped_measured_states_are_timed_at_reception(params, graph) -> None:
+    """A measured motor state with header.stamp unset is timed by the node's clock at reception
+    (as ``motor/power_measured``): paired with the tail states around that time, none dropped as
+    too old; both counts are in /diagnostics."""
+    node, tail_pub, _, executor, integ = graph
+    peer = Node("measured_probe", context=node.context)
+    executor.add_node(peer)
+    pub = peer.create_publisher(JointState, "motor/state_measured", 1000)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
+    # Tail states stamped on the wall clock (the node's clock) up to now, then the measured states
+    # (received after the last tail state: they wait for the stream), then tail states after them.
+    feed(integ, tail_pub, 500, time.time() - 0.5)
+    assert spin_until(executor, lambda: node.samples == 500)
+    for _ in range(50):
+        pub.publish(JointState(name=["motor"], velocity=[OMEGA], effort=[0.1]))     # no stamp
+    assert spin_until(executor, lambda: len(node._measured._pending) + node._measured.used == 50)
+    feed(TailIntegrator(params, params.pes_stiffness), tail_pub, 500, time.time() + 0.01)
+    assert spin_until(executor, lambda: node._measured.used == 50), (node._measured.used, node._measured.too_old)
+    values = node.diagnostic_report()[2]
+    assert values["measured_samples_used"] == 50 and values["measured_samples_too_old"] == 0
+    stamped = JointState(name=["motor"], velocity=[OMEGA], effort=[0.1])
+    s_to_stamp(1.0, stamped.header.stamp)                   # stamped on another clock: far behind
+    pub.publish(stamped)
+    assert spin_until(executor, lambda: node._measured.too_old == 1)
+    assert node.diagnostic_report()[2]["measured_samples_too_old"] == 1

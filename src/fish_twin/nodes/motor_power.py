@@ -293,7 +293,11 @@ class MotorPower(TwinNode):
         self._out.publish(self._stats_pub, stats_message(stats))
 
     def on_measured_state(self, msg: JointState) -> None:
-        """Measured motor state (joint ``motor``: effort T_m [N m] × velocity ω [rad/s] = P [W])."""
+        """Measured motor state (joint ``motor``: effort T_m [N m] × velocity ω [rad/s] = P [W]).
+
+        Timed by its stamp; one left unset (zero) by this node's clock at reception, as
+        ``motor/power_measured`` is.
+        """
         try:
             _, velocity, effort = joint_map(msg, ("motor",))["motor"]
         except (CommandRejected, KeyError) as exc:
@@ -302,15 +306,23 @@ class MotorPower(TwinNode):
         if velocity is None or effort is None:
             self.diagnostics.refuse("bad_measured", "motor/state_measured needs velocity and effort")
             return
+        if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
+            t = self._received_s()
+            if t is not None:
+                self._measured_sample(t, effort * velocity)
+            return
         self._measured_sample(self._origin.seconds(msg.header.stamp), effort * velocity)
 
     def on_measured_power(self, msg: Float64) -> None:
         """Measured motor power [W], unstamped: timed by this node's clock at reception."""
-        now = self.get_clock().now().nanoseconds
+        t = self._received_s()
+        if t is not None:
+            self._measured_sample(t, float(msg.data))
+
+    def _received_s(self) -> float | None:
+        """Now on this node's clock, as seconds on the tail states' time axis; None before the first."""
         origin = self._origin.origin_ns
-        if origin is None:
-            return
-        self._measured_sample((now - origin) * 1e-9, float(msg.data))
+        return None if origin is None else (self.get_clock().now().nanoseconds - origin) * 1e-9
 
     def _measured_sample(self, t: float, power: float) -> None:
         if not math.isfinite(power) or abs(power) > 1e5:
@@ -334,6 +346,10 @@ class MotorPower(TwinNode):
             "convention": self._convention.value}
         if self.last_stats is not None:
             values.update(power_mean=self.last_stats.power_mean, power_var=self.last_stats.power_var)
+        if self._measured.used or self._measured.too_old:
+            # Measured samples paired with a tail state, and those older than every tail state kept
+            # (stamped on another clock than the commands, or far behind them).
+            values.update(measured_samples_used=self._measured.used, measured_samples_too_old=self._measured.too_old)
         recent = self.latency_recent
         if recent.count:
             values.update(latency_p50_ms=1e3 * recent.quantile(0.5), latency_p99_ms=1e3 * recent.quantile(0.99),

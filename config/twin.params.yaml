@@ -18,6 +18,7 @@
     max_step_s: 0.0            # s, 0 = automatic
     command_timeout_s: 0.5     # s
     command_stamps: header     # header | receive: time commands on arrival (a controller that does not stamp)
+    command_joints: motor,reel # the controller's names of the motor and reel joints (stiffness_scheduler too)
     # QoS of a topic an outside node connects to, through ROS 2's standard qos_overrides
     # (read once at start; the topic's fully qualified name, so with the namespace). Every table
     # topic offers reliability, durability, history and depth. reel/command is subscribed best
@@ -32,6 +33,7 @@
   ros__parameters:
     window_cycles: 6           # whole cycles per motor/power_stats window (more cycles = less scatter
                                # on low-rate, jittery streams: ±2 % of the variance at 100 Hz ± 3 ms)
+    measured_joint: motor      # the joint of motor/state_measured (power_source: measured)
     # qos_overrides:           # e.g. a reliable source of measured power (default best effort)
     #   /fish/motor/power_measured:
     #     subscription:

@@ -39,6 +39,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("record", default_value="", description="bag directory to record into"),
         DeclareLaunchArgument("schedule", default_value="false",
                               description="true: variable-stiffness AES (stiffness_scheduler, motor_power follows)"),
+        DeclareLaunchArgument("command_joints", default_value="motor,reel",
+                              description="an external controller's motor and reel joint names in reel/command"),
+        DeclareLaunchArgument("command_stamps", default_value="header",
+                              description="header, or receive: time unstamped commands on arrival"),
     ]
     nodes = []
     for entry in NODES:
@@ -47,6 +51,9 @@ def generate_launch_description() -> LaunchDescription:
             overrides["frequency_hz"] = LaunchConfiguration("frequency_hz")
         if entry.name == "motor_power":
             overrides["follow_aes_stiffness_command"] = LaunchConfiguration("schedule")
+        if entry.name in ("tail_dynamics", "stiffness_scheduler"):       # the two readers of reel/command
+            overrides["command_joints"] = LaunchConfiguration("command_joints")
+            overrides["command_stamps"] = LaunchConfiguration("command_stamps")
         condition = None
         if entry.role is NodeRole.COMMANDER:
             condition = UnlessCondition(LaunchConfiguration("no_commander"))

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 __all__ = [
     "AES_ENERGY",
     "AES_STIFFNESS",
+    "COMMAND_JOINTS",
     "DIAGNOSTICS",
     "MOTOR_POWER",
     "MOTOR_POWER_MEASURED",
@@ -38,6 +39,7 @@ __all__ = [
     "QosKind",
     "Stamp",
     "Topic",
+    "joint_pair",
     "set_stamp",
     "stamp_ns",
     "topic_by_name",
@@ -156,3 +158,19 @@ def set_stamp(stamp: Stamp, ns: int) -> Stamp:
     """Write integer nanoseconds ``ns`` into ``stamp`` (in place) and return it."""
     stamp.sec, stamp.nanosec = divmod(int(ns), NS_PER_S)
     return stamp
+
+
+COMMAND_JOINTS = ("motor", "reel")
+"""The joint names of a ``reel/command`` JointState (our commander's; ``command_joints`` names a controller's)."""
+
+
+def joint_pair(text: str) -> tuple[str, str]:
+    """``"motor,reel"`` → ``("motor", "reel")``: a controller's motor and reel joint names (``command_joints``).
+
+    Raises ValueError unless the text holds two distinct non-empty names.
+    """
+    names = tuple(part.strip() for part in text.split(","))
+    if len(names) != 2 or not all(names) or names[0] == names[1]:
+        raise ValueError(f"command_joints = {text!r}: must be two distinct joint names, motor first, "
+                         "comma separated (e.g. 'motor,reel')")
+    return names[0], names[1]

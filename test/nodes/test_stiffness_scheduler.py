@@ -4,6 +4,7 @@ motor_power; malformed commands and setpoints are refused with a reason and chan
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from rclpy.node import Node
@@ -73,3 +74,35 @@ def test_setpoints_follow_the_frequency_and_motor_power_installs_them() -> None:
         assert motor.installed == pytest.approx(expected, rel=1e-9)
         for n in (scheduler, motor, peer):
             n.destroy_node()
+
+
+@pytest.mark.parametrize("stamps", ["header", "receive"])
+def test_the_scheduler_reads_commands_as_tail_dynamics_is_told_to(stamps: str) -> None:
+    """The same ``command_joints`` and ``command_stamps`` as tail_dynamics (nodes/command_input.py):
+    a controller's own joint names, and with ``receive`` unstamped commands, whose setpoints are
+    then stamped with their commands' receive times."""
+    overrides = [Parameter("command_joints", value="tail_motor,reel_joint"), Parameter("command_stamps", value=stamps)]
+    with ros_context() as (context, executor, _):
+        scheduler = StiffnessSchedulerNode(context=context, parameter_overrides=overrides)
+        peer = Node("probe", context=context)
+        pub = peer.create_publisher(JointState, "reel/command", 1000)
+        setpoints: list[JointState] = []
+        peer.create_subscription(JointState, "tuner/aes_stiffness_setpoint", setpoints.append, 1000)
+        for n in (scheduler, peer):
+            executor.add_node(n)
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0
+                          and peer.count_publishers("tuner/aes_stiffness_setpoint") >= 1)
+        omega = 2 * math.pi * 6.0
+        for k in range(300):
+            msg = command(k * 1e-3, omega)
+            msg.name = ["tail_motor"]
+            if stamps == "receive":
+                msg.header.stamp.sec, msg.header.stamp.nanosec = 0, 0
+            pub.publish(msg)
+            if k % 20 == 0:
+                executor.spin_once(timeout_sec=0.0)
+        assert spin_until(executor, lambda: scheduler.last_setpoint is not None and setpoints, 10)
+        assert not scheduler.diagnostics.refused
+        first = setpoints[0].header.stamp.sec + 1e-9 * setpoints[0].header.stamp.nanosec
+        # header: the command's stamp (100 s + t); receive: the wall clock of its receipt.
+        assert (abs(first - time.time()) < 60) == (stamps == "receive"), first

@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from fish_twin.interfaces import stamp_ns
+from fish_twin.interfaces import joint_pair, stamp_ns
 from fish_twin.live.command import Command, CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.kinematics import reel_from_motor
@@ -285,3 +285,47 @@ def test_receive_time_drives_the_tail_from_unstamped_commands(params, graph) -> 
     # motor angle, ≤ 0.012 rad of θ1); the median over the last half keeps a stall of this loop out.
     assert float(np.median(theta1_error[n // 2:])) < 0.01, np.percentile(theta1_error[n // 2:], [50, 90, 100])
     assert node.diagnostic_report()[2]["command_stamps"] == "receive"
+
+
+@pytest.mark.parametrize("text, expected", [("motor,reel", ("motor", "reel")),
+                                            (" tail_motor , reel_joint ", ("tail_motor", "reel_joint"))])
+def test_joint_pairs_are_read(text, expected) -> None:
+    assert joint_pair(text) == expected
+
+
+@pytest.mark.parametrize("text", ["motor", "motor,motor", ",reel", "motor,", "a,b,c", ""])
+def test_bad_joint_pairs_are_refused_with_the_form_expected(text) -> None:
+    with pytest.raises(ValueError, match="two distinct joint names"):
+        joint_pair(text)
+    with pytest.raises(ValueError, match="command_joints"):
+        with ros_context() as (context, _, _):
+            TailDynamics(context=context, parameter_overrides=[Parameter("command_joints", value=text)])
+
+
+@pytest.mark.parametrize("graph", [[Parameter("command_joints", value="tail_motor,reel_joint")]], indirect=True)
+def test_a_controller_s_own_joint_names(params, graph) -> None:
+    """``command_joints``: commands naming the joints ``tail_motor`` and ``reel_joint`` drive the
+    tail exactly as ``motor``/``reel`` ones do by default (the model's integration, bit for bit);
+    the default names are then unknown joints, refused."""
+    node, pub, received, executor = graph
+    a = params.transmission.eccentric_ratio
+    stamps = [1.0 + k * 1e-3 for k in range(200)]
+    for t in stamps:
+        msg = command(t)
+        msg.name = ["reel_joint", "tail_motor"]              # any order, both joints
+        phi = msg.position[0]
+        reel = reel_from_motor(phi, OMEGA, a)
+        msg.position, msg.velocity = [float(reel.angle), phi], [float(reel.rate), OMEGA]
+        pub.publish(msg)
+    assert spin_until(executor, lambda: len(received) == len(stamps))
+    offline = TailIntegrator(params, params.pes_stiffness)
+    origin = StampOrigin()
+    for t, msg in zip(stamps, received, strict=True):
+        phi = (OMEGA * t) % (2 * math.pi)
+        reel = reel_from_motor(phi, OMEGA, a)
+        sample = offline.push(Command(origin.seconds(msg.header.stamp), motor_angle=phi, motor_speed=OMEGA,
+                                      reel_angle=float(reel.angle), reel_rate=float(reel.rate)))
+        assert msg.effort[0] == pytest.approx(float(sample.loads.joint_torque), rel=1e-12, abs=1e-12)
+    pub.publish(command(2.0))                                # "motor": not this controller's name
+    assert spin_until(executor, lambda: node.diagnostics.refused["unknown_joint"] == 1)
+    assert len(received) == len(stamps)

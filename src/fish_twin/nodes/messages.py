@@ -7,12 +7,12 @@ from typing import Any
 
 from sensor_msgs.msg import JointState
 
+from fish_twin.interfaces import COMMAND_JOINTS
 from fish_twin.live.command import Command, CommandRejected
 from fish_twin.nodes.stamps import StampOrigin
 
 __all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
 
-COMMAND_JOINTS = ("motor", "reel")
 
 
 def joint_map(msg: JointState, allowed: tuple[str, ...]
@@ -38,14 +38,17 @@ def joint_map(msg: JointState, allowed: tuple[str, ...]
             for i, name in enumerate(names)}
 
 
-def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | None = None) -> Command:
+def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | None = None,
+                             joints: tuple[str, str] = COMMAND_JOINTS) -> Command:
     """A ``reel/command`` JointState → :class:`Command` (time relative to ``origin``).
 
     ``receive_ns`` [ns since the clock's epoch], when given, times the command instead of its
-    header stamp (``command_stamps: receive``), which is then not read at all.
+    header stamp (``command_stamps: receive``), which is then not read at all. ``joints`` are the
+    names of the motor and reel joints (``command_joints``).
     Raises CommandRejected with a reason.
     """
-    joints = joint_map(msg, COMMAND_JOINTS)
+    motor_name, reel_name = joints
+    values = joint_map(msg, joints)
     if receive_ns is not None:
         stamp = origin.seconds_of_ns(receive_ns)
     elif msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
@@ -53,8 +56,8 @@ def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | No
                                             "or set tail_dynamics' command_stamps to receive to time them on arrival")
     else:
         stamp = origin.seconds(msg.header.stamp)
-    motor = joints.get("motor")
-    reel = joints.get("reel")
+    motor = values.get(motor_name)
+    reel = values.get(reel_name)
     return Command(stamp_s=stamp,
                    motor_angle=motor[0] if motor else None, motor_speed=motor[1] if motor else None,
                    reel_angle=reel[0] if reel else None, reel_rate=reel[1] if reel else None)

@@ -84,6 +84,8 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
                   choices=tuple(s.label for s in PowerSource)),
         ParamSpec("follow_aes_stiffness_command", False, "install every κ1 setpoint of "
                   "tuner/aes_stiffness_command (a variable-stiffness AES)", read_only=True),
+        ParamSpec("measured_joint", "motor", "name of the motor's joint in motor/state_measured", read_only=True,
+                  validate=lambda v: None if str(v).strip() else "measured_joint must be a joint name"),
     )
 
 
@@ -127,6 +129,7 @@ class MotorPower(TwinNode):
             ack_period_s=0.0, resume=self._open_tail)
         self._out = Outbox(self.lockstep)
         self._measured = self._make_measured()
+        self._measured_joint = str(self.param("measured_joint")).strip()
         self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state, on_drained=self._out.flush)
         self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power, on_drained=self._out.flush)
         self.setpoints = 0
@@ -298,8 +301,9 @@ class MotorPower(TwinNode):
         Timed by its stamp; one left unset (zero) by this node's clock at reception, as
         ``motor/power_measured`` is.
         """
+        joint = self._measured_joint
         try:
-            _, velocity, effort = joint_map(msg, ("motor",))["motor"]
+            _, velocity, effort = joint_map(msg, (joint,))[joint]
         except (CommandRejected, KeyError) as exc:
             self.diagnostics.refuse("bad_measured", str(exc))
             return

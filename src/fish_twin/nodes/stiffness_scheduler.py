@@ -27,16 +27,15 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from fish_twin.interfaces import MOTOR_POWER_STATS, REEL_COMMAND_INPUT, TUNER_AES_COMMAND, TUNER_AES_SETPOINT
+from fish_twin.interfaces import MOTOR_POWER_STATS, REEL_COMMAND_INPUT, TUNER_AES_COMMAND, TUNER_AES_SETPOINT, set_stamp
 from fish_twin.live.command import CommandRejected
 from fish_twin.live.power_window import PowerStats
 from fish_twin.live.stiffness_schedule import ScheduleSettings, StiffnessScheduler, model_table
 from fish_twin.model.params import FishParams, ModelConvention
+from fish_twin.nodes.command_input import CommandInput, command_input_specs
 from fish_twin.nodes.diagnostics import OK, WARN
-from fish_twin.nodes.messages import command_from_joint_state
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
-from fish_twin.nodes.stamps import StampOrigin
 from fish_twin.nodes.twin_node import TwinNode
 
 _SCHEDULE_PARAMS = {"source", "pes_stiffness", "frequency_min_hz", "frequency_max_hz", "frequency_step_hz",
@@ -64,6 +63,7 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
                   0.0, 100.0),
         ParamSpec("model_convention", fish.model.model_convention.value, "transmission convention (M10-M11)",
                   choices=tuple(c.value for c in ModelConvention)),
+        *command_input_specs(),
     )
 
 
@@ -72,7 +72,7 @@ class StiffnessSchedulerNode(TwinNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("stiffness_scheduler", specs, **kwargs)
-        self._origin = StampOrigin()
+        self._input = CommandInput(self, allow_receive=not self.get_parameter("use_sim_time").value)
         self.scheduler = self._build()
         self._pub = self.publisher(Float64, TUNER_AES_COMMAND)
         self._stamped_pub = self.publisher(JointState, TUNER_AES_SETPOINT)
@@ -108,6 +108,8 @@ class StiffnessSchedulerNode(TwinNode):
         return scheduler
 
     def _on_parameters_set(self, params: list[Any]) -> None:
+        if any(p.name == "command_stamps" for p in params):
+            self._input.configure()
         if {p.name for p in params} & _SCHEDULE_PARAMS:
             try:
                 self.scheduler = self._build()
@@ -117,7 +119,7 @@ class StiffnessSchedulerNode(TwinNode):
     def on_command(self, msg: JointState) -> None:
         """A command (stamp, ω or φD, φ̇D) → maybe a new setpoint on ``tuner/aes_stiffness_command``."""
         try:
-            cmd = command_from_joint_state(msg, self._origin)
+            cmd, stamp = self._input.read(msg)
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, f"reel/command refused: {exc}")
             return
@@ -127,7 +129,7 @@ class StiffnessSchedulerNode(TwinNode):
             self.last_setpoint = setpoint
             self._pub.publish(Float64(data=setpoint))
             stamped = JointState(name=["aes"], position=[setpoint])
-            stamped.header.stamp = msg.header.stamp
+            set_stamp(stamped.header.stamp, stamp)        # the command's time, as tail_dynamics stamps its state
             self._stamped_pub.publish(stamped)
 
     def on_stats(self, msg: Float64MultiArray) -> None:

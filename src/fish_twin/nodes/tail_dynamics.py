@@ -27,9 +27,9 @@ from fish_twin.interfaces import REEL_COMMAND_INPUT, TAIL_JOINT_STATES, TAIL_WRE
 from fish_twin.live.command import CommandRejected
 from fish_twin.live.tail_integrator import TailIntegrator, TailSample
 from fish_twin.model.params import FishParams
+from fish_twin.nodes.command_input import CommandInput, command_input_specs
 from fish_twin.nodes.diagnostics import ERROR, OK, WARN
 from fish_twin.nodes.lockstep import LockstepAck, Outbox
-from fish_twin.nodes.messages import COMMAND_JOINTS, command_from_joint_state
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.raw_layout import (
     JointStateDecoder,
@@ -39,7 +39,7 @@ from fish_twin.nodes.raw_layout import (
     wrench_layout,
 )
 from fish_twin.nodes.run import run_node
-from fish_twin.nodes.stamps import BurstClock, StampOrigin
+from fish_twin.nodes.stamps import BurstClock
 from fish_twin.nodes.telemetry.stream import StreamMonitor
 from fish_twin.nodes.twin_node import TwinNode
 
@@ -56,9 +56,7 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
         ParamSpec("max_step_s", 0.0, "largest internal RK4 substep; 0 = automatic (ω_n h ≤ 0.25)", "s",
                   0.0, 0.01),
         ParamSpec("command_timeout_s", 0.5, "no command for this long = hold", "s", 0.01, 60.0),
-        ParamSpec("command_stamps", "header", "time each command by its header.stamp, or by its receive time on "
-                  "this node's clock (for controllers that leave the stamp unset; the times then carry the "
-                  "transport's delay and jitter); wall-time mode only", choices=("header", "receive")),
+        *command_input_specs(),
     )
 
 
@@ -80,15 +78,17 @@ class TailDynamics(TwinNode):
         self._state_raw = layout_or_none(lambda: joint_state_layout(TAIL_JOINTS), self.get_logger())
         self._wrench_raw = layout_or_none(lambda: wrench_layout(TAIL_FRAME), self.get_logger())
         self._integrator = self._make_integrator()
-        self._origin = StampOrigin()
         self.stream = StreamMonitor()
         self._commands: Any = None
         self.lockstep = LockstepAck(self, ready=lambda: self._commands.get_publisher_count() > 0)
         self._out = Outbox(self.lockstep)       # sim mode: the states of a burst go out together
         # Taken serialized: the commander's shapes (its three ``joints`` settings) are unpacked by
         # struct, any other is deserialized.
+        self._input = CommandInput(self, allow_receive=not self.lockstep.enabled)
+        self._origin = self._input.origin
+        joints = self._input.joints
         self._decode = JointStateDecoder([(names, ("position", "velocity")) for names in
-                                          (COMMAND_JOINTS, COMMAND_JOINTS[:1], COMMAND_JOINTS[1:])])
+                                          (joints, joints[:1], joints[1:])])
         self._commands = self.subscribe(JointState, REEL_COMMAND_INPUT,
                                         lambda data: self.on_command(self._decode(data)),
                                         on_drained=self._end_burst, raw=True)
@@ -100,32 +100,8 @@ class TailDynamics(TwinNode):
         self._last_receive_ns: int | None = None
         self._received = BurstClock(self)          # the receive time of the burst being drained
         self._offset_s = 0.0                   # receive time − stamp, averaged [s]
-        self._receive_stamps = False           # command_stamps: receive
-        self._last_receive_stamp_ns = 0
-        self._set_stamp_source()
         self.create_timer(0.05, self._check_timeout)
         self.add_post_set_parameters_callback(lambda _: self._rebuild())
-
-    def _set_stamp_source(self) -> None:
-        receive = self.param("command_stamps") == "receive"
-        if receive and self.lockstep.enabled:
-            # Sim mode acknowledges each command by its stamp (lockstep.py): the commander's own.
-            self.get_logger().error("command_stamps: receive is for wall-time mode; in sim mode the "
-                                    "commander's stamps are used")
-            receive = False
-        if receive != self._receive_stamps:
-            self.get_logger().info("commands timed by their " + ("receive time" if receive else "header stamps"))
-        self._receive_stamps = receive
-
-    def _receive_stamp_ns(self) -> int:
-        """The node's clock now [ns], strictly after the last receive stamp (command_stamps: receive).
-
-        Read for each command, not once per burst (:class:`BurstClock`): commands taken in one
-        wake-up would otherwise share a time and all but the first be refused as out of order.
-        """
-        ns = max(self.get_clock().now().nanoseconds, self._last_receive_stamp_ns + 1)
-        self._last_receive_stamp_ns = ns
-        return ns
 
     def _make_integrator(self) -> TailIntegrator:
         return TailIntegrator(self.fish, self.param("pes_stiffness"), max_step_s=self.param("max_step_s"),
@@ -138,7 +114,7 @@ class TailDynamics(TwinNode):
         self._integrator.track, self._integrator.state = old.track, old.state
         self._integrator.track.max_gap_s = self._integrator.track.estimator.max_late_s = \
             self.param("command_timeout_s")
-        self._set_stamp_source()
+        self._input.configure()
 
     def _end_burst(self) -> None:
         self._received.end_burst()
@@ -163,9 +139,8 @@ class TailDynamics(TwinNode):
             self._out.handled(stamp_ns(msg.header.stamp))
 
     def _on_command(self, msg: JointState | JointStateView) -> None:
-        receive_ns = self._receive_stamp_ns() if self._receive_stamps else None
         try:
-            command = command_from_joint_state(msg, self._origin, receive_ns)
+            command, used_ns = self._input.read(msg)
             samples = self._integrator.push_filled(command, self._fill_spacing_s)
         except CommandRejected as exc:
             self.diagnostics.refuse(exc.reason, str(exc))
@@ -175,7 +150,6 @@ class TailDynamics(TwinNode):
             self.diagnostics.refuse("diverged", str(exc))
             return
         self._last_receive_ns = self._received.now_ns()
-        used_ns = receive_ns if receive_ns is not None else stamp_ns(msg.header.stamp)
         self._offset_s += 0.01 * ((self._last_receive_ns - used_ns) * 1e-9 - self._offset_s)
         if not samples:                        # a first motor angle without speed: nothing to show yet
             return
@@ -196,10 +170,7 @@ class TailDynamics(TwinNode):
                 ns = origin + round(inside.stamp_s * 1e9)
                 self._publish(ns // 1_000_000_000, ns % 1_000_000_000, inside)
             self.filled += len(samples) - 1
-        if receive_ns is not None:
-            self._publish(receive_ns // 1_000_000_000, receive_ns % 1_000_000_000, sample)
-        else:
-            self._publish(msg.header.stamp.sec, msg.header.stamp.nanosec, sample)
+        self._publish(used_ns // 1_000_000_000, used_ns % 1_000_000_000, sample)
 
     def _publish(self, sec: int, nanosec: int, s: TailSample) -> None:
         ld = s.loads
@@ -235,7 +206,7 @@ class TailDynamics(TwinNode):
                   "drive_phase_reacquisitions": track.estimator.phase_reacquisitions,
                   "commands_without_rates": track.without_rates,
                   "duplicates": track.duplicates, "holding": self.holding,
-                  "command_stamps": "receive" if self._receive_stamps else "header",
+                  "command_stamps": "receive" if self._input.receive else "header",
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}
         if self.diverged:

@@ -30,6 +30,7 @@ from fish_twin.interfaces import (
     TAIL_JOINT_STATES,
     TUNER_AES_COMMAND,
     TUNER_AES_SETPOINT,
+    joint_pair,
 )
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, without_shared_memory
@@ -287,10 +288,28 @@ def build_parser() -> argparse.ArgumentParser:
                     help="ROS_DOMAIN_ID (default: one in 10..101 that no other graph on this host uses)")
     ap.add_argument("--no-isolation", action="store_true",
                     help="use the environment's domain and discovery range (e.g. to reach a real fish)")
+    ap.add_argument("--command-joints", default=None, metavar="MOTOR,REEL",
+                    help="the external controller's names of the motor and reel joints in reel/command "
+                         "(tail_dynamics' and stiffness_scheduler's command_joints; default motor,reel)")
+    ap.add_argument("--command-stamps", choices=("header", "receive"), default=None,
+                    help="time commands by their header stamps, or by their receive time for a controller "
+                         "that leaves them unset (their command_stamps; wall-time mode only)")
     ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
                     help="override a node parameter, e.g. motor_power:window_cycles:=3")
     ap.add_argument("--ready-timeout", type=float, default=30.0, metavar="S")
     return ap
+
+
+def controller_overrides(command_joints: str | None, command_stamps: str | None) -> list[str]:
+    """``--param`` overrides for how the controller's commands look, for both nodes that read them.
+
+    tail_dynamics and stiffness_scheduler get the same ``command_joints`` and ``command_stamps``
+    (nodes/command_input.py); None leaves a parameter at its default. Explicit ``--param`` items
+    come after these, so they win.
+    """
+    return [f"{node}:{name}:={value}" for node in ("tail_dynamics", "stiffness_scheduler")
+            for name, value in (("command_joints", command_joints), ("command_stamps", command_stamps))
+            if value is not None]
 
 
 def discovery_waits(*, commander: bool, schedule: bool, record: bool) -> list[str]:
@@ -314,7 +333,7 @@ def discovery_waits(*, commander: bool, schedule: bool, record: bool) -> list[st
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the node until a stop signal; the exit code (see :func:`~fish_twin.nodes.run.run_node`)."""
+    """Run the graph (``run_twin.py``'s options) until its duration, a stop signal or a node's death; the exit code."""
     args = build_parser().parse_args(argv)
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print("run_twin: error: --domain-id must be within 0..232", file=sys.stderr)
@@ -323,7 +342,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         if path is not None and not path.is_file():
             print(f"run_twin: error: {path} is not a file", file=sys.stderr)
             return 2
-    overrides = list(args.param)
+    if args.command_joints is not None:
+        try:
+            joint_pair(args.command_joints)
+        except ValueError as exc:
+            print(f"run_twin: error: --command-joints: {exc}", file=sys.stderr)
+            return 2
+    if args.command_stamps == "receive" and args.sim:
+        print("run_twin: error: --command-stamps receive is for wall-time mode (--sim stamps on its own clock)",
+              file=sys.stderr)
+        return 2
+    overrides = controller_overrides(args.command_joints, args.command_stamps) + list(args.param)
     if args.frequency is not None:
         overrides.append(f"reel_commander:frequency_hz:={float(args.frequency)}")
     if args.profile is not None:

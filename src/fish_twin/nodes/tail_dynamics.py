@@ -82,8 +82,8 @@ class TailDynamics(TwinNode):
         self._commands: Any = None
         self.lockstep = LockstepAck(self, ready=lambda: self._commands.get_publisher_count() > 0)
         self._out = Outbox(self.lockstep)       # sim mode: the states of a burst go out together
-        # Taken serialized: the commander's shapes (its three ``joints`` settings) are unpacked by
-        # struct, any other is deserialized.
+        # Taken serialized: the three shapes of the configured joint names (``command_joints``; our
+        # commander's ``joints`` settings by default) are unpacked by struct, any other is deserialized.
         self._input = CommandInput(self, allow_receive=not self.lockstep.enabled)
         self._origin = self._input.origin
         joints = self._input.joints
@@ -207,6 +207,7 @@ class TailDynamics(TwinNode):
                   "commands_without_rates": track.without_rates,
                   "duplicates": track.duplicates, "holding": self.holding,
                   "command_stamps": "receive" if self._input.receive else "header",
+                  "command_joints": ",".join(self._input.joints),
                   "pes_stiffness": self._integrator.pes_stiffness, "substeps": self._integrator.substeps,
                   "integrator_restarts_nan": self.diverged}
         if self.diverged:

@@ -235,7 +235,7 @@ def test_unstamped_commands_are_refused_by_default(graph) -> None:
     assert spin_until(executor, lambda: node.diagnostics.refused["zero_stamp"] == 5)
     assert not received and node.accepted == 0
     assert node.diagnostic_report()[2]["command_stamps"] == "header"
-    with pytest.raises(CommandRejected, match="set tail_dynamics' command_stamps to receive"):   # the way out
+    with pytest.raises(CommandRejected, match="command_stamps: receive"):                         # the way out
         command_from_joint_state(unstamped(0.0), StampOrigin())
 
 

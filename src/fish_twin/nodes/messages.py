@@ -14,7 +14,6 @@ from fish_twin.nodes.stamps import StampOrigin
 __all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
 
 
-
 def joint_map(msg: JointState, allowed: tuple[str, ...]
               ) -> dict[str, tuple[float | None, float | None, float | None]]:
     """name → (position, velocity, effort), each None when the array is empty; raises CommandRejected on bad arrays."""
@@ -52,8 +51,9 @@ def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | No
     if receive_ns is not None:
         stamp = origin.seconds_of_ns(receive_ns)
     elif msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
-        raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp): stamp the commands, "
-                                            "or set tail_dynamics' command_stamps to receive to time them on arrival")
+        raise CommandRejected("zero_stamp", "command stamp is zero (unset header.stamp): stamp the commands, or "
+                                            "time them on arrival with command_stamps: receive "
+                                            "(run_twin.py --command-stamps receive)")
     else:
         stamp = origin.seconds(msg.header.stamp)
     motor = values.get(motor_name)

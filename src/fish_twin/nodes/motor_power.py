@@ -296,7 +296,7 @@ class MotorPower(TwinNode):
         self._out.publish(self._stats_pub, stats_message(stats))
 
     def on_measured_state(self, msg: JointState) -> None:
-        """Measured motor state (joint ``motor``: effort T_m [N m] × velocity ω [rad/s] = P [W]).
+        """Measured motor state (joint ``measured_joint``: effort T_m [N m] × velocity ω [rad/s] = P [W]).
 
         Timed by its stamp; one left unset (zero) by this node's clock at reception, as
         ``motor/power_measured`` is.

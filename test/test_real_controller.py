@@ -72,14 +72,14 @@ class Peer:
     """A plain-rclpy controller node spun in a background thread: a command publisher, a reliable
     subscriber on tail/joint_states, all power statistics windows."""
 
-    def __init__(self, context, qos, tail_depth: int = 5000) -> None:
+    def __init__(self, context, qos) -> None:
         self.node = Node("controller", context=context)
         self.pub = self.node.create_publisher(JointState, "/fish/reel/command", qos)
         self.tail_states = 0
         self.tail_states_lost = 0                 # reported lost by DDS (the writer gave them up)
         self.windows: list[PowerStats] = []
         self.sent_stamps_ns: list[int] = []
-        self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos(tail_depth),
+        self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos(),
                                       event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
         self.node.create_subscription(Float64MultiArray, "/fish/motor/power_stats", self._on_stats,
                                       latched_qos(depth=100))
@@ -145,14 +145,10 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
     omega = 2 * math.pi * f_hz
     burner = cpu_load()
     try:
-        # Both ends of tail/joint_states keep 60 s: this process sends, takes every state in Python
-        # and shares the cores with a hog, and a clean CI run's subscriber here fell more than the
-        # default 5000 states behind (it got 8809 of 15422, none reported lost; motor_power got all).
-        deep = "tail_dynamics:qos_overrides./fish/tail/joint_states.publisher.depth:=60000"
-        with running_graph(domain, *graph_args(params), "--param", deep) as graph, TwinClient() as twin, \
+        with running_graph(domain, *graph_args(params)) as graph, TwinClient() as twin, \
                 ros_context(domain) as (context, _, _):
             assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
-            peer = Peer(context, qos_profile_sensor_data, tail_depth=60_000)   # best effort, as PX4-style controllers
+            peer = Peer(context, qos_profile_sensor_data)          # best effort, as PX4-style controllers
             # Both ways discovered before the first command: every tail state is counted below, and under
             # the CPU hog the tail_dynamics -> peer match can come after the peer -> tail one (a clean CI
             # once saw 3 of 4456 states fewer; volatile states sent before that match are never seen).

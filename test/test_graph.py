@@ -23,6 +23,7 @@ from fish_twin.runtime.launcher import GRACE_S
 from fish_twin.runtime.teardown import TEARDOWN_EXIT
 
 from .graph_process import alive, running_graph
+from .ros_helpers import until_done_or_stalled
 
 
 def _stamp_ns(data: bytes) -> int:
@@ -69,7 +70,10 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
             return int(twin.node_status("reel_commander")[-1][2]["stalls"])
         for _ in range(3):
             stalls_before, s0 = stalls(), stamps[-1] + 500_000_000
-            assert twin.spin_until(lambda s0=s0: bool(stamps) and stamps[-1] > s0 + 2_100_000_000, 20)
+            # Given the time while this process catches up (a clean CI run: not there in 20 s).
+            assert until_done_or_stalled(
+                twin.spin_until, lambda s0=s0: bool(stamps) and stamps[-1] > s0 + 2_100_000_000,
+                lambda: len(stamps)), (len(stamps), stamps[-1] - s0)
             twin.spin_until(lambda: False, 1.2)                 # the commander's next report
             if stalls() == stalls_before:
                 break
@@ -80,7 +84,7 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         # p99, and 1752 of the 2000 had come) the rest may still be on their way; they are waited for.
         arrived = len(span)
         if len(span) < 1998:
-            twin.spin_until(lambda: len(in_span()) >= 1998, 10)
+            until_done_or_stalled(twin.spin_until, lambda: len(in_span()) >= 1998, lambda: len(stamps), costly=True)
             span = in_span()
         tail, motor = twin.node_status("tail_dynamics")[-1][2], twin.node_status("motor_power")[-1][2]
         where = {"commands lost before tail_dynamics": tail["commands_missing"],

@@ -39,7 +39,7 @@ from fish_twin.nodes.qos import latched_qos, reliable_qos
 from fish_twin.nodes.telemetry.stream import StreamMonitor
 
 from .graph_process import alive, running_graph
-from .ros_helpers import pace, ros_context, spin_until
+from .ros_helpers import pace, ros_context, spin_until, until_done_or_stalled
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(200)]
 
@@ -229,8 +229,14 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                     assert reported_rate == pytest.approx(replayed.rate_hz, rel=0.01)
             assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * n
             # Every state tail_dynamics published reached the reliable subscriber here.
-            assert twin.spin_until(lambda: peer.tail_states == published(last("tail_dynamics")), 10), (
+            # It takes each in Python beside the loop and the hog, and can be seconds behind its DDS reader:
+            # waited for while it catches up.
+            at_check, t_check = peer.tail_states, time.monotonic()
+            assert until_done_or_stalled(twin.spin_until, lambda: peer.tail_states == published(
+                last("tail_dynamics")), lambda: peer.tail_states), (
                 peer.tail_states, f"{peer.tail_states_lost} reported lost", last("tail_dynamics"))
+            print(f"tail states here: {at_check} of {published(last('tail_dynamics'))} at the check, "
+                  f"all {time.monotonic() - t_check:.1f} s later")
             assert int(values["commands_accepted"]) > 0.95 * n
             assert_windows_match(params, steady(peer), f_hz, least=3)
             peer.executor.shutdown()

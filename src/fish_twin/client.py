@@ -12,6 +12,7 @@ ROS_DOMAIN_ID; run it in the twin's domain.
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from typing import Any
@@ -36,6 +37,8 @@ from fish_twin.nodes.qos import latched_qos
 from fish_twin.runtime.discovery import use_fast_discovery
 
 __all__ = ["TwinClient", "TwinError"]
+
+RESEND_AFTER_S = (0.5, 1.0, 2.0, 4.0)   # [s] the first gaps between a call's requests (TwinClient._call)
 
 
 class TwinError(FishTwinError, RuntimeError):
@@ -138,26 +141,34 @@ class TwinClient:
         return self.stats[-1]
 
     def _call(self, client: Any, request: Any, timeout_s: float, attempt_s: float = 5.0) -> Any:
-        """Call a service, retrying unanswered requests.
+        """Call a service [s]: the first answer to any of the requests sent, or TwinError at ``timeout_s``.
 
-        Right after a server (re)starts, its reply to a request sent as soon as it was discovered
-        can be lost. Every call this client makes is idempotent, so a retry is safe.
+        A request sent before the server has matched this client is lost: right after the server
+        (re)starts, or while discovery is slow on a loaded machine (a respawned tuner beside the
+        1 kHz graph and a recorder answered 2.7–4.5 s after it was ready). So the request is sent
+        again after 0.5, 1, 2 and 4 s, then every ``attempt_s``, the earlier ones still pending: a
+        slow server's answer to the first counts too. Every call this client makes is idempotent.
         """
         deadline = time.monotonic() + timeout_s
         if not self.spin_until(client.service_is_ready, timeout_s):
             raise TwinError(f"service {client.srv_name} not available")
-        while True:
-            future = client.call_async(request)
-            wait = min(attempt_s, max(0.0, deadline - time.monotonic()))
-            self._executor.spin_until_future_complete(future, timeout_sec=wait)
-            if future.done():
-                return future.result()
-            client.remove_pending_request(future)
-            if time.monotonic() >= deadline:
-                raise TwinError(f"service {client.srv_name} did not answer within {timeout_s} s")
+        pending: list[Any] = []
+        try:
+            gaps = itertools.chain(RESEND_AFTER_S, itertools.repeat(attempt_s))
+            while True:
+                pending.append(client.call_async(request))
+                wait = min(next(gaps), max(0.0, deadline - time.monotonic()))
+                if self.spin_until(lambda: any(f.done() for f in pending), wait):
+                    return next(f for f in pending if f.done()).result()
+                if time.monotonic() >= deadline:
+                    raise TwinError(f"service {client.srv_name} did not answer within {timeout_s} s")
+        finally:
+            for future in pending:
+                if not future.done():
+                    client.remove_pending_request(future)
 
-    def _trigger(self, client: Any, timeout_s: float) -> dict[str, Any]:
-        response = self._call(client, Trigger.Request(), timeout_s)
+    def _trigger(self, client: Any, timeout_s: float, attempt_s: float = 5.0) -> dict[str, Any]:
+        response = self._call(client, Trigger.Request(), timeout_s, attempt_s)
         if not response.success:
             raise TwinError(f"{client.srv_name}: {response.message}")
         data = yaml.safe_load(response.message)

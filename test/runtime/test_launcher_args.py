@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from fish_twin.interfaces import REEL_COMMAND
 from fish_twin.runtime import launcher
 from fish_twin.runtime.node_list import NODES
 
@@ -37,3 +38,21 @@ def test_the_controller_options_reach_both_readers_of_the_commands() -> None:
 def test_bad_controller_options_exit_2_before_anything_starts(argv, message, capsys) -> None:
     assert launcher.main([*argv, "--duration", "1"]) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("items, expected", [
+    ([], True),                                                           # twin_topics on: the chain
+    (["bag_recorder:twin_topics:=false"], False),
+    (["bag_recorder:twin_topics:=false", "bag_recorder:topics:=reel/command"], True),
+    (["bag_recorder:twin_topics:=false", "bag_recorder:topics:='/fish/motor/power, /fish/reel/command'"], True),
+    (["bag_recorder:twin_topics:=false", "bag_recorder:topics:=/other/reel/command"], False),
+    (["bag_recorder:twin_topics:=false", "bag_recorder:topic_regex:=reel/.*"], True),
+    (["bag_recorder:twin_topics:=false", "bag_recorder:twin_topics:=true"], True),        # the last one wins
+])
+def test_the_commander_waits_for_the_recorder_only_if_it_records_the_commands(items, expected) -> None:
+    # A recorder of other topics alone is no subscriber the commander can wait for: it waited the
+    # whole await_timeout_s (15 s) for it.
+    assert launcher.records_topic(items, "/fish/", REEL_COMMAND) is expected
+    waits = launcher.discovery_waits(commander=True, schedule=False, record=True, recorder_on_commands=expected)
+    assert f"reel_commander:await_subscribers:={1 + int(expected)}" in waits
+    assert any(w.startswith("bag_recorder:await_publishers:=") for w in waits)

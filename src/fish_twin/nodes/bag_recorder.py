@@ -7,8 +7,9 @@ QoS their publishers offer. Messages are stored as received (raw CDR, no re-seri
 with the receive time as the log time. The bag carries the twin's parameters in its metadata
 (``custom_data``: both parameter files and the installed κ1). SIGINT/SIGTERM close the bag;
 after a SIGKILL at most ``flush_period_s`` of data is lost and ``fish-twin bag recover``
-rebuilds the bag. In sim mode the recorder is a lockstep consumer (it acks ``motor/state``),
-and a message on a stamped topic of the chain (reel/command, tail/joint_states, tail/wrench,
+rebuilds the bag. In sim mode the recorder is a lockstep consumer: it acks ``motor/state``, or
+the last of reel/command → tail/joint_states → motor/state it records (none: no consumer). A
+message on a stamped topic of the chain (reel/command, tail/joint_states, tail/wrench,
 motor/state) not stamped after the last one recorded there is a respawned node repeating its
 predecessor's output: it is dropped (``sim_repeats_dropped`` in /diagnostics).
 """
@@ -132,13 +133,17 @@ class BagRecorder(TwinNode):
         ns = self.get_namespace().rstrip("/")
         self._regex = re.compile(self.param("topic_regex")) if self.param("topic_regex") else None
         self._wanted = {self._resolve(t.strip()) for t in self.param("topics").split(",") if t.strip()}
-        if self.param("twin_topics"):
-            for topic in (*TWIN_TOPICS, *RECORDED_ABSOLUTE):
+        for topic in (*TWIN_TOPICS, *RECORDED_ABSOLUTE):
+            # A twin topic named in ``topics`` is subscribed at once too (its type is known): found
+            # by discovery ~1 s later, a sim-mode run at `max` had recorded 286 of its 2000 commands.
+            if self.param("twin_topics") or topic.resolve(ns) in self._wanted:
                 self._subscribe(topic.resolve(ns), topic.type_name, None)
         self._stats_topic = MOTOR_POWER_STATS.resolve(ns)
-        self._ack_topic = MOTOR_STATE.resolve(ns)       # the end of the chain: acked in sim mode
         chain = [t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE)]
-        self.lockstep = LockstepAck(self, ready=lambda: self._matched(chain))
+        # Sim mode acks the last topic of the chain it records (motor/state with the twin's topics).
+        recorded = [t for t in chain if t in self._subs]
+        self._ack_topic = recorded[-1] if recorded else None
+        self.lockstep = LockstepAck(self, ready=lambda: self._matched(recorded))
         self._commands_topic = chain[0]
         # Sim mode: stamps on these topics rise by construction (the lockstep grid); one not after
         # the last recorded is a respawned node repeating what its predecessor published.
@@ -163,12 +168,17 @@ class BagRecorder(TwinNode):
         if self.lockstep.enabled:
             self._deaf.reset()
             return
+        # Only what it records can tell: a topic it does not record (``twin_topics`` off, ``topics``
+        # without it) counts as unpublished, and so does /diagnostics (then neither the commands
+        # tail_dynamics accepted nor "nothing from other processes" is known).
+        recorded = [t in self._subs for t in self._chain]
+        diagnostics = "/diagnostics" in self._subs
         deaf = self._deaf.tick(
             time.monotonic(), chain_counts=[counts.get(t, 0) for t in self._chain],
-            chain_published=[self.count_publishers(t) > 0 for t in self._chain],
+            chain_published=[r and self.count_publishers(t) > 0 for t, r in zip(self._chain, recorded, strict=True)],
             total=sum(counts.values()) - self._own_diagnostics,     # its own status arrives in-process
-            diagnostics_published=self.count_publishers("/diagnostics") > 1,
-            tail_accepting=self._tail_accepted > self._tail_accepted_at_start)
+            diagnostics_published=diagnostics and self.count_publishers("/diagnostics") > 1,
+            tail_accepting=recorded[0] and diagnostics and self._tail_accepted > self._tail_accepted_at_start)
         if deaf:
             self.get_logger().error(f"heard nothing of {self._commands_topic} or the chain after it for "
                                     f"{self.param('deaf_timeout_s'):g} s while the graph runs: stopping "
@@ -186,6 +196,14 @@ class BagRecorder(TwinNode):
                         self._tail_accepted = int(kv.value)
                         if self._tail_accepted_at_start < 0:
                             self._tail_accepted_at_start = self._tail_accepted
+
+    def awaiting(self) -> list[str]:
+        """The ``await_publishers`` topics it records (subscribed, or named in ``topics``) not matched yet.
+
+        The launcher awaits the chain; with ``twin_topics`` off the recorder may not record it,
+        and would wait ``await_timeout_s`` for publishers it never subscribes to.
+        """
+        return [t for t in super().awaiting() if t in self._subs or t in self._wanted]
 
     def _matched(self, chain: list[str]) -> bool:
         """Every subscription has matched the publishers the graph shows, and the chain has some."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -26,10 +27,12 @@ from fish_twin.interfaces import (
     AES_STIFFNESS,
     MOTOR_POWER_STATS,
     MOTOR_STATE,
+    REEL_COMMAND,
     SIM_DONE,
     TAIL_JOINT_STATES,
     TUNER_AES_COMMAND,
     TUNER_AES_SETPOINT,
+    Topic,
     joint_pair,
 )
 from fish_twin.paths import config_file
@@ -312,12 +315,45 @@ def controller_overrides(command_joints: str | None, command_stamps: str | None)
             if value is not None]
 
 
-def discovery_waits(*, commander: bool, schedule: bool, record: bool) -> list[str]:
+def _given(overrides: Sequence[str], node: str, name: str) -> str | None:
+    """The last value ``--param node:name:=value`` gave (quotes stripped), or None."""
+    found = None
+    for item in overrides:
+        if item.startswith(f"{node}:{name}:="):
+            found = item.split(":=", 1)[1].strip("'\"")
+    return found
+
+
+def records_twin_topics(overrides: Sequence[str]) -> bool:
+    """Whether bag_recorder, with these ``--param`` overrides, records the twin's topics (``twin_topics``).
+
+    What a params file sets is not seen here: the default (on) then holds.
+    """
+    return (_given(overrides, "bag_recorder", "twin_topics") or "").lower() != "false"
+
+
+def records_topic(overrides: Sequence[str], namespace: str, topic: Topic) -> bool:
+    """Whether bag_recorder, with these ``--param`` overrides, records the twin's ``topic``.
+
+    It does if it records the twin's topics, or its ``topics`` or ``topic_regex`` names it.
+    """
+    if records_twin_topics(overrides):
+        return True
+    ns = namespace.rstrip("/")
+    name = topic.resolve(ns)
+    topics = {t if t.startswith("/") else f"{ns}/{t}" for t in
+              (x.strip() for x in (_given(overrides, "bag_recorder", "topics") or "").split(",")) if t}
+    regex = _given(overrides, "bag_recorder", "topic_regex")
+    return name in topics or bool(regex and re.search(regex, name))
+
+
+def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_on_commands: bool = True) -> list[str]:
     """Wall-time ``--param`` overrides by which the graph waits on DDS discovery, not on time.
 
     Each node's ready line waits for the publishers it takes from the others (motor_power the
     tail states and, with ``schedule``, the scheduler's setpoints; the recorder the chain), and
-    the commander's first command for every subscriber the graph has on reel/command. A CI run
+    the commander's first command for every subscriber the graph has on reel/command (the recorder
+    only if ``recorder_on_commands``: :func:`records_topic`). A CI run
     whose motor_power (most likely) matched the scheduler ~4.4 s late installed its first κ1 at 4.378 s.
     """
     setpoints = [TUNER_AES_COMMAND, TUNER_AES_SETPOINT] if schedule else []
@@ -328,7 +364,7 @@ def discovery_waits(*, commander: bool, schedule: bool, record: bool) -> list[st
             [AES_STIFFNESS, TUNER_AES_SETPOINT] if schedule else [])
         waits.append(f"bag_recorder:await_publishers:='{','.join(t.name for t in recorded)}'")
     if commander:
-        waits.append(f"reel_commander:await_subscribers:={1 + int(schedule) + int(record)}")
+        waits.append(f"reel_commander:await_subscribers:={1 + int(schedule) + int(record and recorder_on_commands)}")
     return waits
 
 
@@ -369,14 +405,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
     if not args.sim:
         overrides += discovery_waits(commander=not args.no_commander, schedule=args.schedule,
-                                     record=args.record is not None)
+                                     record=args.record is not None,
+                                     recorder_on_commands=records_topic(overrides, ns, REEL_COMMAND))
     if args.sim:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:
             overrides.append(f"reel_commander:real_time_factor:={float(args.real_time_factor)}")
         if args.sim_duration is not None:
             overrides.append(f"reel_commander:sim_duration_s:={float(args.sim_duration)}")
-        consumers = ["tail_dynamics", "motor_power"] + (["bag_recorder"] if args.record is not None else [])
+        # The recorder acks the last topic of the chain it records: recording none, it is no consumer
+        # the commander could wait for (it would hold the graph at its first command).
+        acks = any(records_topic(overrides, ns, t) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE))
+        consumers = ["tail_dynamics", "motor_power"] + (["bag_recorder"] if args.record is not None and acks else [])
         overrides.append(f"reel_commander:lockstep_consumers:={','.join(consumers)}")
         # the tail states are kept (transient-local) for a motor_power respawned after a kill
         overrides += [f"tail_dynamics:qos_overrides.{ns}/tail/joint_states.publisher.durability:=transient_local",

@@ -16,6 +16,10 @@ from fish_twin.runtime.discovery import use_fast_discovery
 from fish_twin.runtime.domains import DomainClaim, claim_domain
 from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_shm
 
+from .waiting import until_done_or_stalled
+
+__all__ = ["pace", "private_domain", "release_domains", "ros_context", "spin_until", "until_done_or_stalled"]
+
 _CLAIMS: list[DomainClaim] = []
 
 
@@ -69,33 +73,6 @@ def spin_until(executor: SingleThreadedExecutor, predicate: Callable[[], Any], t
             return True
         executor.spin_once(timeout_sec=0.02)
     return bool(predicate())
-
-
-def _never() -> bool:
-    return False
-
-
-def until_done_or_stalled(spin: Callable[[Callable[[], Any], float], bool], done: Callable[[], Any],
-                          progress: Callable[[], Any], stall_s: float = 5.0, cap_s: float = 60.0,
-                          costly: bool = False) -> bool:
-    """Wait (``spin(predicate, timeout_s)``, e.g. ``TwinClient.spin_until``) until ``done()``, for as
-    long as ``progress()`` keeps changing: a reader in this test process that takes every message in
-    Python falls seconds behind its DDS reader beside a CPU hog (a clean CI run: 7160 of 17193 states
-    after 10 s, none lost), and is given the time while it catches up. One that makes no progress for
-    ``stall_s`` [s], or has not got there in ``cap_s`` [s], fails. A ``costly`` ``done`` (one that scans
-    what was received) is checked every 0.5 s, not after each message: checked per message, it would
-    itself keep the reader behind."""
-    deadline = time.monotonic() + cap_s
-    seen, since = progress(), time.monotonic()
-    while time.monotonic() < deadline:
-        if spin(_never if costly else done, min(0.5, max(0.0, deadline - time.monotonic()))) or (costly and done()):
-            return True
-        now = progress()
-        if now != seen:
-            seen, since = now, time.monotonic()
-        elif time.monotonic() - since > stall_s:
-            break
-    return bool(done())
 
 
 def pace(due: float) -> None:

@@ -1,4 +1,4 @@
-"""The tests' progress-bounded wait (ros_helpers.until_done_or_stalled), without a graph."""
+"""The tests' progress-bounded wait (waiting.until_done_or_stalled), without a graph."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from .ros_helpers import until_done_or_stalled
+from .waiting import until_done_or_stalled
 
 
 def fake_spin(tick: Callable[[], None]) -> Callable[[Callable[[], Any], float], bool]:

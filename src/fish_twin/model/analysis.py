@@ -13,7 +13,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.params import FishParams, ModelConvention
@@ -385,6 +384,7 @@ class _PeakSearch:
         i = int(over[0])
         if i == 0:
             return float(self.grid[0]), True
+        from scipy.optimize import brentq  # here: at module level its import (1.2 s) delays every node's start
 
         def excess(x: float) -> float:
             return float(self.at(x)[column][0] - self.limit)

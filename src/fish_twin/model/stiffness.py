@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linprog, minimize_scalar
 
 from fish_twin.model.cycles import cycle_peak
 from fish_twin.model.kinematics import reel_from_motor_angle
@@ -58,6 +57,8 @@ def aes_stiffness_max(params: FishParams) -> float:
     def lever(phi_m: Any) -> Any:
         angle, ratio, _ = reel_from_motor_angle(phi_m, a)
         return g * g * angle * ratio        # β g dφD/dφm with β = g φD
+
+    from scipy.optimize import minimize_scalar  # here: the import (1.2 s) would delay every node's start
 
     grid = np.linspace(0.0, math.pi, 2049)
     i = int(np.argmax(lever(grid)))
@@ -173,6 +174,8 @@ def peak_to_peak_optimum(a: np.ndarray, b: np.ndarray, lower: float = 0.0,
     Linear programme in (κ1, u, l): minimise u − l subject to l ≤ A_t + κ1 B_t ≤ u for every
     sample t and lower ≤ κ1 ≤ upper.
     """
+    from scipy.optimize import linprog  # here, as in aes_stiffness_max
+
     a1, b1 = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
     n = a1.size
     ones = np.ones(n)

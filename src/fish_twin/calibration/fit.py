@@ -35,7 +35,6 @@ from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from fish_twin.calibration.free import FreeParameter, current_value, parse_free
 from fish_twin.calibration.objective import FitOutcome, Objective, ParameterReport, ResidualProblem, identifiability
@@ -210,6 +209,8 @@ def fit_problem(problem: ResidualProblem, u0: np.ndarray, *, mask: np.ndarray | 
             except FishTwinError:
                 u_start = 0.1 + 0.8 * rng.random(len(free))
                 obj = Objective(problem, pool, mask, prior, progress)
+        from scipy.optimize import least_squares  # here: at module level its import (1.1 s) delays every CLI command
+
         try:
             sol = least_squares(obj.fun, u_start, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
                                 x_scale=1.0, ftol=tolerance, xtol=tolerance, gtol=tolerance,

@@ -7,7 +7,6 @@ from collections.abc import Callable
 from concurrent.futures import Executor
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from fish_twin.calibration.objective import FitOutcome, Objective, ResidualProblem, identifiability
 from fish_twin.calibration.prior import DEFAULT_WIDTH, Prior
@@ -43,6 +42,8 @@ def fit_subspace(problem: ResidualProblem, u0: np.ndarray, rank: int, *, mask: n
             prior_jac = np.zeros((0, n)) if prior is None else prior.jacobian(u)
             return np.asarray(np.vstack([jac0 if mask is None else jac0[mask], prior_jac]) @ sub.basis)
         return np.asarray(obj.jac(u) @ sub.basis)
+
+    from scipy.optimize import least_squares  # here, as in fit.py
 
     try:
         sol = least_squares(fun, np.zeros(rank), jac=jac, method="trf", x_scale=1.0, ftol=tolerance,

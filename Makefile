@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-startup bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
+.PHONY: install bytecode demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-startup bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
 
 install: $(STAMP)
 
@@ -42,7 +42,14 @@ $(STAMP): pyproject.toml
 	echo "$(ROS_DISTRO)" > $(VENV)/.ros-distro; \
 	touch $(STAMP)
 
-demo: install
+# Every process of a run (each node, respawn, CLI call, test worker) otherwise compiles the
+# package from source when the environment sets PYTHONDONTWRITEBYTECODE (this machine's does):
+# a light node's import 0.49-0.53 s compiled against 0.58-0.70 s (docs/performance.md).
+# Stale files only are rewritten: ~0.2 s when nothing changed.
+bytecode: install
+	@$(BIN)/python -m compileall -q src test launch_scripts > /dev/null
+
+demo: install bytecode
 	$(BIN)/python -m fish_twin.runtime.demo
 
 # A 2-8 Hz mission profile with a variable-stiffness AES: the live graph records a bag, then
@@ -50,7 +57,7 @@ demo: install
 # 500 Hz commands: six nodes and the recorder at 1 kHz saturate two cores (docs/performance.md).
 PROFILE ?= 0:2,4:2,6:8,9:8,9:4,12:4,12:6,15:6,17:2,20:2
 PROFILE_RATE ?= 500
-demo-schedule: install
+demo-schedule: install bytecode
 	rm -rf out/schedule_bag out/profile.png
 	$(BIN)/python launch_scripts/run_twin.py --schedule --profile $(PROFILE) --record out/schedule_bag \
 		--duration 26 --param reel_commander:rate_hz:=$(PROFILE_RATE)
@@ -63,7 +70,7 @@ demo-schedule: install
 # PYTEST_ARGS=test/model) is not a failure of one pass. A test that hangs past its timeout (a
 # Fast DDS deadlock holding the GIL) ends its pass; its threads' tracebacks are printed after it
 # (test/conftest.py). The `ros` pass lists its ten slowest tests (the budget is ~8 minutes a pass pair).
-test: install
+test: install bytecode
 	@rc=0; hang=.pytest_cache/hard-timeout; rm -rf $$hang; \
 	hangs() { for f in $$hang/*.txt; do [ -s "$$f" ] && { echo "== $$f"; cat "$$f"; } >&2; done; rm -rf $$hang; }; \
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -m "not ros" -n auto --maxprocesses 4 \

@@ -46,17 +46,19 @@ def base_worktree(commit: str) -> Iterator[Path]:
     """A detached git worktree of ``commit`` (the "before" of a side-by-side run), in a temporary
     directory; on exit the worktree is removed from git and the directory from disk.
 
-    Its sources are byte-compiled first, as this tree's already are: a fresh checkout otherwise
+    Both trees are byte-compiled first, the base's and this one's: a fresh checkout otherwise
     pays for compiling every module on its first import (measured: the stiffness tuner's import
-    3.09 s against 1.45 s for the same commit, in the first round).
+    3.09 s against 1.45 s for the same commit, in the first round), and where the environment sets
+    PYTHONDONTWRITEBYTECODE, on every import (docs/performance.md).
     """
     with tempfile.TemporaryDirectory(prefix="fish_twin_base_") as tmp:
         tree = Path(tmp) / "tree"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit], check=True,
                        capture_output=True)
         try:
-            subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "src"), str(tree / "test")],
-                           check=True, capture_output=True)
+            for root in (tree, ROOT):
+                subprocess.run([sys.executable, "-m", "compileall", "-q", str(root / "src"), str(root / "test")],
+                               check=True, capture_output=True)
             yield tree
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False,

@@ -10,6 +10,7 @@ topics, and the bag tools find them by the same names. No ROS import: the nodes 
 from __future__ import annotations
 
 import enum
+import re
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -40,6 +41,7 @@ __all__ = [
     "Stamp",
     "Topic",
     "joint_pair",
+    "recorder_takes",
     "set_stamp",
     "stamp_ns",
     "topic_by_name",
@@ -140,6 +142,20 @@ _ALL = (*TWIN_TOPICS, MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED, DIAGNOSTICS)
 def topic_by_name(absolute_name: str, namespace: str) -> Topic | None:
     """The table's topic that ``absolute_name`` is in ``namespace``, or None."""
     return next((t for t in _ALL if t.resolve(namespace) == absolute_name), None)
+
+
+def recorder_takes(absolute_name: str, namespace: str, *, twin_topics: bool, topics: str, topic_regex: str) -> bool:
+    """Whether bag_recorder with these parameters records ``absolute_name``, a topic of the table.
+
+    Every one with ``twin_topics``; else one named in ``topics`` (comma-separated; relative names
+    resolve in ``namespace``) or matched by ``topic_regex``. The recorder subscribes those at
+    start-up; the launcher asks the same of its ``--param`` items (who waits for the recorder).
+    """
+    if twin_topics:
+        return True
+    ns = namespace.rstrip("/")
+    listed = {t if t.startswith("/") else f"{ns}/{t}" for t in (x.strip() for x in topics.split(",")) if t}
+    return absolute_name in listed or bool(topic_regex and re.search(topic_regex, absolute_name))
 
 
 class Stamp(Protocol):

@@ -21,7 +21,9 @@ from ..ros_helpers import pace, private_domain, ros_context, spin_until
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
 
-def test_a_recorder_of_the_commands_alone_is_ready_and_records_past_its_deaf_timeout(tmp_path: Path) -> None:
+@pytest.mark.parametrize("named", [("topics", "reel/command"), ("topic_regex", "/reel/comm")])
+def test_a_recorder_of_the_commands_alone_is_ready_and_records_past_its_deaf_timeout(
+        tmp_path: Path, named: tuple[str, str]) -> None:
     # Before: it awaited the chain topics the launcher names (tail/joint_states, …), which it never
     # subscribes to, and its watchdog took tail/joint_states (published, never recorded) beside
     # growing commands for a transport left deaf: it stopped after deaf_timeout_s.
@@ -29,7 +31,7 @@ def test_a_recorder_of_the_commands_alone_is_ready_and_records_past_its_deaf_tim
     with ros_context() as (context, executor, _):
         recorder = BagRecorder(context=context, namespace="/fish", parameter_overrides=[
             Parameter("output_dir", value=str(bag)), Parameter("twin_topics", value=False),
-            Parameter("topics", value="reel/command"), Parameter("discovery_period_s", value=0.1),
+            Parameter(named[0], value=named[1]), Parameter("discovery_period_s", value=0.1),
             Parameter("deaf_timeout_s", value=1.0),
             Parameter("await_publishers", value="/fish/tail/joint_states,/fish/motor/state")])
         source = Node("source", context=context, namespace="/fish")

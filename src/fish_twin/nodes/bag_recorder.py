@@ -44,6 +44,7 @@ from fish_twin.interfaces import (
     TAIL_WRENCH,
     TWIN_TOPICS,
     QosKind,
+    recorder_takes,
     topic_by_name,
 )
 from fish_twin.model.params import FishParams, default_params_path
@@ -134,9 +135,11 @@ class BagRecorder(TwinNode):
         self._regex = re.compile(self.param("topic_regex")) if self.param("topic_regex") else None
         self._wanted = {self._resolve(t.strip()) for t in self.param("topics").split(",") if t.strip()}
         for topic in (*TWIN_TOPICS, *RECORDED_ABSOLUTE):
-            # A twin topic named in ``topics`` is subscribed at once too (its type is known): found
-            # by discovery ~1 s later, a sim-mode run at `max` had recorded 286 of its 2000 commands.
-            if self.param("twin_topics") or topic.resolve(ns) in self._wanted:
+            # A twin topic named in ``topics`` or matched by ``topic_regex`` is subscribed at once too
+            # (its type is known): found by discovery ~1 s later, a sim-mode run at `max` had
+            # recorded 286 of its 2000 commands.
+            if recorder_takes(topic.resolve(ns), ns, twin_topics=self.param("twin_topics"),
+                              topics=self.param("topics"), topic_regex=self.param("topic_regex")):
                 self._subscribe(topic.resolve(ns), topic.type_name, None)
         self._stats_topic = MOTOR_POWER_STATS.resolve(ns)
         chain = [t.resolve(ns) for t in (REEL_COMMAND, TAIL_JOINT_STATES, MOTOR_STATE)]

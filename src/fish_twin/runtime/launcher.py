@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -34,6 +33,7 @@ from fish_twin.interfaces import (
     TUNER_AES_SETPOINT,
     Topic,
     joint_pair,
+    recorder_takes,
 )
 from fish_twin.paths import config_file
 from fish_twin.runtime.discovery import describe_discovery, use_fast_discovery, without_shared_memory
@@ -324,27 +324,16 @@ def _given(overrides: Sequence[str], node: str, name: str) -> str | None:
     return found
 
 
-def records_twin_topics(overrides: Sequence[str]) -> bool:
-    """Whether bag_recorder, with these ``--param`` overrides, records the twin's topics (``twin_topics``).
-
-    What a params file sets is not seen here: the default (on) then holds.
-    """
-    return (_given(overrides, "bag_recorder", "twin_topics") or "").lower() != "false"
-
-
 def records_topic(overrides: Sequence[str], namespace: str, topic: Topic) -> bool:
     """Whether bag_recorder, with these ``--param`` overrides, records the twin's ``topic``.
 
-    It does if it records the twin's topics, or its ``topics`` or ``topic_regex`` names it.
+    The recorder's own rule (:func:`fish_twin.interfaces.recorder_takes`); what a params file sets
+    is not seen here.
     """
-    if records_twin_topics(overrides):
-        return True
-    ns = namespace.rstrip("/")
-    name = topic.resolve(ns)
-    topics = {t if t.startswith("/") else f"{ns}/{t}" for t in
-              (x.strip() for x in (_given(overrides, "bag_recorder", "topics") or "").split(",")) if t}
-    regex = _given(overrides, "bag_recorder", "topic_regex")
-    return name in topics or bool(regex and re.search(regex, name))
+    return recorder_takes(topic.resolve(namespace.rstrip("/")), namespace,
+                          twin_topics=(_given(overrides, "bag_recorder", "twin_topics") or "").lower() != "false",
+                          topics=_given(overrides, "bag_recorder", "topics") or "",
+                          topic_regex=_given(overrides, "bag_recorder", "topic_regex") or "")
 
 
 def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_on_commands: bool = True) -> list[str]:

@@ -79,8 +79,11 @@ class Peer:
         self.tail_states_lost = 0                 # reported lost by DDS (the writer gave them up)
         self.windows: list[PowerStats] = []
         self.sent_stamps_ns: list[int] = []
+        # Counted serialized: deserializing each in Python, beside the publishing loop and a CPU hog,
+        # kept this reader so far behind that the writer's history overwrote states (a clean CI run:
+        # 8956 of 17700 got, 3338 reported lost).
         self.node.create_subscription(JointState, "/fish/tail/joint_states", self._on_tail, reliable_qos(),
-                                      event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
+                                      event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost), raw=True)
         self.node.create_subscription(Float64MultiArray, "/fish/motor/power_stats", self._on_stats,
                                       latched_qos(depth=100))
         self.executor = SingleThreadedExecutor(context=context)
@@ -93,7 +96,7 @@ class Peer:
         except ExternalShutdownException:       # the context ended under it: the test is over
             pass
 
-    def _on_tail(self, _: JointState) -> None:
+    def _on_tail(self, _: bytes) -> None:
         self.tail_states += 1
 
     def _on_lost(self, event) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import struct
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -18,7 +19,8 @@ from fish_twin.runtime.shm_clean import clean_stuck_port_mutexes, clean_zombie_s
 
 from .waiting import until_done_or_stalled
 
-__all__ = ["pace", "private_domain", "release_domains", "ros_context", "spin_until", "until_done_or_stalled"]
+__all__ = ["header_stamp_ns", "pace", "private_domain", "release_domains", "ros_context", "spin_until",
+           "until_done_or_stalled"]
 
 _CLAIMS: list[DomainClaim] = []
 
@@ -73,6 +75,13 @@ def spin_until(executor: SingleThreadedExecutor, predicate: Callable[[], Any], t
             return True
         executor.spin_once(timeout_sec=0.02)
     return bool(predicate())
+
+
+def header_stamp_ns(data: bytes) -> int:
+    """header.stamp [ns] of a serialized (little-endian CDR) message with a std_msgs/Header first: a
+    reader in the test process that only needs the stamp spares itself deserializing each message."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return int(sec) * 10**9 + int(nanosec)
 
 
 def pace(due: float) -> None:

@@ -22,7 +22,7 @@ from fish_twin.client import TwinClient, TwinError
 from fish_twin.nodes.qos import reliable_qos
 
 from .graph_process import alive, running_graph
-from .ros_helpers import private_domain
+from .ros_helpers import header_stamp_ns, private_domain, until_done_or_stalled
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
@@ -39,9 +39,12 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     recoveries: list[float] = []
     with running_graph(domain, "--respawn", "--record", str(bag)) as graph, TwinClient() as twin:
-        arrivals: list[tuple[float, float]] = []      # (arrival, stamp) of motor/state, wall clock
-        twin.node.create_subscription(JointState, "/fish/motor/state", lambda m: arrivals.append(
-            (time.time(), m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)), reliable_qos())
+        # (arrival, stamp) of motor/state, wall clock. Taken serialized, the stamp read from the CDR
+        # header: deserializing 1 kHz in Python here kept a clean CI run's reader seconds behind (its
+        # "recoveries" grew 5, 5, 7, 17 s, then none in 30 s).
+        arrivals: list[tuple[float, float]] = []
+        twin.node.create_subscription(JointState, "/fish/motor/state", lambda data: arrivals.append(
+            (time.time(), header_stamp_ns(data) * 1e-9)), reliable_qos(), raw=True)
         twin.wait_until_ready(60)
         twin.wait_for_stats(count=1, timeout_s=60)
         victims = ["tail_dynamics", "motor_power", "reel_commander", "tail_dynamics", "tail_dynamics",
@@ -61,9 +64,12 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
             assert new_pid != pid and not alive(pid)
             if name in ("tail_dynamics", "motor_power", "reel_commander"):
                 # The chain publishes again: motor/state for a command stamped after the kill.
-                assert twin.spin_until(lambda t=t_kill: bool(arrivals) and arrivals[-1][1] > t + 0.05, 30), \
-                    (name, recoveries, graph.output()[-3000:])
-                first = next(a for a, stamp in arrivals if stamp > t_kill + 0.05)
+                assert until_done_or_stalled(
+                    twin.spin_until, lambda t=t_kill: bool(arrivals) and arrivals[-1][1] > t + 0.05,
+                    lambda: len(arrivals)), (name, recoveries, graph.output()[-3000:])
+                # By the stamp: the first command the chain handled after the kill was sent then (the
+                # arrival here adds this reader's own lag).
+                first = next(stamp for _, stamp in arrivals if stamp > t_kill + 0.05)
                 restart = re.findall(rf"\[run_twin\] started {name} \(pid {new_pid}\), without shared memory",
                                      graph.output())
                 assert restart

@@ -7,7 +7,6 @@ import ast
 import itertools
 import os
 import re
-import struct
 import time
 
 import pytest
@@ -23,13 +22,7 @@ from fish_twin.runtime.launcher import GRACE_S
 from fish_twin.runtime.teardown import TEARDOWN_EXIT
 
 from .graph_process import alive, running_graph
-from .ros_helpers import until_done_or_stalled
-
-
-def _stamp_ns(data: bytes) -> int:
-    """header.stamp [ns] of a serialized (little-endian CDR) message with a std_msgs/Header first."""
-    sec, nanosec = struct.unpack_from("<iI", data, 4)
-    return int(sec) * 10**9 + int(nanosec)
+from .ros_helpers import header_stamp_ns, until_done_or_stalled
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 
@@ -63,7 +56,7 @@ def test_live_graph_matches_the_offline_model(params: FishParams, domain: int) -
         # then int32 sec, uint32 nanosec), which spares this process deserializing each one.
         stamps: list[int] = []
         sub = twin.node.create_subscription(JointState, "/fish/motor/state", lambda data: stamps.append(
-            _stamp_ns(data)), reliable_qos(depth=60_000), raw=True)
+            header_stamp_ns(data)), reliable_qos(depth=60_000), raw=True)
         assert twin.spin_until(lambda: sub.get_publisher_count() > 0 and len(stamps) > 500, 20)
 
         def stalls() -> int:

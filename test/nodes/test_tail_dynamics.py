@@ -250,6 +250,7 @@ def test_receive_time_drives_the_tail_from_unstamped_commands(params, graph) -> 
     n, rate = 400, 500.0
     phases: list[float] = []
     own: list[int] = []                   # index in ``received`` of each command's own state
+    sent_ns: list[int] = []
     before = time.time_ns()
     t0 = time.monotonic()
     for k in range(n):
@@ -257,6 +258,7 @@ def test_receive_time_drives_the_tail_from_unstamped_commands(params, graph) -> 
         # The motor angle at the send, as a controller measures it (a loop that falls behind its
         # schedule sends late angles, not the schedule's).
         phases.append((OMEGA * (time.monotonic() - t0)) % (2 * math.pi))
+        sent_ns.append(time.time_ns())
         pub.publish(unstamped(phases[-1]))
         assert spin_until(executor, lambda k=k: node.accepted > k and len(received) == node.accepted + node.filled,
                           5)                                       # taken on arrival, one by one
@@ -279,11 +281,20 @@ def test_receive_time_drives_the_tail_from_unstamped_commands(params, graph) -> 
         exact = k + 1
     assert exact >= 64                    # no hole is filled before the stream's period is known
     a, g = params.transmission.eccentric_ratio, params.transmission.reel_ratio
-    theta1_error = [abs(msg.position[0] - 0.5 * g * float(reel_from_motor(phase, OMEGA, a).angle))
-                    for phase, msg in zip(phases, states, strict=True)]
+    def q1(phase: float) -> float:
+        return 0.5 * g * float(reel_from_motor(phase, OMEGA, a).angle)
+    theta1_error = np.asarray([abs(msg.position[0] - q1(phase)) for phase, msg in zip(phases, states, strict=True)])
     # A receive time lags its send by the delay to the take (here ~0.1–1 ms: ω·1 ms = 0.038 rad of
-    # motor angle, ≤ 0.012 rad of θ1); the median over the last half keeps a stall of this loop out.
-    assert float(np.median(theta1_error[n // 2:])) < 0.01, np.percentile(theta1_error[n // 2:], [50, 90, 100])
+    # motor angle, ≤ 0.012 rad of θ1): a command taken later than the typical delay is placed later
+    # than its angle. That part, |dq1/dt| times the delay's departure from its median, is allowed
+    # on top (a loaded CI run: delays of a few ms, θ1 off by 0.020 rad at the median); the median over
+    # the last half keeps a stall of this loop out.
+    delay = np.asarray([stamp_ns(m.header.stamp) - t for m, t in zip(states, sent_ns, strict=True)]) * 1e-9
+    rate = np.asarray([abs(q1(p + 1e-4) - q1(p - 1e-4)) / 2e-4 * OMEGA for p in phases])       # |dq1/dt| [rad/s]
+    late = rate * np.abs(delay - np.median(delay[n // 2:]))
+    excess = (theta1_error - late)[n // 2:]
+    assert float(np.median(excess)) < 0.01, (np.percentile(theta1_error[n // 2:], [50, 90, 100]),
+                                             np.percentile(delay[n // 2:] * 1e3, [10, 50, 90]))
     assert node.diagnostic_report()[2]["command_stamps"] == "receive"
 
 

@@ -64,9 +64,11 @@ def test_kill_9_and_respawn(tmp_path: Path, monkeypatch) -> None:
             assert new_pid != pid and not alive(pid)
             if name in ("tail_dynamics", "motor_power", "reel_commander"):
                 # The chain publishes again: motor/state for a command stamped after the kill.
+                # Nothing arrives while the chain is down: up to 30 s without one (the respawn), and as
+                # long as this reader catches up after it (a 5 s bound failed a clean Kilted run at once).
                 assert until_done_or_stalled(
                     twin.spin_until, lambda t=t_kill: bool(arrivals) and arrivals[-1][1] > t + 0.05,
-                    lambda: len(arrivals)), (name, recoveries, graph.output()[-3000:])
+                    lambda: len(arrivals), stall_s=30.0), (name, recoveries, graph.output()[-3000:])
                 # By the stamp: the first command the chain handled after the kill was sent then (the
                 # arrival here adds this reader's own lag).
                 first = next(stamp for _, stamp in arrivals if stamp > t_kill + 0.05)

@@ -4,7 +4,8 @@
 motor_power follows its setpoints; the recorded bag, measured by ``fish-twin profile --bag``,
 must agree with the same profile run offline through the live layer, each κ1 applied where
 motor_power applied it (``aes/stiffness``), within 2 % in energy and power variance, and its
-setpoints must be rate-limited, inside the actuator's range and settle on the offline ones.
+setpoints must be rate-limited, inside the actuator's range, and settled well before each hold ends
+within the hysteresis band about the schedule's κ1*.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, 
     assert got.windows == expected.windows >= 3
     assert diff["energy_j"] < 0.02 and diff["power_var_w2"] < 0.02, (got, expected)
     # The setpoints: inside the actuator's range, rate-limited (receive times jitter by a few ms),
-    # and settled on the offline ones at the end of each hold.
+    # and settled at the end of each hold (below).
     f = scheduler.follower
     t_live = np.asarray([t for t, _ in live.setpoints])
     k_live = np.asarray([k for _, k in live.setpoints])
@@ -92,9 +93,17 @@ def test_live_schedule_matches_the_offline_run(params: FishParams, domain: int, 
     stamps = np.asarray([t for t, _ in offline.setpoints])
     values = np.asarray([k for _, k in offline.setpoints])
     assert np.all(np.abs(np.diff(values)) <= f.max_rate * np.diff(stamps) + 1e-9)
-    for hold_end in (8.0, 10.5, 13.0):
-        live_last = k_live[t_live < hold_end][-1]
-        assert live_last == pytest.approx(values[stamps < hold_end][-1], rel=1e-9), hold_end
+    # Settled: the follower keeps its target T while the table's κ1*(f) stays within ± hysteresis h of it,
+    # so where it settles depends on the commands it saw on the way: T in [κ1*/(1 + h), κ1*/(1 − h)]. (A
+    # loaded CI run's live setpoint at the end of the 6 Hz hold was 4.26388 against the offline 4.26546.)
+    # It has stopped moving well before the hold ends: a setpoint is published only when it moved.
+    for hold_end, hold_hz in ((8.0, 6.0), (10.5, 3.0), (13.0, 8.0)):
+        table_value = f.clamp(table.at(hold_hz))
+        band = (table_value / (1.0 + f.hysteresis) - 1e-12, table_value / (1.0 - f.hysteresis) + 1e-12)
+        for name, t_run, k_run in (("live", t_live, k_live), ("offline", stamps, values)):
+            before = t_run < hold_end
+            assert band[0] <= k_run[before][-1] <= band[1], (name, hold_end, k_run[before][-1], band)
+            assert t_run[before][-1] < hold_end - 0.5, (name, hold_end, t_run[before][-4:], k_run[before][-4:])
 
     # The user's path: the CLI measures the same bag and reports the comparison.
     capsys.readouterr()

@@ -34,6 +34,7 @@
     window_cycles: 6           # whole cycles per motor/power_stats window (more cycles = less scatter
                                # on low-rate, jittery streams: ±2 % of the variance at 100 Hz ± 3 ms)
     measured_joint: motor      # the joint of motor/state_measured (power_source: measured)
+    measured_delay_s: 0.0      # s a measured power is timed after the motor's instant (transport, filter)
     # qos_overrides:           # e.g. a reliable source of measured power (default best effort)
     #   /fish/motor/power_measured:
     #     subscription:

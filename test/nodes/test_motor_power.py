@@ -201,3 +201,31 @@ def test_unstamped_measured_states_are_timed_at_reception(params, graph) -> None
     pub.publish(stamped)
     assert spin_until(executor, lambda: node._measured.too_old == 1)
     assert node.diagnostic_report()[2]["measured_samples_too_old"] == 1
+    # A driver that publishes other joints beside the motor's: those are left out. One without the
+    # motor's joint, or without its effort, is refused and counted.
+    before = node._measured.used + len(node._measured._pending)
+    pub.publish(JointState(name=["encoder", "motor"], velocity=[0.0, OMEGA], effort=[0.0, 0.1]))
+    assert spin_until(executor, lambda: node._measured.used + len(node._measured._pending) == before + 1)
+    pub.publish(JointState(name=["encoder"], velocity=[OMEGA], effort=[0.1]))
+    pub.publish(JointState(name=["motor"], velocity=[OMEGA]))
+    assert spin_until(executor, lambda: node.diagnostics.refused["bad_measured"] == 2)
+
+
+def test_a_measured_delay_is_taken_off_the_measurements_time(params, graph) -> None:
+    """``measured_delay_s``: a measured power timed D s after the motor's instant (transport, a
+    driver's filter) is paired at its time less D; a delay outside ±1 s is refused and the old kept."""
+    node, tail_pub, _, executor, integ = graph
+    peer = Node("delayed_probe", context=node.context)
+    executor.add_node(peer)
+    pub = peer.create_publisher(JointState, "motor/state_measured", 1000)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
+    assert node.set_parameters([Parameter("measured_delay_s", value=0.003)])[0].successful
+    assert not node.set_parameters([Parameter("measured_delay_s", value=2.0)])[0].successful
+    start = time.time()
+    feed(integ, tail_pub, 100, start)
+    assert spin_until(executor, lambda: node.samples == 100)
+    ahead = JointState(name=["motor"], velocity=[OMEGA], effort=[0.1])
+    s_to_stamp(start + 0.5, ahead.header.stamp)             # after the last tail state: it waits
+    pub.publish(ahead)
+    assert spin_until(executor, lambda: len(node._measured._pending) == 1)
+    assert node._measured._pending[0][0] == pytest.approx(node._origin.seconds(ahead.header.stamp) - 0.003, abs=1e-9)

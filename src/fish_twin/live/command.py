@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from fish_twin.live.drive_estimator import DriveEstimate, DriveEstimator
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.kinematics import Drive, drive_from_motor, motor_angle_from_reel, reel_from_motor_angle
 from fish_twin.model.params import FishParams
 
-__all__ = ["MAX_ACCELERATION", "Command", "CommandRejected", "DriveTrack", "StreamEvent"]
+__all__ = ["MAX_ACCELERATION", "Command", "CommandRejected", "DriveTrack", "JointArrays", "StreamEvent",
+           "joint_map"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -41,6 +44,59 @@ class Command:
     motor_speed: float | None = None
     reel_angle: float | None = None
     reel_rate: float | None = None
+
+    @classmethod
+    def of_joints(cls, stamp_s: float, values: dict[str, tuple[float | None, float | None, float | None]],
+                  joints: tuple[str, str]) -> Command:
+        """From :func:`joint_map`'s values of the (motor, reel) joints named ``joints``, stamped ``stamp_s`` [s]."""
+        motor, reel = values.get(joints[0]), values.get(joints[1])
+        return cls(stamp_s=stamp_s,
+                   motor_angle=motor[0] if motor else None, motor_speed=motor[1] if motor else None,
+                   reel_angle=reel[0] if reel else None, reel_rate=reel[1] if reel else None)
+
+
+class JointArrays(Protocol):
+    """What a sensor_msgs/JointState holds, whoever deserialized it (rclpy, rosbags)."""
+
+    @property
+    def name(self) -> Sequence[str]:
+        """Joint names."""
+    @property
+    def position(self) -> Sequence[float]:
+        """Positions [rad], one per name or none."""
+    @property
+    def velocity(self) -> Sequence[float]:
+        """Velocities [rad/s], one per name or none."""
+    @property
+    def effort(self) -> Sequence[float]:
+        """Efforts [N m], one per name or none."""
+
+
+def joint_map(msg: JointArrays, allowed: tuple[str, ...], *, others: bool = False
+              ) -> dict[str, tuple[float | None, float | None, float | None]]:
+    """name → (position, velocity, effort), each None when the array is empty; raises CommandRejected on bad arrays.
+
+    Joints not in ``allowed`` are refused (``unknown_joint``), or, with ``others``, left out.
+    """
+    names = list(msg.name)
+    n = len(names)
+    if n == 0:
+        raise CommandRejected("empty", "JointState has no joints")
+    if len(set(names)) != n:
+        raise CommandRejected("duplicate_joint", f"duplicate joint names {names}")
+    unknown = [x for x in names if x not in allowed]
+    if unknown and not others:
+        raise CommandRejected("unknown_joint", f"unknown joint(s) {unknown} (expected {', '.join(allowed)})")
+    pos, vel, eff = list(msg.position), list(msg.velocity), list(msg.effort)
+    if len(pos) not in (0, n) or len(vel) not in (0, n) or len(eff) not in (0, n):
+        raise CommandRejected("mismatched_arrays",
+                              f"{n} names but {len(pos)} positions, {len(vel)} velocities, {len(eff)} efforts")
+    keep = [i for i, name in enumerate(names) if name in allowed]
+    values = [a[i] for a in (pos, vel, eff) if a for i in keep]
+    if not all(math.isfinite(v) for v in values):
+        raise CommandRejected("non_finite", "JointState holds NaN or inf")
+    return {names[i]: (float(pos[i]) if pos else None, float(vel[i]) if vel else None, float(eff[i]) if eff else None)
+            for i in keep}
 
 
 class StreamEvent(str, enum.Enum):

@@ -13,11 +13,38 @@ import bisect
 import math
 from collections import deque
 
+from fish_twin.live.command import CommandRejected, JointArrays, joint_map
 from fish_twin.live.power_window import PowerSource, PowerStats, PowerWindow
 
-__all__ = ["MeasuredPower"]
+__all__ = ["MAX_MEASURED_POWER", "MeasuredPower", "checked_power", "measured_power_of"]
 
 TWO_PI = 2.0 * math.pi
+MAX_MEASURED_POWER = 1e5
+"""Largest |P_meas| [W] taken for a measurement (the fish's motor allows 147 W)."""
+
+
+def measured_power_of(msg: JointArrays, joint: str) -> float:
+    """P = T_m ω [W] (M12) of ``joint`` in a measured motor state: its effort [N m] × velocity [rad/s].
+
+    Other joints are left out. Raises CommandRejected (reason ``bad_measured``) with why.
+    """
+    try:
+        values = joint_map(msg, (joint,), others=True)
+    except CommandRejected as exc:
+        raise CommandRejected("bad_measured", str(exc)) from None
+    if joint not in values:
+        raise CommandRejected("bad_measured", f"no joint {joint!r} (measured_joint) in {list(msg.name)}")
+    _, velocity, effort = values[joint]
+    if velocity is None or effort is None:
+        raise CommandRejected("bad_measured", "a measured motor state needs velocity and effort")
+    return checked_power(effort * velocity)
+
+
+def checked_power(power: float) -> float:
+    """``power`` [W] if it is a plausible measurement; raises CommandRejected (``bad_measured``)."""
+    if not math.isfinite(power) or abs(power) > MAX_MEASURED_POWER:
+        raise CommandRejected("bad_measured", f"measured power {power!r} W refused")
+    return power
 
 
 class MeasuredPower:

@@ -43,7 +43,7 @@ from fish_twin.interfaces import (
     stamp_ns,
 )
 from fish_twin.live.command import CommandRejected
-from fish_twin.live.measured import MeasuredPower
+from fish_twin.live.measured import MeasuredPower, checked_power, measured_power_of
 from fish_twin.live.motor_from_tail import MAX_GAP_S, MotorFromTail
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerSource, PowerStats, PowerWindow
 from fish_twin.live.setpoint_timing import SetpointTiming
@@ -86,6 +86,9 @@ def specs(fish: FishParams) -> tuple[ParamSpec, ...]:
                   "tuner/aes_stiffness_command (a variable-stiffness AES)", read_only=True),
         ParamSpec("measured_joint", "motor", "name of the motor's joint in motor/state_measured", read_only=True,
                   validate=lambda v: None if str(v).strip() else "measured_joint must be a joint name"),
+        ParamSpec("measured_delay_s", 0.0, "how much later than the motor's instant a measured power is timed "
+                  "(transport, a driver's filter): taken off its time (1 ms uncorrected moved κ1* by ~5 % at 6 Hz)",
+                  "s", -1.0, 1.0),
     )
 
 
@@ -130,6 +133,7 @@ class MotorPower(TwinNode):
         self._out = Outbox(self.lockstep)
         self._measured = self._make_measured()
         self._measured_joint = str(self.param("measured_joint")).strip()
+        self._measured_delay_s = float(self.param("measured_delay_s"))
         self.subscribe(JointState, MOTOR_STATE_MEASURED, self.on_measured_state, on_drained=self._out.flush)
         self.subscribe(Float64, MOTOR_POWER_MEASURED, self.on_measured_power, on_drained=self._out.flush)
         self.setpoints = 0
@@ -162,6 +166,8 @@ class MotorPower(TwinNode):
             self._convention = ModelConvention(self.param("model_convention"))
         if "power_source" in names:
             self._power_source = PowerSource[self.param("power_source").upper()]
+        if "measured_delay_s" in names:
+            self._measured_delay_s = float(self.param("measured_delay_s"))
         if set(names) & {"aes_thickness_mm", "aes_stiffness", "model_convention", "pes_stiffness",
                          "window_cycles", "power_source"}:
             self._earlier_window_gaps += self._window.gaps
@@ -301,21 +307,17 @@ class MotorPower(TwinNode):
         Timed by its stamp; one left unset (zero) by this node's clock at reception, as
         ``motor/power_measured`` is.
         """
-        joint = self._measured_joint
         try:
-            _, velocity, effort = joint_map(msg, (joint,))[joint]
-        except (CommandRejected, KeyError) as exc:
-            self.diagnostics.refuse("bad_measured", str(exc))
-            return
-        if velocity is None or effort is None:
-            self.diagnostics.refuse("bad_measured", "motor/state_measured needs velocity and effort")
+            power = measured_power_of(msg, self._measured_joint)
+        except CommandRejected as exc:
+            self.diagnostics.refuse(exc.reason, str(exc))
             return
         if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
             t = self._received_s()
             if t is not None:
-                self._measured_sample(t, effort * velocity)
+                self._measured_sample(t, power)
             return
-        self._measured_sample(self._origin.seconds(msg.header.stamp), effort * velocity)
+        self._measured_sample(self._origin.seconds(msg.header.stamp), power)
 
     def on_measured_power(self, msg: Float64) -> None:
         """Measured motor power [W], unstamped: timed by this node's clock at reception."""
@@ -329,10 +331,12 @@ class MotorPower(TwinNode):
         return None if origin is None else (self.get_clock().now().nanoseconds - origin) * 1e-9
 
     def _measured_sample(self, t: float, power: float) -> None:
-        if not math.isfinite(power) or abs(power) > 1e5:
-            self.diagnostics.refuse("bad_measured", f"measured power {power!r} W refused")
+        try:
+            checked_power(power)
+        except CommandRejected as exc:
+            self.diagnostics.refuse(exc.reason, str(exc))
             return
-        for stats in self._measured.add_measured(t, power):
+        for stats in self._measured.add_measured(t - self._measured_delay_s, power):
             if self._power_source is PowerSource.MEASURED:
                 self._emit(stats)
 

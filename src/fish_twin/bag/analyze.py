@@ -27,7 +27,7 @@ from fish_twin.model.params import FishParams, load_params, params_from_mapping
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
 
 __all__ = ["BagAnalysis", "analyze_bag", "bag_params", "bag_paths", "custom_data", "namespace", "open_reader",
-           "power_stats"]
+           "pooled_tune", "power_stats"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 
@@ -226,7 +226,7 @@ def _windows(j: _Joined, a: np.ndarray, b: np.ndarray, power: np.ndarray, kappa:
     return windows
 
 
-def _pooled_tune(params: FishParams, windows: list[PowerStats], pes_stiffness: float) -> TuneResult:
+def pooled_tune(params: FishParams, windows: list[PowerStats], pes_stiffness: float) -> TuneResult:
     """κ1* from the windows' moments pooled by duration (M13–M14), bounded by the model (M17–M18)."""
     dur = np.array([w.window_duration_s for w in windows])
 
@@ -267,7 +267,7 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
     windows = _windows(j, a, b, power, kappa, int(recorded[0].cycles) if recorded else 6, k2, skip_s)
     if not windows:
         raise BagError(f"{path}: no whole window of cycles after the first {skip_s:g} s")
-    result = _pooled_tune(params, windows, k2)
+    result = pooled_tune(params, windows, k2)
     first, last = windows[0], windows[-1]
     end_s = last.window_start_s + last.window_duration_s
     span = (j.t >= first.window_start_s) & (j.t <= end_s)

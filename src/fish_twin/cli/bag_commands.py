@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fish_twin.cli.options import CliError, emit, model_options, nonnegative_float
+from fish_twin.cli.options import CliError, emit, finite_float, model_options, nonnegative_float, positive_int
 from fish_twin.model.params import FishParams, Hydrodynamics, load_params
 
 __all__ = ["add_bag_commands", "simulate_bag"]
@@ -45,7 +45,20 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     params = load_params(args.params) if args.params is not None else None
     if args.hydrodynamics is not None:
         params = (params or _bag_params(args.bag)).replace(**{"model.hydrodynamics": args.hydrodynamics})
-    analysis = analyze_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s)
+    power = args.power
+    if power == "auto":
+        from fish_twin.bag.measured import has_measured_power
+
+        power = "measured" if has_measured_power(args.bag) else "twin"
+    if power == "measured":
+        from fish_twin.bag.measured import analyze_measured_bag
+
+        analysis = analyze_measured_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s,
+                                        stamps=args.stamps, measured_joint=args.measured_joint,
+                                        command_joints=(args.command_joints[0], args.command_joints[1]),
+                                        cycles=args.window_cycles, measured_delay_s=args.measured_delay_s)
+    else:
+        analysis = analyze_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s)
     rows = analysis.windows
     print(f"{'start [s]':>10} {'f [Hz]':>8} {'mean P [W]':>11} {'var P [W²]':>11} {'κ1 inst':>9} {'κ1*':>9}",
           file=sys.stderr)
@@ -76,6 +89,13 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def _joint_pair(text: str) -> tuple[str, str]:
+    names = [x.strip() for x in text.split(",")]
+    if len(names) != 2 or not all(names) or names[0] == names[1]:
+        raise argparse.ArgumentTypeError(f"expected two different joint names MOTOR,REEL, got {text!r}")
+    return names[0], names[1]
+
+
 def add_bag_commands(sub: Any) -> None:
     """Register ``analyze`` and ``bag recover`` on the ``fish-twin`` subparsers."""
     p = sub.add_parser("analyze", help="power statistics and κ1* recomputed from a bag",
@@ -91,6 +111,22 @@ def add_bag_commands(sub: Any) -> None:
                    help="parameter file (default: the one stored in the bag, else config/fish.yaml)")
     p.add_argument("--hydrodynamics", choices=[h.value for h in Hydrodynamics],
                    help="fin hydrodynamics for the model's bounds (MODEL.md §9); default from the parameters")
+    p.add_argument("--power", choices=["auto", "twin", "measured"], default="auto",
+                   help="whose motor power: the twin's (tail/joint_states + motor/state) or the fish's measured one "
+                        "(motor/state_measured or motor/power_measured, paired with reel/command; MODEL.md §5); "
+                        "auto: measured if the bag records it")
+    p.add_argument("--stamps", choices=["header", "receive"], default="header",
+                   help="measured: time commands and measurements by their header stamps, or by the bag's receive "
+                        "time (clocks not synchronised, unstamped commands); a Float64 power is always by receive time")
+    p.add_argument("--measured-joint", default="motor", metavar="NAME",
+                   help="measured: the motor's joint in motor/state_measured (other joints are left out)")
+    p.add_argument("--command-joints", type=_joint_pair, default=("motor", "reel"), metavar="MOTOR,REEL",
+                   help="measured: the names of the motor and reel joints in reel/command")
+    p.add_argument("--measured-delay-s", type=finite_float, default=0.0, metavar="S",
+                   help="measured: how much later than the motor's instant a measurement is timed (transport, a "
+                        "driver's filter), taken off its time; 1 ms uncorrected moves κ1* by ~5 %% at 6 Hz")
+    p.add_argument("--window-cycles", type=positive_int, default=None, metavar="N",
+                   help="measured: motor cycles per window (default: the recorded motor/power_stats', else 6)")
     p.set_defaults(handler=cmd_analyze)
 
     p = sub.add_parser("bag", help="bag tools: recover", description="Bag tools.")

@@ -21,6 +21,7 @@ from fish_twin.cli.options import (
     model_params,
     pes_from_args,
     positive_float,
+    positive_int,
     refuse_existing,
     value_list,
 )
@@ -168,7 +169,7 @@ def add_model_commands(sub: Any) -> None:
     g.add_argument("--bag", type=Path, metavar="DIR", help="write a rosbag2 bag (must not exist)")
     g.add_argument("--duration", type=positive_float, default=60.0, metavar="S", help="simulated seconds")
     g.add_argument("--rate-hz", type=positive_float, default=1000.0, help="command rate")
-    g.add_argument("--window-cycles", type=int, default=6, help="cycles per motor/power_stats window")
+    g.add_argument("--window-cycles", type=positive_int, default=6, help="cycles per motor/power_stats window")
     g.add_argument("--namespace", default="/fish")
     g.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     add_model_options(p)

@@ -20,8 +20,9 @@ from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import ChordLength, FishParams, Hydrodynamics, ModelConvention, load_params
 from fish_twin.model.stiffness import aes_stiffness, pes_stiffness
 
-__all__ = ["CliError", "add_aes", "add_model_options", "add_pes", "aes_from_args", "emit", "model_options",
-           "model_params", "nonnegative_float", "pes_from_args", "positive_float", "refuse_existing", "value_list"]
+__all__ = ["CliError", "add_aes", "add_model_options", "add_pes", "aes_from_args", "emit", "finite_float",
+           "model_options", "model_params", "nonnegative_float", "pes_from_args", "positive_float", "positive_int",
+           "refuse_existing", "value_list"]
 
 
 class CliError(FishTwinError):
@@ -36,6 +37,28 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not math.isfinite(value) or value <= 0.0:
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} must be finite")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
     return value
 
 

@@ -88,7 +88,7 @@ def plot_map(result: StiffnessMap, field: str, path: Path) -> None:
 
 
 def plot_bag(analysis: BagAnalysis, out: Path, params: FishParams | None = None) -> list[str]:
-    """power.png (P_m with its mean), variance.png (var vs κ1: optimum, bounds, stock), angles.png."""
+    """power.png (P_m with its mean), variance.png (var vs κ1: optimum, bounds, stock), angles.png (if recorded)."""
     from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness
 
     s = analysis.summary
@@ -127,6 +127,8 @@ def plot_bag(analysis: BagAnalysis, out: Path, params: FishParams | None = None)
     fig.savefig(out / "variance.png", dpi=110)
     plt.close(fig)
 
+    if "theta1" not in series:           # measured power: the fish's angles are not recorded
+        return ["power.png", "variance.png"]
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for name, label in (("theta1", "θ1"), ("theta2", "θ2"), ("theta_s", "θs")):
         ax.plot(t, series[name], lw=0.7, label=label)

@@ -1,0 +1,260 @@
+"""``fish-twin analyze --power measured``: κ1* of a real fish from its recorded commands and measured power.
+
+MODEL.md §5, live use: with the motor power P_meas measured on the fish and the installed κ1,
+A = P_meas − κ1,inst·B, and B = g β φ̇D = β β̇ (M2) needs only the reel kinematics. Here they come
+from the recorded command stream ``<ns>/reel/command``, through the estimator tail_dynamics uses
+(:class:`~fish_twin.live.command.DriveTrack`: jittery, dropped, repeated and out-of-order commands,
+motor-only or reel-only joints, controller restarts). P_meas is ``<ns>/motor/state_measured``
+(effort T_m × velocity ω of the ``measured_joint``, M12) or ``<ns>/motor/power_measured`` (Float64 [W]).
+Each sample is paired with B at its time and the windows of whole motor cycles are formed by
+:class:`~fish_twin.live.measured.MeasuredPower`, as motor_power does with ``power_source: measured``.
+
+Times: the commands' and measured states' header stamps (``stamps="header"``; a measured state
+left unstamped, and every Float64, by the bag's receive time), or the bag's receive time for
+everything (``stamps="receive"``: a controller and a motor driver whose clocks are not synchronised
+with each other, or commands without stamps). No tail dynamics is simulated: the fish is measured.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from fish_twin.bag.analyze import BagAnalysis, bag_params, custom_data, open_reader, pooled_tune, power_stats
+from fish_twin.bag.errors import BagError
+from fish_twin.interfaces import (
+    COMMAND_JOINTS,
+    MOTOR_POWER_MEASURED,
+    MOTOR_POWER_STATS,
+    MOTOR_STATE_MEASURED,
+    REEL_COMMAND,
+    stamp_ns,
+)
+from fish_twin.live.command import Command, CommandRejected, DriveTrack, StreamEvent, joint_map
+from fish_twin.live.measured import MeasuredPower, checked_power, measured_power_of
+from fish_twin.live.power_window import PowerStats
+from fish_twin.model.kinematics import drive_from_motor
+from fish_twin.model.params import FishParams
+
+__all__ = ["MeasuredRun", "Stamps", "analyze_measured_bag", "has_measured_power", "measured_windows"]
+
+Stamps = Literal["header", "receive"]
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass
+class MeasuredRun:
+    """What the measured analysis of one stream gave: windows, the paired samples and the counts."""
+
+    windows: list[PowerStats]
+    t: np.ndarray                      # measured samples' times [s]
+    power: np.ndarray                  # their P_meas [W]
+    commands: int = 0                  # commands the drive estimate took
+    refused: Counter[str] = field(default_factory=Counter)   # commands refused, by reason
+    restarts: int = 0                  # command streams started again (a gap, a controller restart)
+    used: int = 0                      # measured samples paired with the drive
+    unpaired: int = 0                  # measured samples outside every stream's span
+
+
+def measured_windows(commands: list[Command], measured: list[tuple[float, float]], params: FishParams, *,
+                     aes_stiffness: float, pes_stiffness: float, cycles: int) -> MeasuredRun:
+    """Windows of whole cycles of measured power (t [s], P [W]) driven by ``commands`` (in arrival order).
+
+    Per accepted command the drive at its stamp (M1–M2, the stream's estimate) gives φm, ω and
+    B = β β̇; a measured sample is paired with B interpolated at its time (MODEL.md §5). Each
+    stream (the commands between restarts) is windowed on its own.
+    """
+    track = DriveTrack(params)
+    run = MeasuredRun(windows=[], t=np.empty(0), power=np.empty(0))
+    streams: list[list[tuple[float, float, float, float]]] = [[]]       # (t, φm, ω, α) per command
+    for cmd in commands:
+        try:
+            event = track.push(cmd)
+        except CommandRejected as exc:
+            run.refused[exc.reason] += 1
+            continue
+        if event is StreamEvent.PENDING:
+            continue
+        if event is StreamEvent.STARTED and streams[-1]:
+            streams.append([])
+        run.commands += 1
+        streams[-1].append((cmd.stamp_s, *track.motion_at(cmd.stamp_s)))
+    run.restarts = len(streams) - 1
+    order = sorted(range(len(measured)), key=lambda i: measured[i][0])
+    m_t = np.asarray([measured[i][0] for i in order], dtype=float)
+    m_p = np.asarray([measured[i][1] for i in order], dtype=float)
+    taken = np.zeros(m_t.size, dtype=bool)
+    for rows in streams:
+        if len(rows) < 2:
+            continue
+        t, phi, omega, alpha = (np.asarray(c, dtype=float) for c in zip(*rows, strict=True))
+        drive = drive_from_motor(phi, omega, params, alpha)
+        b = np.asarray(drive.beta, dtype=float) * np.asarray(drive.beta_rate, dtype=float)
+        inside = np.flatnonzero((m_t >= t[0]) & (m_t <= t[-1]) & ~taken)
+        taken[inside] = True
+        power = MeasuredPower(cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness,
+                              history=max(5000, t.size))
+        j = 0
+        for i in range(t.size):
+            run.windows += power.add_tail(float(t[i]), float(phi[i] % TWO_PI), float(omega[i]), float(b[i]))
+            while j < inside.size and m_t[inside[j]] <= t[i]:
+                run.windows += power.add_measured(float(m_t[inside[j]]), float(m_p[inside[j]]))
+                j += 1
+        run.used += power.used
+    run.unpaired = int(np.count_nonzero(~taken))
+    run.t, run.power = m_t[taken], m_p[taken]
+    return run
+
+
+def has_measured_power(path: Path) -> bool:
+    """Whether the bag at ``path`` records a measured motor power (either form) in any namespace."""
+    reader, _ = open_reader(path)
+    try:
+        topics = [c.topic for c in reader.connections if c.msgcount]
+    finally:
+        reader.close()
+    return any(name.endswith("/" + t.name) for name in topics for t in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED))
+
+
+def _namespace(topics: dict[str, str], path: Path) -> tuple[str, str]:
+    """(namespace, measured topic): the one holding both the commands and a measured power."""
+    suffix = "/" + REEL_COMMAND.name
+    for name in sorted(t for t in topics if t.endswith(suffix)):
+        ns = name[: -len(suffix)]
+        for topic in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED):
+            if topic.resolve(ns) in topics:
+                if topics[topic.resolve(ns)] != topic.type_name:
+                    raise BagError(f"{path}: {topic.resolve(ns)} is {topics[topic.resolve(ns)]} "
+                                   f"(expected {topic.type_name})")
+                return ns, topic.resolve(ns)
+    have = ", ".join(sorted(topics)) or "none"
+    raise BagError(f"{path}: measured analysis needs */{REEL_COMMAND.name} and, in the same namespace, "
+                   f"*/{MOTOR_STATE_MEASURED.name} or */{MOTOR_POWER_MEASURED.name} (topics: {have})")
+
+
+def _read(reader: Any, topic: str) -> Iterator[tuple[int, Any]]:
+    """(receive time [ns], message) of every message on ``topic``, in the bag's order."""
+    conns = [c for c in reader.connections if c.topic == topic]
+    for conn, log_ns, raw in reader.messages(connections=conns):
+        yield log_ns, reader.deserialize(raw, conn.msgtype)
+
+
+def _commands(reader: Any, topic: str, stamps: Stamps, joints: tuple[str, str], refused: Counter[str]
+              ) -> tuple[list[tuple[int, Command]], int | None]:
+    """(time [ns], command with a placeholder stamp) in arrival order; refusals counted by reason."""
+    out: list[tuple[int, Command]] = []
+    for log_ns, msg in _read(reader, topic):
+        try:
+            values = joint_map(msg, joints)
+        except CommandRejected as exc:
+            refused[exc.reason] += 1
+            continue
+        ns = log_ns if stamps == "receive" else stamp_ns(msg.header.stamp)
+        if ns == 0:
+            refused["zero_stamp"] += 1
+            continue
+        out.append((ns, Command.of_joints(0.0, values, joints)))
+    return out, (out[0][0] if out else None)
+
+
+def _measured(reader: Any, topic: str, stamps: Stamps, joint: str, refused: Counter[str]) -> list[tuple[int, float]]:
+    """(time [ns], P_meas [W]) of each well-formed measured sample; refusals counted by reason."""
+    out = []
+    state = topic.endswith(MOTOR_STATE_MEASURED.name)
+    for log_ns, msg in _read(reader, topic):
+        try:
+            power = measured_power_of(msg, joint) if state else checked_power(float(msg.data))
+        except CommandRejected as exc:
+            refused[exc.reason] += 1
+            continue
+        ns = stamp_ns(msg.header.stamp) if state and stamps == "header" else 0
+        out.append((ns or log_ns, power))
+    return out
+
+
+def _installed(given: float | None, recorded: list[PowerStats], custom: dict[str, str], path: Path
+               ) -> tuple[float, str]:
+    """The installed κ1 [N m] (one for the whole recording) and where it came from."""
+    if given is not None:
+        return given, "given"
+    values = sorted({w.aes_stiffness for w in recorded})
+    if len(values) == 1:
+        return values[0], MOTOR_POWER_STATS.name
+    if len(values) > 1:
+        raise BagError(f"{path}: the installed AES stiffness changed during the recording ({values} N m in "
+                       f"{MOTOR_POWER_STATS.name}): pass --aes-stiffness for the span you analyse")
+    default = float(custom.get("fish_twin.aes_stiffness", "nan"))
+    if math.isfinite(default):
+        return default, "bag metadata"
+    raise BagError(f"{path}: installed AES stiffness unknown (no {MOTOR_POWER_STATS.name}, no metadata): "
+                   "pass --aes-stiffness")
+
+
+def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: float | None = None,
+                         skip_s: float = 1.0, stamps: Stamps = "header", measured_joint: str = "motor",
+                         command_joints: tuple[str, str] = COMMAND_JOINTS, cycles: int | None = None,
+                         measured_delay_s: float = 0.0) -> BagAnalysis:
+    """Analyse the measured motor power of the bag at ``path``; raises :class:`BagError` with the reason.
+
+    ``skip_s`` [s]: windows starting sooner after the first command are left out. ``cycles``:
+    motor cycles per window (default: the recorded ``motor/power_stats``' own, else 6).
+    ``measured_delay_s`` [s]: how much later than the motor's instant a measured sample is timed
+    (transport, a driver's filter), taken off its time. Left uncorrected, a delay between the
+    commands' and the measurements' times biases κ1*: about −5 % per ms at 6 Hz (docs/robustness.md).
+    """
+    reader, paths = open_reader(path)
+    try:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        ns, measured_topic = _namespace(topics, path)
+        custom = custom_data(paths)
+        params = params if params is not None else bag_params(custom, path)
+        stats_topic = MOTOR_POWER_STATS.resolve(ns)
+        recorded = power_stats(reader, stats_topic) if stats_topic in topics else []
+        refused: Counter[str] = Counter()
+        commands, t0_ns = _commands(reader, REEL_COMMAND.resolve(ns), stamps, command_joints, refused)
+        measured_refused: Counter[str] = Counter()
+        samples = _measured(reader, measured_topic, stamps, measured_joint, measured_refused)
+    finally:
+        reader.close()
+    if t0_ns is None:
+        why = f" ({dict(refused)})" if refused else ""
+        raise BagError(f"{path}: no usable command on {REEL_COMMAND.resolve(ns)}{why}"
+                       + ("; unstamped commands: try --stamps receive" if refused.get("zero_stamp") else ""))
+    if not samples:
+        raise BagError(f"{path}: no usable measured power on {measured_topic} ({dict(measured_refused)})")
+    kappa, source = _installed(aes_stiffness, recorded, custom, path)
+    k2 = recorded[-1].pes_stiffness if recorded else params.pes_stiffness
+    n_cycles = cycles if cycles is not None else (int(recorded[0].cycles) if recorded else 6)
+    run = measured_windows([Command(stamp_s=(ns_ - t0_ns) * 1e-9, motor_angle=c.motor_angle, motor_speed=c.motor_speed,
+                                    reel_angle=c.reel_angle, reel_rate=c.reel_rate) for ns_, c in commands],
+                           [((ns_ - t0_ns) * 1e-9 - measured_delay_s, p) for ns_, p in samples], params,
+                           aes_stiffness=kappa, pes_stiffness=k2, cycles=n_cycles)
+    run.refused.update(refused)
+    windows = [w for w in run.windows if w.window_start_s >= skip_s]
+    if not windows:
+        raise BagError(f"{path}: no whole window of {n_cycles} cycles of measured power after the first {skip_s:g} s "
+                       f"({run.used} of {len(samples)} samples paired with {run.commands} commands; "
+                       f"{run.unpaired} outside the commands' span"
+                       + ("; do the commands and the measurements share a clock? try --stamps receive)"
+                          if run.used == 0 else ")"))
+    result = pooled_tune(params, windows, k2)
+    last = windows[-1]
+    summary: dict[str, Any] = {
+        "bag": str(path), "namespace": ns or "/", "power_source": "measured", "measured_topic": measured_topic,
+        "stamps": stamps, "measured_delay_s": measured_delay_s, "commands": run.commands,
+        "commands_refused": dict(run.refused), "stream_restarts": run.restarts, "samples": run.used,
+        "samples_unpaired": run.unpaired, "samples_refused": dict(measured_refused), "windows": len(windows),
+        "aes_stiffness_source": source, "installed_aes_stiffness": kappa,
+        "kappa1_star_last_window": float(-last.ab_cov / last.b_var),
+        **result.as_dict(),
+        "aes_thickness_optimal_mm": result.aes_thickness_optimal * 1e3,
+        "stock_thickness_mm": result.stock_thickness * 1e3,
+        "power_mean_last_window": last.power_mean, "power_var_last_window": last.power_var,
+    }
+    return BagAnalysis(summary=summary, windows=windows, series={"t": run.t, "power": run.power})

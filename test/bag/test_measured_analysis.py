@@ -1,0 +1,221 @@
+"""``fish-twin analyze --power measured``: κ1* of a real fish from a bag of its controller's commands
+and its motor's measured power, recorded without the twin (MODEL.md §5, live use).
+
+The "real fish" is another parameter set than the twin's (more fin drag, a heavier fin). Its
+controller's stream is not our commander's: stamps jitter, commands drop, repeat and swap; the
+motor driver samples on its own instants at another rate, with noise.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fish_twin.bag.measured import measured_windows
+from fish_twin.bag.writer import BagWriter, typestore
+from fish_twin.cli.main import main
+from fish_twin.live.command import Command
+from fish_twin.live.motor_from_tail import MotorFromTail
+from fish_twin.live.tail_integrator import TailIntegrator
+from fish_twin.model.analysis import tune
+from fish_twin.model.kinematics import drive_from_motor, reel_from_motor
+from fish_twin.model.params import FishParams
+
+F_HZ = 6.0
+OMEGA = 2.0 * math.pi * F_HZ
+T0_NS = 1_700_000_000 * 10**9        # the recording machine's clock at the start
+
+
+def real_fish(params: FishParams) -> FishParams:
+    """Another fish: more fin drag, a heavier fin (same transmission and spines)."""
+    return params.replace(**{"fin_link.normal_drag_area": params.fin_link.normal_drag_area * 1.6,
+                             "fin_link.mass": params.fin_link.mass * 1.3})
+
+
+def true_power(fish: FishParams, seconds: float, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t [s], P_m [W]) of the fish from rest at the installed κ1 (its motor's power, M4–M12)."""
+    integ, motor = TailIntegrator(fish, fish.pes_stiffness), MotorFromTail(fish)
+    t_out, p_out = [], []
+    for k in range(int(seconds * rate_hz)):
+        t = k / rate_hz
+        sample = integ.push(Command(t, motor_angle=(OMEGA * t) % (2 * math.pi), motor_speed=OMEGA))
+        if sample is None:
+            continue
+        ld = sample.loads
+        m = motor.sample(t, float(ld.theta1), float(ld.theta1_rate), float(ld.joint_torque), fish.aes_stiffness)
+        t_out.append(t)
+        p_out.append(m.power)
+    return np.asarray(t_out), np.asarray(p_out)
+
+
+def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controller_offset_s: float = 0.0,
+                        seconds: float = 8.0, seed: int = 0, measured_delay_s: float = 2e-4) -> None:
+    """A bag of /fish/reel/command (1 kHz, degraded) and the measured power (500 Hz, 3 % noise).
+
+    ``measured``: "state" (motor/state_measured, stamped on the driver's clock, with an encoder
+    joint beside the motor's) or "power" (motor/power_measured, Float64, unstamped). The
+    controller's stamps run ``controller_offset_s`` ahead of the driver's and the recorder's clock; a
+    measurement reaches the recorder ``measured_delay_s`` (± a quarter of it) after its instant.
+    """
+    rng = np.random.default_rng(seed)
+    ts = typestore()
+    joint_state, header, time_ = (ts.types[n] for n in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                                         "builtin_interfaces/msg/Time"))
+    f64 = ts.types["std_msgs/msg/Float64"]
+
+    def stamp(ns: int) -> object:
+        return time_(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def joints(ns: int, names: list[str], pos: list[float], vel: list[float], eff: list[float]) -> bytes:
+        msg = joint_state(header=header(stamp=stamp(ns), frame_id=""), name=names, position=np.array(pos),
+                          velocity=np.array(vel), effort=np.array(eff))
+        return bytes(ts.serialize_cdr(msg, msg.__msgtype__))
+
+    events: list[tuple[int, str, bytes]] = []      # (receive time [ns], topic, CDR)
+    a = fish.transmission.eccentric_ratio
+    offset_ns = round(controller_offset_s * 1e9)
+    for k in range(int(seconds * 1000)):
+        if rng.random() < 0.02:
+            continue                                              # dropped
+        t = k * 1e-3 + rng.normal(0.0, 2e-4)                      # the controller's sending instant, jittered
+        phi = (OMEGA * t) % (2 * math.pi)
+        reel = reel_from_motor(phi, OMEGA, a)
+        t_ns = T0_NS + round(t * 1e9)
+        cdr = joints(t_ns + offset_ns, ["motor", "reel"], [phi, float(reel.angle)], [OMEGA, float(reel.rate)], [])
+        receive = t_ns + round(abs(rng.normal(3e-4, 1e-4)) * 1e9)
+        events.append((receive, "/fish/reel/command", cdr))
+        if rng.random() < 0.01:
+            events.append((receive + 50_000, "/fish/reel/command", cdr))        # repeated
+    t_true, p_true = true_power(fish, seconds, 2000.0)
+    sampled = np.arange(0.00025, seconds - 0.01, 1 / 500.0)              # the driver's own instants
+    p = np.interp(sampled, t_true, p_true)
+    p += rng.normal(0.0, 0.03 * float(np.std(p_true[t_true > 2.0])), p.size)
+    for t, power in zip(sampled, p, strict=True):
+        t_ns = T0_NS + round(t * 1e9)
+        receive = t_ns + round(abs(rng.normal(measured_delay_s, measured_delay_s / 4)) * 1e9)
+        if measured == "state":
+            omega = OMEGA * (1 + rng.normal(0.0, 1e-3))
+            cdr = joints(t_ns, ["encoder", "motor"], [0.0, (OMEGA * t) % (2 * math.pi)], [0.0, omega],
+                         [0.0, float(power) / omega])
+            events.append((receive, "/fish/motor/state_measured", cdr))
+        else:
+            events.append((receive, "/fish/motor/power_measured",
+                           bytes(ts.serialize_cdr(f64(data=float(power)), "std_msgs/msg/Float64"))))
+    events.sort(key=lambda e: e[0])
+    # Two neighbouring commands now and then arrive swapped.
+    for i in range(5, len(events) - 1, 997):
+        events[i], events[i + 1] = events[i + 1], events[i]
+    writer = BagWriter(path, custom_data={"fish_twin.aes_stiffness": repr(fish.aes_stiffness)})
+    writer.add_topic("/fish/reel/command", "sensor_msgs/msg/JointState")
+    if measured == "state":
+        writer.add_topic("/fish/motor/state_measured", "sensor_msgs/msg/JointState")
+    else:
+        writer.add_topic("/fish/motor/power_measured", "std_msgs/msg/Float64")
+    for receive, topic, cdr in events:
+        writer.write(topic, receive, cdr)
+    writer.close()
+
+
+def analyse(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
+    capsys.readouterr()
+    assert main(["analyze", *args]) == 0
+    return yaml.safe_load(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("measured", ["state", "power"])
+def test_a_real_fish_bag_gives_the_real_fishs_optimum(params: FishParams, tmp_path: Path, measured: str,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    fish = real_fish(params)
+    bag = tmp_path / "bag"
+    write_real_fish_bag(bag, fish, measured=measured)
+    summary = analyse(capsys, str(bag), "--skip-s", "2", "--out", str(tmp_path / "out"))
+    real = tune(fish, F_HZ, fish.pes_stiffness)
+    own = tune(params, F_HZ, params.pes_stiffness).aes_stiffness_optimal
+    assert abs(own / real.aes_stiffness_optimal - 1) > 0.05          # the twin's own fish answers otherwise
+    print(f"{measured}: κ1* {summary['aes_stiffness_optimal']:.4f} against the real fish's "
+          f"{real.aes_stiffness_optimal:.4f} (the twin's {own:.4f}); {summary['windows']} windows, "
+          f"{summary['samples']} samples, commands refused {summary['commands_refused']}")
+    assert summary["power_source"] == "measured"                        # auto: the bag records it
+    assert summary["measured_topic"] == f"/fish/motor/{'state_measured' if measured == 'state' else 'power_measured'}"
+    assert summary["aes_stiffness_optimal"] == pytest.approx(real.aes_stiffness_optimal, rel=0.02)
+    assert summary["variance_rigid"] == pytest.approx(real.variance_rigid, rel=0.05)
+    assert summary["windows"] >= 5
+    assert summary["commands_refused"].get("duplicate", 0) > 0          # the repeats were refused, not used twice
+    assert summary["aes_stiffness_source"] == "bag metadata"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["power.png", "summary.yaml", "variance.png",
+                                                                   "windows.csv"]
+
+
+def test_unsynchronised_clocks_are_analysed_by_receive_time(params: FishParams, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A controller whose stamps run 37 s ahead of the motor driver's: by header stamps nothing pairs
+    (a clear error says what to try), by the bag's receive time the optimum is the real fish's."""
+    fish = real_fish(params)
+    bag = tmp_path / "bag"
+    write_real_fish_bag(bag, fish, measured="state", controller_offset_s=37.0)
+    capsys.readouterr()
+    assert main(["analyze", str(bag), "--skip-s", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "0 of" in err and "--stamps receive" in err, err
+    summary = analyse(capsys, str(bag), "--skip-s", "2", "--stamps", "receive")
+    assert summary["aes_stiffness_optimal"] == pytest.approx(tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal,
+                                                             rel=0.02)
+
+
+def test_a_known_measurement_delay_is_taken_off(params: FishParams, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """An unstamped power that reaches the recorder 1 ms after the motor's instant is timed 1 ms late:
+    κ1* comes out ~5 % low at 6 Hz. ``--measured-delay-s 0.001`` takes the delay off."""
+    fish = real_fish(params)
+    bag = tmp_path / "bag"
+    write_real_fish_bag(bag, fish, measured="power", measured_delay_s=1e-3)
+    real = tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal
+    late = analyse(capsys, str(bag), "--skip-s", "2")["aes_stiffness_optimal"]
+    fixed = analyse(capsys, str(bag), "--skip-s", "2", "--measured-delay-s", "0.001")
+    print(f"1 ms late: κ1* {late / real - 1:+.4f}; corrected {fixed['aes_stiffness_optimal'] / real - 1:+.4f}")
+    assert late / real - 1 < -0.03
+    assert fixed["measured_delay_s"] == 0.001
+    assert fixed["aes_stiffness_optimal"] == pytest.approx(real, rel=0.005)
+
+
+def test_the_pairing_recovers_a_closed_form_optimum(params: FishParams) -> None:
+    """P_meas = κ1,inst·B + A with A = 3 W − κ·B exactly: κ1* = κ (M14), whatever the stamps' jitter and the
+    measurement instants; a doubled κ1,inst leaves it unchanged (A = P − κ1,inst·B)."""
+    rng = np.random.default_rng(1)
+    stamps = np.sort(np.arange(0.0, 6.0, 1e-3) + rng.normal(0.0, 1e-4, 6000))
+    commands = [Command(float(t), motor_angle=float((OMEGA * t) % (2 * math.pi)), motor_speed=OMEGA) for t in stamps]
+    t_m = np.arange(0.0003, 5.99, 1 / 700.0)
+    drive = drive_from_motor(OMEGA * t_m, OMEGA, params)
+    b = np.asarray(drive.beta) * np.asarray(drive.beta_rate)
+    kappa = 2.7
+    for installed in (0.5, 1.0):
+        p = installed * b + 3.0 - kappa * b
+        run = measured_windows(commands, list(zip(t_m.tolist(), p.tolist(), strict=True)), params,
+                               aes_stiffness=installed, pes_stiffness=params.pes_stiffness, cycles=6)
+        assert len(run.windows) >= 4 and run.unpaired == 0
+        for w in run.windows:
+            assert -w.ab_cov / w.b_var == pytest.approx(kappa, rel=2e-3)
+            assert w.a_mean == pytest.approx(3.0, abs=0.02)
+            assert w.frequency_hz == pytest.approx(F_HZ, rel=1e-3)
+
+
+def test_bad_measured_analyses_exit_2_with_a_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "only_commands"
+    writer = BagWriter(bag)
+    writer.add_topic("/fish/reel/command", "sensor_msgs/msg/JointState")
+    writer.close()
+    for args, needle in (([str(bag), "--power", "measured"], "motor/state_measured or"),
+                         ([str(bag), "--power", "measured", "--window-cycles", "0"], "at least 1"),
+                         ([str(bag), "--power", "measured", "--command-joints", "motor"], "MOTOR,REEL"),
+                         ([str(tmp_path / "none"), "--power", "measured"], "does not exist")):
+        capsys.readouterr()
+        try:
+            code = main(["analyze", *args])
+        except SystemExit as exc:                       # argparse's refusal of an option
+            code = exc.code
+        assert code == 2, args
+        assert needle in capsys.readouterr().err, args

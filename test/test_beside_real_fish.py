@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from fish_twin.bag.measured import analyze_measured_bag
 from fish_twin.client import TwinClient
 from fish_twin.live.command import Command
 from fish_twin.live.motor_from_tail import MotorFromTail
@@ -58,13 +60,14 @@ def drive(pubs: dict, seconds: float, start_ns: int, fish: FishParams, integ: Ta
     return start_ns + n * 1_000_000
 
 
-def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, monkeypatch) -> None:
+def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, monkeypatch, tmp_path: Path) -> None:
     domain = private_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     fish = real_fish(params)
     k2, k1 = params.pes_stiffness, params.aes_stiffness
-    with running_graph(domain, "--no-commander", "--param", "motor_power:power_source:=measured",
+    bag = tmp_path / "bag"
+    with running_graph(domain, "--no-commander", "--record", str(bag), "--param", "motor_power:power_source:=measured",
                        "--param", "stiffness_tuner:source:=measured",
                        "--param", "tail_dynamics:command_timeout_s:=1.0") as graph:
         assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
@@ -100,3 +103,9 @@ def test_tuner_recovers_the_real_fish_from_measured_power(params: FishParams, mo
     own = tune(params, F_HZ, k2).aes_stiffness_optimal
     assert abs(own / real - 1) > 0.05                  # the twin's own parameters give another answer
     assert report["aes_stiffness_optimal"] == pytest.approx(real, rel=0.02)
+    # The recording beside the fish holds its commands and measured power: analysed offline, the same answer.
+    offline = analyze_measured_bag(bag).summary
+    print(f"κ1*: live {report['aes_stiffness_optimal']:.4f}, from the bag {offline['aes_stiffness_optimal']:.4f}, "
+          f"the real fish {real:.4f}; {offline['windows']} windows, {offline['stream_restarts']} restart")
+    assert offline["measured_topic"] == "/fish/motor/state_measured" and offline["stream_restarts"] == 1
+    assert offline["aes_stiffness_optimal"] == pytest.approx(real, rel=0.02)

@@ -2,9 +2,9 @@
 
 Topic names are relative (the node's namespace is prepended) except ``/diagnostics``. The
 nodes create their publishers and subscriptions from this table, the recorder records
-:data:`TWIN_TOPICS` and :data:`RECORDED_ABSOLUTE` by default, ``simulate --bag`` writes the same
-topics, and the bag tools find them by the same names. No ROS import: the nodes turn
-:class:`QosKind` into rclpy profiles (:func:`fish_twin.nodes.common.qos_profile`).
+:data:`TWIN_TOPICS`, :data:`RECORDED_INPUTS` and :data:`RECORDED_ABSOLUTE` by default,
+``simulate --bag`` writes the twin's topics, and the bag tools find them by the same names. No
+ROS import: the nodes turn :class:`QosKind` into rclpy profiles (:func:`fish_twin.nodes.common.qos_profile`).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ __all__ = [
     "MOTOR_STATE_MEASURED",
     "NS_PER_S",
     "RECORDED_ABSOLUTE",
+    "RECORDED_INPUTS",
     "REEL_COMMAND",
     "REEL_COMMAND_INPUT",
     "SIM_ACK",
@@ -133,10 +134,14 @@ TWIN_TOPICS: tuple[Topic, ...] = (REEL_COMMAND, TAIL_JOINT_STATES, TAIL_WRENCH, 
                                   TUNER_AES_COMMAND, TUNER_AES_SETPOINT)
 """Every topic the twin publishes (relative names), recorded by default."""
 
+RECORDED_INPUTS: tuple[Topic, ...] = (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED)
+"""A real fish's measured power, recorded by default: a bag made beside the fish is analysed with it
+(``fish-twin analyze --power measured``). The commands, ``reel/command``, are among the twin's own."""
+
 RECORDED_ABSOLUTE: tuple[Topic, ...] = (DIAGNOSTICS,)
 """Absolute topics recorded by default besides the twin's own."""
 
-_ALL = (*TWIN_TOPICS, MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED, DIAGNOSTICS)
+_ALL = (*TWIN_TOPICS, *RECORDED_INPUTS, DIAGNOSTICS)
 
 
 def topic_by_name(absolute_name: str, namespace: str) -> Topic | None:

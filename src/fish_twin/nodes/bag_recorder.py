@@ -1,6 +1,7 @@
 """bag_recorder: records topics into a rosbag2 bag (MCAP by default, sqlite3 as an option).
 
-The twin's topics (and ``/diagnostics``) are subscribed at start-up with their known types, so
+The twin's topics, a real fish's measured power (``motor/state_measured``, ``motor/power_measured``)
+and ``/diagnostics`` are subscribed at start-up with their known types, so
 nothing published after the recorder is up is missed; further topics matching ``topic_regex``
 (or listed in ``topics``) are discovered from the graph every ``discovery_period_s`` with the
 QoS their publishers offer. Messages are stored as received (raw CDR, no re-serialization),
@@ -39,6 +40,7 @@ from fish_twin.interfaces import (
     MOTOR_POWER_STATS,
     MOTOR_STATE,
     RECORDED_ABSOLUTE,
+    RECORDED_INPUTS,
     REEL_COMMAND,
     TAIL_JOINT_STATES,
     TAIL_WRENCH,
@@ -134,7 +136,7 @@ class BagRecorder(TwinNode):
         ns = self.get_namespace().rstrip("/")
         self._regex = re.compile(self.param("topic_regex")) if self.param("topic_regex") else None
         self._wanted = {self._resolve(t.strip()) for t in self.param("topics").split(",") if t.strip()}
-        for topic in (*TWIN_TOPICS, *RECORDED_ABSOLUTE):
+        for topic in (*TWIN_TOPICS, *RECORDED_INPUTS, *RECORDED_ABSOLUTE):
             # A twin topic named in ``topics`` or matched by ``topic_regex`` is subscribed at once too
             # (its type is known): found by discovery ~1 s later, a sim-mode run at `max` had
             # recorded 286 of its 2000 commands.

@@ -23,7 +23,7 @@ from fish_twin.live.motor_from_tail import MotorFromTail
 from fish_twin.live.tail_integrator import TailIntegrator
 from fish_twin.model.analysis import tune
 from fish_twin.model.kinematics import drive_from_motor, reel_from_motor
-from fish_twin.model.params import FishParams
+from fish_twin.model.params import FishParams, load_params
 
 F_HZ = 6.0
 OMEGA = 2.0 * math.pi * F_HZ
@@ -36,13 +36,13 @@ def real_fish(params: FishParams) -> FishParams:
                              "fin_link.mass": params.fin_link.mass * 1.3})
 
 
-def true_power(fish: FishParams, seconds: float, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """(t [s], P_m [W]) of the fish from rest at the installed κ1 (its motor's power, M4–M12)."""
+def true_power(fish: FishParams, seconds: float, rate_hz: float, omega: float = OMEGA) -> tuple[np.ndarray, np.ndarray]:
+    """(t [s], P_m [W]) of the fish from rest at the installed κ1, motor speed ω [rad/s] (M4–M12)."""
     integ, motor = TailIntegrator(fish, fish.pes_stiffness), MotorFromTail(fish)
     t_out, p_out = [], []
     for k in range(int(seconds * rate_hz)):
         t = k / rate_hz
-        sample = integ.push(Command(t, motor_angle=(OMEGA * t) % (2 * math.pi), motor_speed=OMEGA))
+        sample = integ.push(Command(t, motor_angle=(omega * t) % (2 * math.pi), motor_speed=omega))
         if sample is None:
             continue
         ld = sample.loads
@@ -53,7 +53,8 @@ def true_power(fish: FishParams, seconds: float, rate_hz: float) -> tuple[np.nda
 
 
 def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controller_offset_s: float = 0.0,
-                        seconds: float = 8.0, seed: int = 0, measured_delay_s: float = 2e-4) -> None:
+                        seconds: float = 8.0, seed: int = 0, measured_delay_s: float = 2e-4,
+                        frequency_hz: float = F_HZ) -> None:
     """A bag of /fish/reel/command (1 kHz, degraded) and the measured power (500 Hz, 3 % noise).
 
     ``measured``: "state" (motor/state_measured, stamped on the driver's clock, with an encoder
@@ -62,6 +63,7 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
     measurement reaches the recorder ``measured_delay_s`` (± a quarter of it) after its instant.
     """
     rng = np.random.default_rng(seed)
+    omega = 2.0 * math.pi * frequency_hz
     ts = typestore()
     joint_state, header, time_ = (ts.types[n] for n in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
                                                          "builtin_interfaces/msg/Time"))
@@ -82,15 +84,15 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
         if rng.random() < 0.02:
             continue                                              # dropped
         t = k * 1e-3 + rng.normal(0.0, 2e-4)                      # the controller's sending instant, jittered
-        phi = (OMEGA * t) % (2 * math.pi)
-        reel = reel_from_motor(phi, OMEGA, a)
+        phi = (omega * t) % (2 * math.pi)
+        reel = reel_from_motor(phi, omega, a)
         t_ns = T0_NS + round(t * 1e9)
-        cdr = joints(t_ns + offset_ns, ["motor", "reel"], [phi, float(reel.angle)], [OMEGA, float(reel.rate)], [])
+        cdr = joints(t_ns + offset_ns, ["motor", "reel"], [phi, float(reel.angle)], [omega, float(reel.rate)], [])
         receive = t_ns + round(abs(rng.normal(3e-4, 1e-4)) * 1e9)
         events.append((receive, "/fish/reel/command", cdr))
         if rng.random() < 0.01:
             events.append((receive + 50_000, "/fish/reel/command", cdr))        # repeated
-    t_true, p_true = true_power(fish, seconds, 2000.0)
+    t_true, p_true = true_power(fish, seconds, 2000.0, omega)
     sampled = np.arange(0.00025, seconds - 0.01, 1 / 500.0)              # the driver's own instants
     p = np.interp(sampled, t_true, p_true)
     p += rng.normal(0.0, 0.03 * float(np.std(p_true[t_true > 2.0])), p.size)
@@ -98,8 +100,8 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
         t_ns = T0_NS + round(t * 1e9)
         receive = t_ns + round(abs(rng.normal(measured_delay_s, measured_delay_s / 4)) * 1e9)
         if measured == "state":
-            omega = OMEGA * (1 + rng.normal(0.0, 1e-3))
-            cdr = joints(t_ns, ["encoder", "motor"], [0.0, (OMEGA * t) % (2 * math.pi)], [0.0, omega],
+            omega = omega * (1 + rng.normal(0.0, 1e-3))
+            cdr = joints(t_ns, ["encoder", "motor"], [0.0, (omega * t) % (2 * math.pi)], [0.0, omega],
                          [0.0, float(power) / omega])
             events.append((receive, "/fish/motor/state_measured", cdr))
         else:
@@ -109,7 +111,7 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
     # Two neighbouring commands now and then arrive swapped.
     for i in range(5, len(events) - 1, 997):
         events[i], events[i + 1] = events[i + 1], events[i]
-    writer = BagWriter(path, custom_data={"fish_twin.aes_stiffness": repr(fish.aes_stiffness)})
+    writer = BagWriter(path, custom_data={"fish_twin.aes_stiffness": repr(fish.aes_stiffness)})   # no parameters
     writer.add_topic("/fish/reel/command", "sensor_msgs/msg/JointState")
     if measured == "state":
         writer.add_topic("/fish/motor/state_measured", "sensor_msgs/msg/JointState")
@@ -219,3 +221,31 @@ def test_bad_measured_analyses_exit_2_with_a_message(tmp_path: Path, capsys: pyt
             code = exc.code
         assert code == 2, args
         assert needle in capsys.readouterr().err, args
+
+
+def test_calibration_from_a_real_fishs_measured_bags_recovers_it(params: FishParams, tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """Two bags of the real fish (4 and 6 Hz), its measured power alone: ``calibrate`` from the twin's own
+    parameters finds its fin drag (×1.6) and fin mass (×1.3). The bags carry no κ2: it is given."""
+    fish = real_fish(params)
+    bags = []
+    for f in (4.0, 6.0):
+        bags.append(tmp_path / f"fish_{f:g}hz")
+        write_real_fish_bag(bags[-1], fish, measured="state", frequency_hz=f, seed=int(f))
+    out = tmp_path / "fitted.yaml"
+    argv = ["calibrate", "--bag", str(bags[0]), "--bag", str(bags[1]), "--bag-pes-stiffness", str(fish.pes_stiffness),
+            "--free", "fin_link.normal_drag_area=1e-4:0.02:log", "--free", "fin_link.mass=1e-3:0.05:log",
+            "--jobs", "1", "--out", str(out)]
+    capsys.readouterr()
+    without_k2 = [a for a in argv if a not in ("--bag-pes-stiffness", str(fish.pes_stiffness))]
+    assert main(without_k2) == 2 and "--bag-pes-stiffness" in capsys.readouterr().err
+    assert main(argv) == 0, capsys.readouterr().err
+    fitted = load_params(out)
+    for name, got, true, start in (
+            ("drag", fitted.fin_link.normal_drag_area, fish.fin_link.normal_drag_area,
+             params.fin_link.normal_drag_area),
+            ("mass", fitted.fin_link.mass, fish.fin_link.mass, params.fin_link.mass)):
+        print(f"{name}: start {start:.6g}, fitted {got:.6g}, the real fish {true:.6g} ({got / true - 1:+.4f})")
+        assert got == pytest.approx(true, rel=0.01), name
+    real = tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal
+    assert tune(fitted, F_HZ, fish.pes_stiffness).aes_stiffness_optimal == pytest.approx(real, rel=0.01)

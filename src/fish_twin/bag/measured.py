@@ -42,7 +42,8 @@ from fish_twin.live.power_window import PowerStats
 from fish_twin.model.kinematics import drive_from_motor
 from fish_twin.model.params import FishParams
 
-__all__ = ["MeasuredRun", "Stamps", "analyze_measured_bag", "has_measured_power", "measured_windows"]
+__all__ = ["MeasuredBag", "MeasuredRun", "Stamps", "analyze_measured_bag", "has_measured_power", "measured_motion",
+           "measured_windows", "pairing_error", "read_measured_bag"]
 
 Stamps = Literal["header", "receive"]
 TWO_PI = 2.0 * math.pi
@@ -62,17 +63,10 @@ class MeasuredRun:
     unpaired: int = 0                  # measured samples outside every stream's span
 
 
-def measured_windows(commands: list[Command], measured: list[tuple[float, float]], params: FishParams, *,
-                     aes_stiffness: float, pes_stiffness: float, cycles: int) -> MeasuredRun:
-    """Windows of whole cycles of measured power (t [s], P [W]) driven by ``commands`` (in arrival order).
-
-    Per accepted command the drive at its stamp (M1–M2, the stream's estimate) gives φm, ω and
-    B = β β̇; a measured sample is paired with B interpolated at its time (MODEL.md §5). Each
-    stream (the commands between restarts) is windowed on its own.
-    """
+def _streams(commands: list[Command], params: FishParams, run: MeasuredRun) -> list[np.ndarray]:
+    """Per stream (the commands between restarts), rows (t [s], φm [rad], ω [rad/s], α [rad/s²]) at the stamps."""
     track = DriveTrack(params)
-    run = MeasuredRun(windows=[], t=np.empty(0), power=np.empty(0))
-    streams: list[list[tuple[float, float, float, float]]] = [[]]       # (t, φm, ω, α) per command
+    streams: list[list[tuple[float, float, float, float]]] = [[]]
     for cmd in commands:
         try:
             event = track.push(cmd)
@@ -86,14 +80,30 @@ def measured_windows(commands: list[Command], measured: list[tuple[float, float]
         run.commands += 1
         streams[-1].append((cmd.stamp_s, *track.motion_at(cmd.stamp_s)))
     run.restarts = len(streams) - 1
-    order = sorted(range(len(measured)), key=lambda i: measured[i][0])
-    m_t = np.asarray([measured[i][0] for i in order], dtype=float)
-    m_p = np.asarray([measured[i][1] for i in order], dtype=float)
+    return [np.asarray(rows, dtype=float).reshape(-1, 4) for rows in streams]
+
+
+def _sorted(measured: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    data = np.asarray(measured, dtype=float).reshape(-1, 2)
+    order = np.argsort(data[:, 0], kind="stable")
+    return data[order, 0], data[order, 1]
+
+
+def measured_windows(commands: list[Command], measured: list[tuple[float, float]], params: FishParams, *,
+                     aes_stiffness: float, pes_stiffness: float, cycles: int) -> MeasuredRun:
+    """Windows of whole cycles of measured power (t [s], P [W]) driven by ``commands`` (in arrival order).
+
+    Per accepted command the drive at its stamp (M1–M2, the stream's estimate) gives φm, ω and
+    B = β β̇; a measured sample is paired with B interpolated at its time (MODEL.md §5). Each
+    stream (the commands between restarts) is windowed on its own.
+    """
+    run = MeasuredRun(windows=[], t=np.empty(0), power=np.empty(0))
+    m_t, m_p = _sorted(measured)
     taken = np.zeros(m_t.size, dtype=bool)
-    for rows in streams:
+    for rows in _streams(commands, params, run):
         if len(rows) < 2:
             continue
-        t, phi, omega, alpha = (np.asarray(c, dtype=float) for c in zip(*rows, strict=True))
+        t, phi, omega, alpha = rows.T
         drive = drive_from_motor(phi, omega, params, alpha)
         b = np.asarray(drive.beta, dtype=float) * np.asarray(drive.beta_rate, dtype=float)
         inside = np.flatnonzero((m_t >= t[0]) & (m_t <= t[-1]) & ~taken)
@@ -110,6 +120,33 @@ def measured_windows(commands: list[Command], measured: list[tuple[float, float]
     run.unpaired = int(np.count_nonzero(~taken))
     run.t, run.power = m_t[taken], m_p[taken]
     return run
+
+
+def measured_motion(commands: list[Command], measured: list[tuple[float, float]], params: FishParams
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, MeasuredRun]:
+    """(t [s], φm [rad], ω [rad/s], P [W]) at each measured sample inside a command stream, and the counts.
+
+    φm and ω are the stream's drive estimate, linear between the commands' stamps (φm unwrapped
+    within a stream, so a harmonic fit over φm sees one continuous motion).
+    """
+    run = MeasuredRun(windows=[], t=np.empty(0), power=np.empty(0))
+    m_t, m_p = _sorted(measured)
+    taken = np.zeros(m_t.size, dtype=bool)
+    out: list[tuple[np.ndarray, ...]] = []
+    for rows in _streams(commands, params, run):
+        if len(rows) < 2:
+            continue
+        t, phi, omega = rows[:, 0], np.unwrap(np.mod(rows[:, 1], TWO_PI)), rows[:, 2]
+        inside = np.flatnonzero((m_t >= t[0]) & (m_t <= t[-1]) & ~taken)
+        taken[inside] = True
+        out.append((m_t[inside], np.interp(m_t[inside], t, phi), np.interp(m_t[inside], t, omega), m_p[inside]))
+    run.used = int(np.count_nonzero(taken))
+    run.unpaired = int(m_t.size - run.used)
+    if not out:
+        return np.empty(0), np.empty(0), np.empty(0), np.empty(0), run
+    t_o, phase, w, p = (np.concatenate(c) for c in zip(*out, strict=True))
+    run.t, run.power = t_o, p
+    return t_o, phase, w, p, run
 
 
 def has_measured_power(path: Path) -> bool:
@@ -196,24 +233,39 @@ def _installed(given: float | None, recorded: list[PowerStats], custom: dict[str
                    "pass --aes-stiffness")
 
 
-def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: float | None = None,
-                         skip_s: float = 1.0, stamps: Stamps = "header", measured_joint: str = "motor",
-                         command_joints: tuple[str, str] = COMMAND_JOINTS, cycles: int | None = None,
-                         measured_delay_s: float = 0.0) -> BagAnalysis:
-    """Analyse the measured motor power of the bag at ``path``; raises :class:`BagError` with the reason.
+@dataclass
+class MeasuredBag:
+    """A bag's commands and measured power on one time axis: t [s] from the first usable command."""
 
-    ``skip_s`` [s]: windows starting sooner after the first command are left out. ``cycles``:
-    motor cycles per window (default: the recorded ``motor/power_stats``' own, else 6).
+    path: Path
+    namespace: str
+    measured_topic: str
+    custom: dict[str, str]
+    recorded: list[PowerStats]          # motor/power_stats, if the twin ran beside the fish
+    commands: list[Command]             # in arrival order
+    measured: list[tuple[float, float]]  # (t [s], P_meas [W]), the delay taken off
+    refused: Counter[str]               # commands refused on reading, by reason
+    measured_refused: Counter[str]
+
+    def installed(self, given: float | None) -> tuple[float, str]:
+        """The installed κ1 [N m] for the whole recording, and where it came from."""
+        return _installed(given, self.recorded, self.custom, self.path)
+
+
+def read_measured_bag(path: Path, *, stamps: Stamps = "header", measured_joint: str = "motor",
+                      command_joints: tuple[str, str] = COMMAND_JOINTS, measured_delay_s: float = 0.0) -> MeasuredBag:
+    """The commands and the measured power of the bag at ``path``; raises :class:`BagError` saying why not.
+
     ``measured_delay_s`` [s]: how much later than the motor's instant a measured sample is timed
     (transport, a driver's filter), taken off its time. Left uncorrected, a delay between the
     commands' and the measurements' times biases κ1*: about −5 % per ms at 6 Hz (docs/robustness.md).
     """
+    if not math.isfinite(measured_delay_s):
+        raise BagError(f"measured delay must be a finite number of seconds, got {measured_delay_s!r}")
     reader, paths = open_reader(path)
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
         ns, measured_topic = _namespace(topics, path)
-        custom = custom_data(paths)
-        params = params if params is not None else bag_params(custom, path)
         stats_topic = MOTOR_POWER_STATS.resolve(ns)
         recorded = power_stats(reader, stats_topic) if stats_topic in topics else []
         refused: Counter[str] = Counter()
@@ -228,21 +280,47 @@ def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_st
                        + ("; unstamped commands: try --stamps receive" if refused.get("zero_stamp") else ""))
     if not samples:
         raise BagError(f"{path}: no usable measured power on {measured_topic} ({dict(measured_refused)})")
-    kappa, source = _installed(aes_stiffness, recorded, custom, path)
+    return MeasuredBag(
+        path=Path(path), namespace=ns, measured_topic=measured_topic, custom=custom_data(paths), recorded=recorded,
+        commands=[Command(stamp_s=(ns_ - t0_ns) * 1e-9, motor_angle=c.motor_angle, motor_speed=c.motor_speed,
+                          reel_angle=c.reel_angle, reel_rate=c.reel_rate) for ns_, c in commands],
+        measured=[((ns_ - t0_ns) * 1e-9 - measured_delay_s, p) for ns_, p in samples],
+        refused=refused, measured_refused=measured_refused)
+
+
+def pairing_error(path: Path, what: str, run: MeasuredRun, samples: int) -> BagError:
+    """The error for a bag whose measured samples gave too little: how many paired, and what to try."""
+    return BagError(f"{path}: {what} ({run.used} of {samples} samples paired with {run.commands} commands; "
+                    f"{run.unpaired} outside the commands' span"
+                    + ("; do the commands and the measurements share a clock? try --stamps receive)"
+                       if run.used == 0 else ")"))
+
+
+def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: float | None = None,
+                         skip_s: float = 1.0, stamps: Stamps = "header", measured_joint: str = "motor",
+                         command_joints: tuple[str, str] = COMMAND_JOINTS, cycles: int | None = None,
+                         measured_delay_s: float = 0.0) -> BagAnalysis:
+    """Analyse the measured motor power of the bag at ``path``; raises :class:`BagError` with the reason.
+
+    ``skip_s`` [s]: windows starting sooner after the first command are left out. ``cycles``:
+    motor cycles per window (default: the recorded ``motor/power_stats``' own, else 6). The rest
+    as :func:`read_measured_bag`.
+    """
+    bag = read_measured_bag(path, stamps=stamps, measured_joint=measured_joint, command_joints=command_joints,
+                            measured_delay_s=measured_delay_s)
+    params = params if params is not None else bag_params(bag.custom, path)
+    kappa, source = bag.installed(aes_stiffness)
+    recorded, ns, measured_topic = bag.recorded, bag.namespace, bag.measured_topic
+    measured_refused = bag.measured_refused
     k2 = recorded[-1].pes_stiffness if recorded else params.pes_stiffness
     n_cycles = cycles if cycles is not None else (int(recorded[0].cycles) if recorded else 6)
-    run = measured_windows([Command(stamp_s=(ns_ - t0_ns) * 1e-9, motor_angle=c.motor_angle, motor_speed=c.motor_speed,
-                                    reel_angle=c.reel_angle, reel_rate=c.reel_rate) for ns_, c in commands],
-                           [((ns_ - t0_ns) * 1e-9 - measured_delay_s, p) for ns_, p in samples], params,
-                           aes_stiffness=kappa, pes_stiffness=k2, cycles=n_cycles)
-    run.refused.update(refused)
+    run = measured_windows(bag.commands, bag.measured, params, aes_stiffness=kappa, pes_stiffness=k2, cycles=n_cycles)
+    run.refused.update(bag.refused)
+    samples = bag.measured
     windows = [w for w in run.windows if w.window_start_s >= skip_s]
     if not windows:
-        raise BagError(f"{path}: no whole window of {n_cycles} cycles of measured power after the first {skip_s:g} s "
-                       f"({run.used} of {len(samples)} samples paired with {run.commands} commands; "
-                       f"{run.unpaired} outside the commands' span"
-                       + ("; do the commands and the measurements share a clock? try --stamps receive)"
-                          if run.used == 0 else ")"))
+        raise pairing_error(path, f"no whole window of {n_cycles} cycles of measured power after the first "
+                                  f"{skip_s:g} s", run, len(samples))
     result = pooled_tune(params, windows, k2)
     last = windows[-1]
     summary: dict[str, Any] = {

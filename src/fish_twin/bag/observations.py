@@ -2,9 +2,11 @@
 
 Reads ``<ns>/tail/joint_states`` (θ1, θs), ``<ns>/motor/state`` (φm, ω, T_m → P_m = T_m ω) and,
 where present, ``<ns>/tail/wrench`` (force x = thrust), on their common stamps, after the first
-``skip_s`` seconds (the start-up transient). The condition (f, κ1, κ2) comes from ω and the
-recorded ``motor/power_stats`` (or the bag's metadata, or the caller). A bag whose frequency or
-installed stiffness changes is refused: a calibration observation is one steady condition.
+``skip_s`` seconds (the start-up transient). A real fish's bag holds its commands and measured
+power instead (``motor/state_measured`` or ``motor/power_measured``, :mod:`fish_twin.bag.measured`):
+its one signal is P_meas over the motor angle the commands give. The condition (f, κ1, κ2) comes
+from ω and the recorded ``motor/power_stats`` (or the bag's metadata, or the caller). A bag whose
+frequency or installed stiffness changes is refused: a calibration observation is one steady condition.
 """
 
 from __future__ import annotations
@@ -16,10 +18,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fish_twin.bag.analyze import _series, custom_data, namespace, open_reader, power_stats
+from fish_twin.bag.analyze import _series, bag_params, custom_data, namespace, open_reader, power_stats
 from fish_twin.bag.errors import BagError
+from fish_twin.bag.measured import Stamps, has_measured_power, measured_motion, pairing_error, read_measured_bag
 from fish_twin.calibration.observations import SIGNALS, HarmonicObservation, harmonic_fit
 from fish_twin.interfaces import MOTOR_POWER_STATS, MOTOR_STATE, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
+from fish_twin.live.power_window import PowerStats
 from fish_twin.model.params import params_from_mapping
 
 __all__ = ["bag_observation", "bag_observations"]
@@ -27,25 +31,12 @@ __all__ = ["bag_observation", "bag_observations"]
 _STEADY_FREQUENCY = 1e-3
 
 
-def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
-                    aes_stiffness: float | None = None, pes_stiffness: float | None = None) -> HarmonicObservation:
-    """The harmonic observation of the bag at ``path``; raises :class:`BagError` saying why not."""
-    return bag_observations(path, skip_s=skip_s, harmonics=harmonics, aes_stiffness=aes_stiffness,
-                            pes_stiffness=pes_stiffness)[0]
+Series = tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray], list[PowerStats], dict[str, str]]
+"""t [s], φm [rad], ω [rad/s], the signals, the recorded windows and the bag's metadata."""
 
 
-def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, block_s: float | None = None,
-                     aes_stiffness: float | None = None, pes_stiffness: float | None = None
-                     ) -> list[HarmonicObservation]:
-    """The bag's harmonic observations: the whole steady part, or one per ``block_s`` [s] block.
-
-    Blocks are named ``<bag>#<k>`` with group ``<bag>`` (cross-validation units); raises
-    :class:`BagError` saying why not.
-    """
-    if block_s is not None and not (math.isfinite(block_s) and block_s > 0):
-        raise BagError(f"block length must be a number of seconds > 0, got {block_s!r}")
-    if harmonics < 1:
-        raise BagError(f"harmonics must be >= 1, got {harmonics}")
+def _twin_series(path: Path) -> Series:
+    """The twin's θ1, θs, P_m = T_m ω and (if recorded) thrust on the tail and motor states' common stamps."""
     reader, paths = open_reader(path)
     custom = custom_data(paths)
     try:
@@ -64,13 +55,59 @@ def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, blo
         stats = power_stats(reader, stats_topic) if stats_topic in topics else []
     finally:
         reader.close()
-
     common, it, im = np.intersect1d(t_ns, m_ns, return_indices=True)
     t = (common - common[0]) * 1e-9 if common.size else np.zeros(0)
+    values = {"theta1": tail[it, 0], "theta_s": tail[it, 1], "power": motor[im, 2] * motor[im, 1]}
+    if thrust:
+        fx = np.array([thrust.get(int(s), math.nan) for s in common])
+        if np.all(np.isfinite(fx)):
+            values["thrust"] = fx
+    return t, motor[im, 0], motor[im, 1], values, stats, custom
+
+
+def _measured_series(path: Path, stamps: Stamps, measured_delay_s: float) -> Series:
+    """A real fish's measured P at its samples, over the drive its commands give (bag/measured.py)."""
+    bag = read_measured_bag(path, stamps=stamps, measured_delay_s=measured_delay_s)
+    t, phase, omega, power, run = measured_motion(bag.commands, bag.measured, bag_params(bag.custom, path))
+    if run.used == 0:
+        raise pairing_error(path, "no measured sample inside the commands' span", run, len(bag.measured))
+    return t, phase, omega, {"power": power}, bag.recorded, bag.custom
+
+
+def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
+                    aes_stiffness: float | None = None, pes_stiffness: float | None = None) -> HarmonicObservation:
+    """The harmonic observation of the bag at ``path``; raises :class:`BagError` saying why not."""
+    return bag_observations(path, skip_s=skip_s, harmonics=harmonics, aes_stiffness=aes_stiffness,
+                            pes_stiffness=pes_stiffness)[0]
+
+
+def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, block_s: float | None = None,
+                     aes_stiffness: float | None = None, pes_stiffness: float | None = None,
+                     power: str = "auto", stamps: Stamps = "header", measured_delay_s: float = 0.0,
+                     ) -> list[HarmonicObservation]:
+    """The bag's harmonic observations: the whole steady part, or one per ``block_s`` [s] block.
+
+    ``power``: ``twin`` (the twin's signals), ``measured`` (a real fish's measured power alone,
+    over the motor angle its commands give), ``auto`` (measured if the bag records it);
+    ``stamps`` and ``measured_delay_s`` as in :func:`fish_twin.bag.measured.read_measured_bag`.
+    Blocks are named ``<bag>#<k>`` with group ``<bag>`` (cross-validation units); raises
+    :class:`BagError` saying why not.
+    """
+    if block_s is not None and not (math.isfinite(block_s) and block_s > 0):
+        raise BagError(f"block length must be a number of seconds > 0, got {block_s!r}")
+    if harmonics < 1:
+        raise BagError(f"harmonics must be >= 1, got {harmonics}")
+    if power not in ("auto", "twin", "measured"):
+        raise BagError(f"power must be auto, twin or measured, got {power!r}")
+    if power == "measured" or (power == "auto" and has_measured_power(path)):
+        t, phase, omega, values, stats, custom = _measured_series(path, stamps, measured_delay_s)
+    else:
+        t, phase, omega, values, stats, custom = _twin_series(path)
     keep = t >= skip_s
     if np.count_nonzero(keep) < 4 * harmonics + 2:
         raise BagError(f"{path}: only {np.count_nonzero(keep)} samples after the first {skip_s:g} s")
-    phase, omega, torque = motor[im, 0][keep], motor[im, 1][keep], motor[im, 2][keep]
+    phase, omega, t = phase[keep], omega[keep], t[keep]
+    values = {k: v[keep] for k, v in values.items()}
     f = float(np.mean(omega)) / (2.0 * math.pi)
     if not f > 0 or float(np.std(omega)) > _STEADY_FREQUENCY * float(np.mean(omega)):
         raise BagError(f"{path}: the motor speed is not steady after {skip_s:g} s "
@@ -85,7 +122,8 @@ def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, blo
         elif "fish_twin.aes_stiffness" in custom:
             k1 = float(custom["fish_twin.aes_stiffness"])
         else:
-            raise BagError(f"{path}: installed AES stiffness unknown (no motor/power_stats, no metadata)")
+            raise BagError(f"{path}: installed AES stiffness unknown (no motor/power_stats, no metadata): "
+                           "give it (calibrate --bag-aes-stiffness)")
     k2 = pes_stiffness
     if k2 is None:
         if stats:
@@ -93,14 +131,10 @@ def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, blo
         elif "fish_twin.fish_params" in custom:
             k2 = params_from_mapping(yaml.safe_load(custom["fish_twin.fish_params"])).pes_stiffness
         else:
-            raise BagError(f"{path}: PES stiffness unknown (no motor/power_stats, no metadata)")
-    values = {"theta1": tail[it, 0][keep], "theta_s": tail[it, 1][keep], "power": torque * omega}
-    if thrust:
-        fx = np.array([thrust.get(int(s), math.nan) for s in common[keep]])
-        if np.all(np.isfinite(fx)):
-            values["thrust"] = fx
+            raise BagError(f"{path}: PES stiffness unknown (no motor/power_stats, no metadata): "
+                           "give it (calibrate --bag-pes-stiffness)")
     name = Path(path).name
-    tk = t[keep]
+    tk = t
     if block_s is None:
         blocks = [np.ones(tk.size, dtype=bool)]
     else:

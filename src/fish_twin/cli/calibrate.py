@@ -41,7 +41,7 @@ from fish_twin.cli.calibrate_cv import (
     fit_with_cv,
     prior_from_args,
 )
-from fish_twin.cli.options import add_model_options, model_params
+from fish_twin.cli.options import add_model_options, finite_float, model_params, nonnegative_float, positive_float
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
 
@@ -134,7 +134,10 @@ def _observations(args: argparse.Namespace) -> tuple[HarmonicObservation, ...]:
         return ()
     from fish_twin.bag.observations import bag_observations
     return tuple(o for b in args.bag
-                 for o in bag_observations(b, skip_s=args.skip_s, harmonics=args.harmonics, block_s=args.bag_block_s))
+                 for o in bag_observations(b, skip_s=args.skip_s, harmonics=args.harmonics, block_s=args.bag_block_s,
+                                           aes_stiffness=args.bag_aes_stiffness, pes_stiffness=args.bag_pes_stiffness,
+                                           power=args.bag_power, stamps=args.bag_stamps,
+                                           measured_delay_s=args.bag_measured_delay_s))
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -321,9 +324,22 @@ def add_calibration_commands(sub: Any) -> None:
                                    "and writes a complete parameter file with provenance.")
     p.add_argument("--targets", type=Path, metavar="FILE", help="targets file (paper_targets.yaml format)")
     p.add_argument("--bag", type=Path, action="append", metavar="DIR",
-                   help="a bag at one steady frequency (repeatable): tail angles, motor power, thrust")
+                   help="a bag at one steady frequency (repeatable): tail angles, motor power, thrust; or a real "
+                        "fish's commands and measured power (--bag-power)")
     p.add_argument("--skip-s", type=float, default=2.0, metavar="S", help="bag start-up transient to skip")
     p.add_argument("--harmonics", type=int, default=8, help="harmonics of the motor angle fitted per bag signal")
+    p.add_argument("--bag-power", choices=["auto", "twin", "measured"], default="auto",
+                   help="a bag's signals: the twin's (tail angles, motor power, thrust) or a real fish's measured "
+                        "power over its commands' motor angle (motor/state_measured or motor/power_measured with "
+                        "reel/command); auto: measured if the bag records it")
+    p.add_argument("--bag-stamps", choices=["header", "receive"], default="header",
+                   help="measured bags: time commands and measurements by header stamps or by receive time")
+    p.add_argument("--bag-measured-delay-s", type=finite_float, default=0.0, metavar="S",
+                   help="measured bags: how much later than the motor's instant a measurement is timed")
+    p.add_argument("--bag-aes-stiffness", type=nonnegative_float, default=None, metavar="N_M",
+                   help="the bags' installed κ1 (default: their motor/power_stats or metadata)")
+    p.add_argument("--bag-pes-stiffness", type=positive_float, default=None, metavar="N_M",
+                   help="the bags' κ2 (default: their motor/power_stats or metadata)")
     p.add_argument("--free", action="append", metavar="SPEC",
                    help="free parameter section.key=LO:HI[:log] (repeatable)")
     p.add_argument("--free-file", type=Path, metavar="FILE",

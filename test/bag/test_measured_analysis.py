@@ -113,10 +113,10 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
         events[i], events[i + 1] = events[i + 1], events[i]
     writer = BagWriter(path, custom_data={"fish_twin.aes_stiffness": repr(fish.aes_stiffness)})   # no parameters
     writer.add_topic("/fish/reel/command", "sensor_msgs/msg/JointState")
-    if measured == "state":
-        writer.add_topic("/fish/motor/state_measured", "sensor_msgs/msg/JointState")
-    else:
-        writer.add_topic("/fish/motor/power_measured", "std_msgs/msg/Float64")
+    # Both measured topics, one of them empty, as bag_recorder subscribes them.
+    writer.add_topic("/fish/motor/state_measured", "sensor_msgs/msg/JointState")
+    writer.add_topic("/fish/motor/power_measured", "std_msgs/msg/Float64")
+    events.insert(0, (events[0][0] - 1, "/fish/reel/command", b"\x00\x01\x00\x00truncated"))   # undecodable
     for receive, topic, cdr in events:
         writer.write(topic, receive, cdr)
     writer.close()
@@ -147,6 +147,7 @@ def test_a_real_fish_bag_gives_the_real_fishs_optimum(params: FishParams, tmp_pa
     assert summary["variance_rigid"] == pytest.approx(real.variance_rigid, rel=0.05)
     assert summary["windows"] >= 5
     assert summary["commands_refused"].get("duplicate", 0) > 0          # the repeats were refused, not used twice
+    assert summary["commands_refused"]["undecodable"] == 1
     assert summary["aes_stiffness_source"] == "bag metadata"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["power.png", "summary.yaml", "variance.png",
                                                                    "windows.csv"]

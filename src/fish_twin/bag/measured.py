@@ -159,34 +159,43 @@ def has_measured_power(path: Path) -> bool:
     return any(name.endswith("/" + t.name) for name in topics for t in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED))
 
 
-def _namespace(topics: dict[str, str], path: Path) -> tuple[str, str]:
-    """(namespace, measured topic): the one holding both the commands and a measured power."""
+def _namespace(topics: dict[str, str], counts: Counter[str], path: Path) -> tuple[str, str]:
+    """(namespace, measured topic): the one holding both the commands and a measured power.
+
+    Of the two measured topics, one that holds messages (the stamped state if both do): our
+    recorder subscribes both, and a run records on one.
+    """
     suffix = "/" + REEL_COMMAND.name
     for name in sorted(t for t in topics if t.endswith(suffix)):
         ns = name[: -len(suffix)]
-        for topic in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED):
-            if topic.resolve(ns) in topics:
-                if topics[topic.resolve(ns)] != topic.type_name:
-                    raise BagError(f"{path}: {topic.resolve(ns)} is {topics[topic.resolve(ns)]} "
-                                   f"(expected {topic.type_name})")
-                return ns, topic.resolve(ns)
+        present = [t.resolve(ns) for t in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED) if t.resolve(ns) in topics]
+        for topic in sorted(present, key=lambda t: counts[t] == 0):
+            expected = (MOTOR_STATE_MEASURED if topic.endswith(MOTOR_STATE_MEASURED.name) else MOTOR_POWER_MEASURED)
+            if topics[topic] != expected.type_name:
+                raise BagError(f"{path}: {topic} is {topics[topic]} (expected {expected.type_name})")
+            return ns, topic
     have = ", ".join(sorted(topics)) or "none"
     raise BagError(f"{path}: measured analysis needs */{REEL_COMMAND.name} and, in the same namespace, "
                    f"*/{MOTOR_STATE_MEASURED.name} or */{MOTOR_POWER_MEASURED.name} (topics: {have})")
 
 
-def _read(reader: Any, topic: str) -> Iterator[tuple[int, Any]]:
-    """(receive time [ns], message) of every message on ``topic``, in the bag's order."""
+def _read(reader: Any, topic: str, refused: Counter[str]) -> Iterator[tuple[int, Any]]:
+    """(receive time [ns], message) of every message on ``topic`` in the bag's order; undecodable ones counted."""
     conns = [c for c in reader.connections if c.topic == topic]
     for conn, log_ns, raw in reader.messages(connections=conns):
-        yield log_ns, reader.deserialize(raw, conn.msgtype)
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception:            # a truncated or foreign serialization: refused like a malformed message
+            refused["undecodable"] += 1
+            continue
+        yield log_ns, msg
 
 
 def _commands(reader: Any, topic: str, stamps: Stamps, joints: tuple[str, str], refused: Counter[str]
               ) -> tuple[list[tuple[int, Command]], int | None]:
     """(time [ns], command with a placeholder stamp) in arrival order; refusals counted by reason."""
     out: list[tuple[int, Command]] = []
-    for log_ns, msg in _read(reader, topic):
+    for log_ns, msg in _read(reader, topic, refused):
         try:
             values = joint_map(msg, joints)
         except CommandRejected as exc:
@@ -204,7 +213,7 @@ def _measured(reader: Any, topic: str, stamps: Stamps, joint: str, refused: Coun
     """(time [ns], P_meas [W]) of each well-formed measured sample; refusals counted by reason."""
     out = []
     state = topic.endswith(MOTOR_STATE_MEASURED.name)
-    for log_ns, msg in _read(reader, topic):
+    for log_ns, msg in _read(reader, topic, refused):
         try:
             power = measured_power_of(msg, joint) if state else checked_power(float(msg.data))
         except CommandRejected as exc:
@@ -265,7 +274,10 @@ def read_measured_bag(path: Path, *, stamps: Stamps = "header", measured_joint: 
     reader, paths = open_reader(path)
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
-        ns, measured_topic = _namespace(topics, path)
+        counts: Counter[str] = Counter()
+        for c in reader.connections:
+            counts[c.topic] += c.msgcount
+        ns, measured_topic = _namespace(topics, counts, path)
         stats_topic = MOTOR_POWER_STATS.resolve(ns)
         recorded = power_stats(reader, stats_topic) if stats_topic in topics else []
         refused: Counter[str] = Counter()

@@ -91,3 +91,37 @@ def test_installed_stiffness_is_unknown_where_it_may_have_changed_unseen() -> No
     expect = np.where(t < 3.05, 1.0, np.where((t > 3.95) & (t < 5.05), 2.0, np.nan))
     np.testing.assert_array_equal(np.isnan(kappa), np.isnan(expect))
     np.testing.assert_array_equal(kappa[~np.isnan(kappa)], expect[~np.isnan(expect)])
+
+
+def test_undecodable_and_short_messages_are_left_out(sim_bag: Path, tmp_path: Path, capsys) -> None:
+    """A copy of the bag with a truncated tail state, a JointState without efforts on motor/state and a
+    truncated power window among the real ones: the analysis leaves those out and answers as before."""
+    from rosbags.highlevel import AnyReader
+
+    from fish_twin.bag.writer import BagWriter, typestore
+
+    ts = typestore()
+    short = ts.types["sensor_msgs/msg/JointState"](
+        header=ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](sec=1, nanosec=0),
+                                               frame_id=""),
+        name=["motor"], position=np.array([0.0]), velocity=np.array([1.0]), effort=np.zeros(0))
+    copy = tmp_path / "copy"
+    writer = BagWriter(copy)
+    with AnyReader([sim_bag]) as reader:
+        for c in reader.connections:
+            writer.add_topic(c.topic, c.msgtype)
+        for i, (c, t_ns, raw) in enumerate(reader.messages()):
+            writer.write(c.topic, t_ns, bytes(raw))
+            if i == 3000:
+                writer.write("/fish/tail/joint_states", t_ns, b"\x00\x01\x00\x00cut")
+                writer.write("/fish/motor/state", t_ns, bytes(ts.serialize_cdr(short, short.__msgtype__)))
+                writer.write("/fish/motor/power_stats", t_ns, b"\x00\x01\x00\x00")
+    writer.close()
+    capsys.readouterr()
+    assert main(["analyze", str(sim_bag)]) == 0
+    clean = yaml.safe_load(capsys.readouterr().out)
+    assert main(["analyze", str(copy)]) == 0
+    damaged = yaml.safe_load(capsys.readouterr().out)
+    assert damaged["power_source"] == clean["power_source"] == "twin"        # auto: no measured power recorded
+    assert damaged["samples"] == clean["samples"]
+    assert damaged["aes_stiffness_optimal"] == pytest.approx(clean["aes_stiffness_optimal"], rel=1e-12)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import csv
 import math
+from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,8 +28,8 @@ from fish_twin.model.analysis import TuneResult, tune_from_quadratic
 from fish_twin.model.params import FishParams, load_params, params_from_mapping
 from fish_twin.model.stiffness import VarianceQuadratic, aes_stiffness_bounds
 
-__all__ = ["BagAnalysis", "analyze_bag", "bag_params", "bag_paths", "custom_data", "namespace", "open_reader",
-           "pooled_tune", "power_stats"]
+__all__ = ["BagAnalysis", "analyze_bag", "bag_params", "bag_paths", "custom_data", "decoded", "namespace",
+           "open_reader", "pooled_tune", "power_stats"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 
@@ -68,13 +70,32 @@ def custom_data(paths: list[Path]) -> dict[str, str]:
     return out
 
 
-def _series(reader: AnyReader, topic: str, fields: int) -> tuple[np.ndarray, np.ndarray]:
+def decoded(reader: AnyReader, topic: str, skipped: Counter[str] | None = None) -> Iterator[tuple[int, Any]]:
+    """(receive time [ns], message) of every message on ``topic``, in the bag's order.
+
+    One that does not deserialize (truncated, another definition under the same type name) is
+    left out and counted in ``skipped`` under ``undecodable``: a bad message never ends an analysis.
+    """
     conns = [c for c in reader.connections if c.topic == topic]
+    for conn, log_ns, raw in reader.messages(connections=conns):
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception:
+            if skipped is not None:
+                skipped["undecodable"] += 1
+            continue
+        yield log_ns, msg
+
+
+def _series(reader: AnyReader, topic: str, fields: int) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps [ns], rows of the first ``fields`` positions, velocities, efforts); short messages left out."""
     stamps, rows = [], []
-    for conn, _, raw in reader.messages(connections=conns):
-        msg: Any = reader.deserialize(raw, conn.msgtype)
+    for _, msg in decoded(reader, topic):
+        row = [*msg.position[:fields], *msg.velocity[:fields], *msg.effort[:fields]]
+        if len(row) != 3 * fields:
+            continue
         stamps.append(stamp_ns(msg.header.stamp))
-        rows.append([*msg.position[:fields], *msg.velocity[:fields], *msg.effort[:fields]])
+        rows.append(row)
     if not rows:
         raise BagError(f"{topic} holds no messages")
     return np.asarray(stamps, dtype=np.int64), np.asarray(rows, dtype=float)
@@ -94,9 +115,7 @@ def open_reader(path: Path) -> tuple[AnyReader, list[Path]]:
 def power_stats(reader: AnyReader, topic: str) -> list[PowerStats]:
     """Every well-formed ``motor/power_stats`` window recorded on ``topic``, in order."""
     out = []
-    conns = [c for c in reader.connections if c.topic == topic]
-    for conn, _, raw in reader.messages(connections=conns):
-        msg: Any = reader.deserialize(raw, conn.msgtype)
+    for _, msg in decoded(reader, topic):
         data = list(msg.data)
         if len(data) == len(POWER_STATS_FIELDS):
             out.append(PowerStats.from_list(data))
@@ -241,10 +260,8 @@ def pooled_tune(params: FishParams, windows: list[PowerStats], pes_stiffness: fl
 
 def _mean_thrust(reader: AnyReader, topic: str, t0_ns: int, start_s: float, end_s: float) -> float:
     """Mean force.x [N] of ``tail/wrench`` over [start_s, end_s) (whole cycles, like the model's)."""
-    conns = [c for c in reader.connections if c.topic == topic]
     fx, fx_t = [], []
-    for c, _, raw in reader.messages(connections=conns):
-        msg: Any = reader.deserialize(raw, c.msgtype)
+    for _, msg in decoded(reader, topic):
         fx.append(msg.wrench.force.x)
         fx_t.append((stamp_ns(msg.header.stamp) - t0_ns) * 1e-9)
     t_fx, f_x = np.asarray(fx_t), np.asarray(fx)
@@ -276,7 +293,8 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
               if wrench in topics else math.nan)
     theta2 = 2.0 * j.theta1 + j.theta_s
     summary: dict[str, Any] = {
-        "bag": str(path), "namespace": ns or "/", "samples": int(j.t.size), "windows": len(windows),
+        "bag": str(path), "namespace": ns or "/", "power_source": "twin", "samples": int(j.t.size),
+        "windows": len(windows),
         "aes_stiffness_source": source, "installed_aes_stiffness": float(last.aes_stiffness),
         "samples_unknown_stiffness": int(np.count_nonzero(np.isnan(kappa))),
         "kappa1_star_last_window": float(-last.ab_cov / last.b_var),

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from fish_twin.bag.analyze import BagAnalysis, bag_params, custom_data, open_reader, pooled_tune, power_stats
+from fish_twin.bag.analyze import BagAnalysis, bag_params, custom_data, decoded, open_reader, pooled_tune, power_stats
 from fish_twin.bag.errors import BagError
 from fish_twin.interfaces import (
     COMMAND_JOINTS,
@@ -179,23 +178,11 @@ def _namespace(topics: dict[str, str], counts: Counter[str], path: Path) -> tupl
                    f"*/{MOTOR_STATE_MEASURED.name} or */{MOTOR_POWER_MEASURED.name} (topics: {have})")
 
 
-def _read(reader: Any, topic: str, refused: Counter[str]) -> Iterator[tuple[int, Any]]:
-    """(receive time [ns], message) of every message on ``topic`` in the bag's order; undecodable ones counted."""
-    conns = [c for c in reader.connections if c.topic == topic]
-    for conn, log_ns, raw in reader.messages(connections=conns):
-        try:
-            msg = reader.deserialize(raw, conn.msgtype)
-        except Exception:            # a truncated or foreign serialization: refused like a malformed message
-            refused["undecodable"] += 1
-            continue
-        yield log_ns, msg
-
-
 def _commands(reader: Any, topic: str, stamps: Stamps, joints: tuple[str, str], refused: Counter[str]
               ) -> tuple[list[tuple[int, Command]], int | None]:
     """(time [ns], command with a placeholder stamp) in arrival order; refusals counted by reason."""
     out: list[tuple[int, Command]] = []
-    for log_ns, msg in _read(reader, topic, refused):
+    for log_ns, msg in decoded(reader, topic, refused):
         try:
             values = joint_map(msg, joints)
         except CommandRejected as exc:
@@ -213,7 +200,7 @@ def _measured(reader: Any, topic: str, stamps: Stamps, joint: str, refused: Coun
     """(time [ns], P_meas [W]) of each well-formed measured sample; refusals counted by reason."""
     out = []
     state = topic.endswith(MOTOR_STATE_MEASURED.name)
-    for log_ns, msg in _read(reader, topic, refused):
+    for log_ns, msg in decoded(reader, topic, refused):
         try:
             power = measured_power_of(msg, joint) if state else checked_power(float(msg.data))
         except CommandRejected as exc:

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import yaml
 
-from fish_twin.bag.analyze import _series, bag_params, custom_data, namespace, open_reader, power_stats
+from fish_twin.bag.analyze import _series, bag_params, custom_data, decoded, namespace, open_reader, power_stats
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.measured import Stamps, has_measured_power, measured_motion, pairing_error, read_measured_bag
 from fish_twin.calibration.observations import SIGNALS, HarmonicObservation, harmonic_fit
@@ -47,9 +46,7 @@ def _twin_series(path: Path) -> Series:
         thrust: dict[int, float] = {}
         wrench = TAIL_WRENCH.resolve(ns)
         if wrench in topics:
-            conns = [c for c in reader.connections if c.topic == wrench]
-            for conn, _, raw in reader.messages(connections=conns):
-                msg: Any = reader.deserialize(raw, conn.msgtype)
+            for _, msg in decoded(reader, wrench):
                 thrust[stamp_ns(msg.header.stamp)] = msg.wrench.force.x
         stats_topic = MOTOR_POWER_STATS.resolve(ns)
         stats = power_stats(reader, stats_topic) if stats_topic in topics else []

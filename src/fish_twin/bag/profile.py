@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from fish_twin.bag.analyze import _series, namespace, open_reader, power_stats
+from fish_twin.bag.analyze import _series, decoded, namespace, open_reader, power_stats
 from fish_twin.bag.errors import BagError
 from fish_twin.interfaces import (
     AES_STIFFNESS,
@@ -59,9 +59,7 @@ class RecordedProfile:
 
 
 def _profile_origin(reader: Any, path: Path) -> int:
-    conns = [c for c in reader.connections if c.topic == DIAGNOSTICS.name]
-    for conn, _, raw in reader.messages(connections=conns):
-        msg: Any = reader.deserialize(raw, conn.msgtype)
+    for _, msg in decoded(reader, DIAGNOSTICS.name):
         for status in msg.status:
             if status.name.endswith("/reel_commander"):
                 for kv in status.values:
@@ -82,9 +80,7 @@ def read_profile_run(path: Path) -> RecordedProfile:
         windows = [dataclasses.replace(w, window_start_s=w.window_start_s - origin * 1e-9)
                    for w in power_stats(reader, MOTOR_POWER_STATS.resolve(ns))]
         setpoints = []
-        conns = [c for c in reader.connections if c.topic == TUNER_AES_COMMAND.resolve(ns)]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            msg: Any = reader.deserialize(raw, conn.msgtype)
+        for t_ns, msg in decoded(reader, TUNER_AES_COMMAND.resolve(ns)):
             setpoints.append(((t_ns - origin) * 1e-9, float(msg.data)))
         stamped = _stamped_aes(reader, TUNER_AES_SETPOINT.resolve(ns))
         applied_ns = [(stamp, value) for stamp, _, value in _stamped_aes(reader, AES_STIFFNESS.resolve(ns))]
@@ -100,9 +96,7 @@ def read_profile_run(path: Path) -> RecordedProfile:
 def _stamped_aes(reader: Any, topic: str) -> list[tuple[int, int, float]]:
     """(stamp [ns], receive time [ns], κ1 [N m]) of each well-formed JointState ``aes`` on ``topic``."""
     out = []
-    conns = [c for c in reader.connections if c.topic == topic]
-    for conn, t_ns, raw in reader.messages(connections=conns):
-        msg: Any = reader.deserialize(raw, conn.msgtype)
+    for t_ns, msg in decoded(reader, topic):
         if "aes" in msg.name and len(msg.position) == len(msg.name):
             out.append((stamp_ns(msg.header.stamp), t_ns, float(msg.position[list(msg.name).index("aes")])))
     return out

@@ -54,14 +54,17 @@ def true_power(fish: FishParams, seconds: float, rate_hz: float, omega: float = 
 
 def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controller_offset_s: float = 0.0,
                         seconds: float = 8.0, seed: int = 0, measured_delay_s: float = 2e-4,
-                        frequency_hz: float = F_HZ) -> None:
+                        frequency_hz: float = F_HZ, names: tuple[str, str, str, str] = (
+                            "/fish/reel/command", "/fish/motor/state_measured", "motor", "reel")) -> None:
     """A bag of /fish/reel/command (1 kHz, degraded) and the measured power (500 Hz, 3 % noise).
 
     ``measured``: "state" (motor/state_measured, stamped on the driver's clock, with an encoder
     joint beside the motor's) or "power" (motor/power_measured, Float64, unstamped). The
     controller's stamps run ``controller_offset_s`` ahead of the driver's and the recorder's clock; a
     measurement reaches the recorder ``measured_delay_s`` (± a quarter of it) after its instant.
+    ``names``: the commands' topic, the measured state's topic, the motor's and the reel's joints.
     """
+    command_topic, state_topic, motor_joint, reel_joint = names
     rng = np.random.default_rng(seed)
     omega = 2.0 * math.pi * frequency_hz
     ts = typestore()
@@ -87,11 +90,12 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
         phi = (omega * t) % (2 * math.pi)
         reel = reel_from_motor(phi, omega, a)
         t_ns = T0_NS + round(t * 1e9)
-        cdr = joints(t_ns + offset_ns, ["motor", "reel"], [phi, float(reel.angle)], [omega, float(reel.rate)], [])
+        cdr = joints(t_ns + offset_ns, [motor_joint, reel_joint], [phi, float(reel.angle)],
+                     [omega, float(reel.rate)], [])
         receive = t_ns + round(abs(rng.normal(3e-4, 1e-4)) * 1e9)
-        events.append((receive, "/fish/reel/command", cdr))
+        events.append((receive, command_topic, cdr))
         if rng.random() < 0.01:
-            events.append((receive + 50_000, "/fish/reel/command", cdr))        # repeated
+            events.append((receive + 50_000, command_topic, cdr))               # repeated
     t_true, p_true = true_power(fish, seconds, 2000.0, omega)
     sampled = np.arange(0.00025, seconds - 0.01, 1 / 500.0)              # the driver's own instants
     p = np.interp(sampled, t_true, p_true)
@@ -103,7 +107,7 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
             omega = omega * (1 + rng.normal(0.0, 1e-3))
             cdr = joints(t_ns, ["encoder", "motor"], [0.0, (omega * t) % (2 * math.pi)], [0.0, omega],
                          [0.0, float(power) / omega])
-            events.append((receive, "/fish/motor/state_measured", cdr))
+            events.append((receive, state_topic, cdr))
         else:
             events.append((receive, "/fish/motor/power_measured",
                            bytes(ts.serialize_cdr(f64(data=float(power)), "std_msgs/msg/Float64"))))
@@ -112,11 +116,11 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
     for i in range(5, len(events) - 1, 997):
         events[i], events[i + 1] = events[i + 1], events[i]
     writer = BagWriter(path, custom_data={"fish_twin.aes_stiffness": repr(fish.aes_stiffness)})   # no parameters
-    writer.add_topic("/fish/reel/command", "sensor_msgs/msg/JointState")
+    writer.add_topic(command_topic, "sensor_msgs/msg/JointState")
     # Both measured topics, one of them empty, as bag_recorder subscribes them.
-    writer.add_topic("/fish/motor/state_measured", "sensor_msgs/msg/JointState")
+    writer.add_topic(state_topic, "sensor_msgs/msg/JointState")
     writer.add_topic("/fish/motor/power_measured", "std_msgs/msg/Float64")
-    events.insert(0, (events[0][0] - 1, "/fish/reel/command", b"\x00\x01\x00\x00truncated"))   # undecodable
+    events.insert(0, (events[0][0] - 1, command_topic, b"\x00\x01\x00\x00truncated"))   # undecodable
     for receive, topic, cdr in events:
         writer.write(topic, receive, cdr)
     writer.close()
@@ -165,6 +169,25 @@ def test_unsynchronised_clocks_are_analysed_by_receive_time(params: FishParams, 
     err = capsys.readouterr().err
     assert "0 of" in err and "--stamps receive" in err, err
     summary = analyse(capsys, str(bag), "--skip-s", "2", "--stamps", "receive")
+    assert summary["aes_stiffness_optimal"] == pytest.approx(tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal,
+                                                             rel=0.02)
+
+
+def test_a_controllers_own_topic_and_joint_names_are_named(params: FishParams, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """Commands on /ctrl/tail_cmd (joints m, r), the driver's state on /driver/joint_states: found by name."""
+    fish = real_fish(params)
+    bag = tmp_path / "bag"
+    write_real_fish_bag(bag, fish, measured="state", names=("/ctrl/tail_cmd", "/driver/joint_states", "m", "r"))
+    capsys.readouterr()
+    assert main(["analyze", str(bag), "--power", "measured"]) == 2
+    assert "--command-topic" in capsys.readouterr().err
+    assert main(["analyze", str(bag), "--command-topic", "/driver/joint_states", "--measured-topic",
+                 "/fish/motor/power_measured", "--command-joints", "m,r"]) == 2
+    assert "no usable command on /driver/joint_states" in capsys.readouterr().err   # its joints are not m, r
+    summary = analyse(capsys, str(bag), "--skip-s", "2", "--command-topic", "/ctrl/tail_cmd",
+                      "--measured-topic", "/driver/joint_states", "--command-joints", "m,r")
+    assert (summary["command_topic"], summary["measured_topic"]) == ("/ctrl/tail_cmd", "/driver/joint_states")
     assert summary["aes_stiffness_optimal"] == pytest.approx(tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal,
                                                              rel=0.02)
 

@@ -25,7 +25,16 @@ from typing import Any, Literal
 
 import numpy as np
 
-from fish_twin.bag.analyze import BagAnalysis, bag_params, custom_data, decoded, open_reader, pooled_tune, power_stats
+from fish_twin.bag.analyze import (
+    JOINT_STATE,
+    BagAnalysis,
+    bag_params,
+    custom_data,
+    decoded,
+    open_reader,
+    pooled_tune,
+    power_stats,
+)
 from fish_twin.bag.errors import BagError
 from fish_twin.interfaces import (
     COMMAND_JOINTS,
@@ -158,24 +167,42 @@ def has_measured_power(path: Path) -> bool:
     return any(name.endswith("/" + t.name) for name in topics for t in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED))
 
 
-def _namespace(topics: dict[str, str], counts: Counter[str], path: Path) -> tuple[str, str]:
-    """(namespace, measured topic): the one holding both the commands and a measured power.
+def _topics(topics: dict[str, str], counts: Counter[str], path: Path, command_topic: str | None,
+            measured_topic: str | None) -> tuple[str, str, str]:
+    """(namespace, commands topic, measured topic) of the bag; raises :class:`BagError` saying why not.
 
-    Of the two measured topics, one that holds messages (the stamped state if both do): our
-    recorder subscribes both, and a run records on one.
+    By default the namespace holding both ``reel/command`` and a measured power. Of the two measured
+    topics, one that holds messages (the stamped state if both do): our recorder subscribes both,
+    and a run records on one. ``command_topic``/``measured_topic`` name other topics (a controller's
+    own names); the measured one is a JointState or a Float64, told by its type.
     """
     suffix = "/" + REEL_COMMAND.name
+    have = ", ".join(f"{t} ({topics[t]})" for t in sorted(topics)) or "none"
+    found: tuple[str, str, str] | None = None
     for name in sorted(t for t in topics if t.endswith(suffix)):
         ns = name[: -len(suffix)]
         present = [t.resolve(ns) for t in (MOTOR_STATE_MEASURED, MOTOR_POWER_MEASURED) if t.resolve(ns) in topics]
-        for topic in sorted(present, key=lambda t: counts[t] == 0):
-            expected = (MOTOR_STATE_MEASURED if topic.endswith(MOTOR_STATE_MEASURED.name) else MOTOR_POWER_MEASURED)
-            if topics[topic] != expected.type_name:
-                raise BagError(f"{path}: {topic} is {topics[topic]} (expected {expected.type_name})")
-            return ns, topic
-    have = ", ".join(sorted(topics)) or "none"
-    raise BagError(f"{path}: measured analysis needs */{REEL_COMMAND.name} and, in the same namespace, "
-                   f"*/{MOTOR_STATE_MEASURED.name} or */{MOTOR_POWER_MEASURED.name} (topics: {have})")
+        if present:
+            found = ns, name, sorted(present, key=lambda t: counts[t] == 0)[0]
+            break
+    if command_topic is None and measured_topic is None:
+        if found is None:
+            raise BagError(f"{path}: measured analysis needs */{REEL_COMMAND.name} and, in the same namespace, "
+                           f"*/{MOTOR_STATE_MEASURED.name} or */{MOTOR_POWER_MEASURED.name} (topics: {have}; "
+                           "other names: --command-topic, --measured-topic)")
+        ns, commands, measured = found
+    else:
+        commands = command_topic or (found[1] if found else "")
+        measured = measured_topic or (found[2] if found else "")
+        if not commands or not measured:
+            raise BagError(f"{path}: give both --command-topic and --measured-topic (topics: {have})")
+        ns = commands[: -len(suffix)] if commands.endswith(suffix) else (found[0] if found else "")
+    for topic, kinds in ((commands, (JOINT_STATE,)), (measured, (JOINT_STATE, MOTOR_POWER_MEASURED.type_name))):
+        if topic not in topics:
+            raise BagError(f"{path}: no topic {topic} (topics: {have})")
+        if topics[topic] not in kinds:
+            raise BagError(f"{path}: {topic} is {topics[topic]} (expected {' or '.join(kinds)})")
+    return ns, commands, measured
 
 
 def _commands(reader: Any, topic: str, stamps: Stamps, joints: tuple[str, str], refused: Counter[str]
@@ -196,10 +223,10 @@ def _commands(reader: Any, topic: str, stamps: Stamps, joints: tuple[str, str], 
     return out, (out[0][0] if out else None)
 
 
-def _measured(reader: Any, topic: str, stamps: Stamps, joint: str, refused: Counter[str]) -> list[tuple[int, float]]:
-    """(time [ns], P_meas [W]) of each well-formed measured sample; refusals counted by reason."""
+def _measured(reader: Any, topic: str, state: bool, stamps: Stamps, joint: str, refused: Counter[str]
+              ) -> list[tuple[int, float]]:
+    """(time [ns], P_meas [W]) of each well-formed measured sample (``state``: a JointState, else Float64)."""
     out = []
-    state = topic.endswith(MOTOR_STATE_MEASURED.name)
     for log_ns, msg in decoded(reader, topic, refused):
         try:
             power = measured_power_of(msg, joint) if state else checked_power(float(msg.data))
@@ -235,6 +262,7 @@ class MeasuredBag:
 
     path: Path
     namespace: str
+    command_topic: str
     measured_topic: str
     custom: dict[str, str]
     recorded: list[PowerStats]          # motor/power_stats, if the twin ran beside the fish
@@ -249,8 +277,12 @@ class MeasuredBag:
 
 
 def read_measured_bag(path: Path, *, stamps: Stamps = "header", measured_joint: str = "motor",
-                      command_joints: tuple[str, str] = COMMAND_JOINTS, measured_delay_s: float = 0.0) -> MeasuredBag:
+                      command_joints: tuple[str, str] = COMMAND_JOINTS, measured_delay_s: float = 0.0,
+                      command_topic: str | None = None, measured_topic: str | None = None) -> MeasuredBag:
     """The commands and the measured power of the bag at ``path``; raises :class:`BagError` saying why not.
+
+    The topics: ``<ns>/reel/command`` and ``<ns>/motor/state_measured`` or ``…/power_measured``,
+    or the ones named (absolute names).
 
     ``measured_delay_s`` [s]: how much later than the motor's instant a measured sample is timed
     (transport, a driver's filter), taken off its time. Left uncorrected, a delay between the
@@ -264,23 +296,25 @@ def read_measured_bag(path: Path, *, stamps: Stamps = "header", measured_joint: 
         counts: Counter[str] = Counter()
         for c in reader.connections:
             counts[c.topic] += c.msgcount
-        ns, measured_topic = _namespace(topics, counts, path)
+        ns, commands_topic, measured_topic = _topics(topics, counts, path, command_topic, measured_topic)
         stats_topic = MOTOR_POWER_STATS.resolve(ns)
         recorded = power_stats(reader, stats_topic) if stats_topic in topics else []
         refused: Counter[str] = Counter()
-        commands, t0_ns = _commands(reader, REEL_COMMAND.resolve(ns), stamps, command_joints, refused)
+        commands, t0_ns = _commands(reader, commands_topic, stamps, command_joints, refused)
         measured_refused: Counter[str] = Counter()
-        samples = _measured(reader, measured_topic, stamps, measured_joint, measured_refused)
+        samples = _measured(reader, measured_topic, topics[measured_topic] == JOINT_STATE, stamps, measured_joint,
+                            measured_refused)
     finally:
         reader.close()
     if t0_ns is None:
         why = f" ({dict(refused)})" if refused else ""
-        raise BagError(f"{path}: no usable command on {REEL_COMMAND.resolve(ns)}{why}"
+        raise BagError(f"{path}: no usable command on {commands_topic}{why}"
                        + ("; unstamped commands: try --stamps receive" if refused.get("zero_stamp") else ""))
     if not samples:
         raise BagError(f"{path}: no usable measured power on {measured_topic} ({dict(measured_refused)})")
     return MeasuredBag(
-        path=Path(path), namespace=ns, measured_topic=measured_topic, custom=custom_data(paths), recorded=recorded,
+        path=Path(path), namespace=ns, command_topic=commands_topic, measured_topic=measured_topic,
+        custom=custom_data(paths), recorded=recorded,
         commands=[Command(stamp_s=(ns_ - t0_ns) * 1e-9, motor_angle=c.motor_angle, motor_speed=c.motor_speed,
                           reel_angle=c.reel_angle, reel_rate=c.reel_rate) for ns_, c in commands],
         measured=[((ns_ - t0_ns) * 1e-9 - measured_delay_s, p) for ns_, p in samples],
@@ -298,7 +332,8 @@ def pairing_error(path: Path, what: str, run: MeasuredRun, samples: int) -> BagE
 def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_stiffness: float | None = None,
                          skip_s: float = 1.0, stamps: Stamps = "header", measured_joint: str = "motor",
                          command_joints: tuple[str, str] = COMMAND_JOINTS, cycles: int | None = None,
-                         measured_delay_s: float = 0.0) -> BagAnalysis:
+                         measured_delay_s: float = 0.0, command_topic: str | None = None,
+                         measured_topic: str | None = None) -> BagAnalysis:
     """Analyse the measured motor power of the bag at ``path``; raises :class:`BagError` with the reason.
 
     ``skip_s`` [s]: windows starting sooner after the first command are left out. ``cycles``:
@@ -306,7 +341,8 @@ def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_st
     as :func:`read_measured_bag`.
     """
     bag = read_measured_bag(path, stamps=stamps, measured_joint=measured_joint, command_joints=command_joints,
-                            measured_delay_s=measured_delay_s)
+                            measured_delay_s=measured_delay_s, command_topic=command_topic,
+                            measured_topic=measured_topic)
     params = params if params is not None else bag_params(bag.custom, path)
     kappa, source = bag.installed(aes_stiffness)
     recorded, ns, measured_topic = bag.recorded, bag.namespace, bag.measured_topic
@@ -323,7 +359,8 @@ def analyze_measured_bag(path: Path, *, params: FishParams | None = None, aes_st
     result = pooled_tune(params, windows, k2)
     last = windows[-1]
     summary: dict[str, Any] = {
-        "bag": str(path), "namespace": ns or "/", "power_source": "measured", "measured_topic": measured_topic,
+        "bag": str(path), "namespace": ns or "/", "power_source": "measured", "command_topic": bag.command_topic,
+        "measured_topic": measured_topic,
         "stamps": stamps, "measured_delay_s": measured_delay_s, "commands": run.commands,
         "commands_refused": dict(run.refused), "stream_restarts": run.restarts, "samples": run.used,
         "samples_unpaired": run.unpaired, "samples_refused": dict(measured_refused), "windows": len(windows),

@@ -49,14 +49,16 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if power == "auto":
         from fish_twin.bag.measured import has_measured_power
 
-        power = "measured" if has_measured_power(args.bag) else "twin"
+        named = args.command_topic is not None or args.measured_topic is not None
+        power = "measured" if named or has_measured_power(args.bag) else "twin"
     if power == "measured":
         from fish_twin.bag.measured import analyze_measured_bag
 
         analysis = analyze_measured_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s,
                                         stamps=args.stamps, measured_joint=args.measured_joint,
                                         command_joints=(args.command_joints[0], args.command_joints[1]),
-                                        cycles=args.window_cycles, measured_delay_s=args.measured_delay_s)
+                                        cycles=args.window_cycles, measured_delay_s=args.measured_delay_s,
+                                        command_topic=args.command_topic, measured_topic=args.measured_topic)
     else:
         analysis = analyze_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s)
     rows = analysis.windows
@@ -125,6 +127,11 @@ def add_bag_commands(sub: Any) -> None:
     p.add_argument("--measured-delay-s", type=finite_float, default=0.0, metavar="S",
                    help="measured: how much later than the motor's instant a measurement is timed (transport, a "
                         "driver's filter), taken off its time; 1 ms uncorrected moves κ1* by ~5 %% at 6 Hz")
+    p.add_argument("--command-topic", metavar="TOPIC",
+                   help="measured: the controller's command topic (default */reel/command)")
+    p.add_argument("--measured-topic", metavar="TOPIC",
+                   help="measured: the measured power's topic, a JointState or a Float64 "
+                        "(default */motor/state_measured or */motor/power_measured)")
     p.add_argument("--window-cycles", type=positive_int, default=None, metavar="N",
                    help="measured: motor cycles per window (default: the recorded motor/power_stats', else 6)")
     p.set_defaults(handler=cmd_analyze)

@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from fish_twin.bag.measured import measured_windows
+from fish_twin.bag.observations import bag_observations
 from fish_twin.bag.writer import BagWriter, typestore
 from fish_twin.cli.main import main
 from fish_twin.live.command import Command
@@ -188,6 +189,10 @@ def test_a_controllers_own_topic_and_joint_names_are_named(params: FishParams, t
     summary = analyse(capsys, str(bag), "--skip-s", "2", "--command-topic", "/ctrl/tail_cmd",
                       "--measured-topic", "/driver/joint_states", "--command-joints", "m,r")
     assert (summary["command_topic"], summary["measured_topic"]) == ("/ctrl/tail_cmd", "/driver/joint_states")
+    # The same names for calibration: one observation of the measured power at 6 Hz.
+    (obs,) = bag_observations(bag, command_topic="/ctrl/tail_cmd", measured_topic="/driver/joint_states",
+                              command_joints=("m", "r"), pes_stiffness=fish.pes_stiffness)
+    assert set(obs.coefficients) == {"power"} and obs.frequency_hz == pytest.approx(F_HZ, rel=1e-4)
     assert summary["aes_stiffness_optimal"] == pytest.approx(tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal,
                                                              rel=0.02)
 

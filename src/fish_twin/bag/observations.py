@@ -19,9 +19,23 @@ import yaml
 
 from fish_twin.bag.analyze import _series, bag_params, custom_data, decoded, namespace, open_reader, power_stats
 from fish_twin.bag.errors import BagError
-from fish_twin.bag.measured import Stamps, has_measured_power, measured_motion, pairing_error, read_measured_bag
+from fish_twin.bag.measured import (
+    MeasuredBag,
+    Stamps,
+    has_measured_power,
+    measured_motion,
+    pairing_error,
+    read_measured_bag,
+)
 from fish_twin.calibration.observations import SIGNALS, HarmonicObservation, harmonic_fit
-from fish_twin.interfaces import MOTOR_POWER_STATS, MOTOR_STATE, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
+from fish_twin.interfaces import (
+    COMMAND_JOINTS,
+    MOTOR_POWER_STATS,
+    MOTOR_STATE,
+    TAIL_JOINT_STATES,
+    TAIL_WRENCH,
+    stamp_ns,
+)
 from fish_twin.live.power_window import PowerStats
 from fish_twin.model.params import params_from_mapping
 
@@ -62,12 +76,11 @@ def _twin_series(path: Path) -> Series:
     return t, motor[im, 0], motor[im, 1], values, stats, custom
 
 
-def _measured_series(path: Path, stamps: Stamps, measured_delay_s: float) -> Series:
+def _measured_series(bag: MeasuredBag) -> Series:
     """A real fish's measured P at its samples, over the drive its commands give (bag/measured.py)."""
-    bag = read_measured_bag(path, stamps=stamps, measured_delay_s=measured_delay_s)
-    t, phase, omega, power, run = measured_motion(bag.commands, bag.measured, bag_params(bag.custom, path))
+    t, phase, omega, power, run = measured_motion(bag.commands, bag.measured, bag_params(bag.custom, bag.path))
     if run.used == 0:
-        raise pairing_error(path, "no measured sample inside the commands' span", run, len(bag.measured))
+        raise pairing_error(bag.path, "no measured sample inside the commands' span", run, len(bag.measured))
     return t, phase, omega, {"power": power}, bag.recorded, bag.custom
 
 
@@ -81,12 +94,14 @@ def bag_observation(path: Path, *, skip_s: float = 2.0, harmonics: int = 8,
 def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, block_s: float | None = None,
                      aes_stiffness: float | None = None, pes_stiffness: float | None = None,
                      power: str = "auto", stamps: Stamps = "header", measured_delay_s: float = 0.0,
+                     command_topic: str | None = None, measured_topic: str | None = None,
+                     command_joints: tuple[str, str] = COMMAND_JOINTS, measured_joint: str = "motor",
                      ) -> list[HarmonicObservation]:
     """The bag's harmonic observations: the whole steady part, or one per ``block_s`` [s] block.
 
     ``power``: ``twin`` (the twin's signals), ``measured`` (a real fish's measured power alone,
     over the motor angle its commands give), ``auto`` (measured if the bag records it);
-    ``stamps`` and ``measured_delay_s`` as in :func:`fish_twin.bag.measured.read_measured_bag`.
+    ``stamps``, ``measured_delay_s``, the topics and joints as in :func:`fish_twin.bag.measured.read_measured_bag`.
     Blocks are named ``<bag>#<k>`` with group ``<bag>`` (cross-validation units); raises
     :class:`BagError` saying why not.
     """
@@ -96,8 +111,12 @@ def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, blo
         raise BagError(f"harmonics must be >= 1, got {harmonics}")
     if power not in ("auto", "twin", "measured"):
         raise BagError(f"power must be auto, twin or measured, got {power!r}")
-    if power == "measured" or (power == "auto" and has_measured_power(path)):
-        t, phase, omega, values, stats, custom = _measured_series(path, stamps, measured_delay_s)
+    named = command_topic is not None or measured_topic is not None
+    if power == "measured" or (power == "auto" and (named or has_measured_power(path))):
+        bag = read_measured_bag(path, stamps=stamps, measured_delay_s=measured_delay_s, command_topic=command_topic,
+                                measured_topic=measured_topic, command_joints=command_joints,
+                                measured_joint=measured_joint)
+        t, phase, omega, values, stats, custom = _measured_series(bag)
     else:
         t, phase, omega, values, stats, custom = _twin_series(path)
     keep = t >= skip_s

@@ -7,7 +7,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fish_twin.cli.options import CliError, emit, finite_float, model_options, nonnegative_float, positive_int
+from fish_twin.cli.options import (
+    CliError,
+    emit,
+    finite_float,
+    joint_pair,
+    model_options,
+    nonnegative_float,
+    positive_int,
+)
 from fish_twin.model.params import FishParams, Hydrodynamics, load_params
 
 __all__ = ["add_bag_commands", "simulate_bag"]
@@ -56,7 +64,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
         analysis = analyze_measured_bag(args.bag, params=params, aes_stiffness=args.aes_stiffness, skip_s=args.skip_s,
                                         stamps=args.stamps, measured_joint=args.measured_joint,
-                                        command_joints=(args.command_joints[0], args.command_joints[1]),
+                                        command_joints=args.command_joints,
                                         cycles=args.window_cycles, measured_delay_s=args.measured_delay_s,
                                         command_topic=args.command_topic, measured_topic=args.measured_topic)
     else:
@@ -91,13 +99,6 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-def _joint_pair(text: str) -> tuple[str, str]:
-    names = [x.strip() for x in text.split(",")]
-    if len(names) != 2 or not all(names) or names[0] == names[1]:
-        raise argparse.ArgumentTypeError(f"expected two different joint names MOTOR,REEL, got {text!r}")
-    return names[0], names[1]
-
-
 def add_bag_commands(sub: Any) -> None:
     """Register ``analyze`` and ``bag recover`` on the ``fish-twin`` subparsers."""
     p = sub.add_parser("analyze", help="power statistics and κ1* recomputed from a bag",
@@ -122,7 +123,7 @@ def add_bag_commands(sub: Any) -> None:
                         "time (clocks not synchronised, unstamped commands); a Float64 power is always by receive time")
     p.add_argument("--measured-joint", default="motor", metavar="NAME",
                    help="measured: the motor's joint in motor/state_measured (other joints are left out)")
-    p.add_argument("--command-joints", type=_joint_pair, default=("motor", "reel"), metavar="MOTOR,REEL",
+    p.add_argument("--command-joints", type=joint_pair, default=("motor", "reel"), metavar="MOTOR,REEL",
                    help="measured: the names of the motor and reel joints in reel/command")
     p.add_argument("--measured-delay-s", type=finite_float, default=0.0, metavar="S",
                    help="measured: how much later than the motor's instant a measurement is timed (transport, a "

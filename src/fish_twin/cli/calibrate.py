@@ -41,7 +41,14 @@ from fish_twin.cli.calibrate_cv import (
     fit_with_cv,
     prior_from_args,
 )
-from fish_twin.cli.options import add_model_options, finite_float, model_params, nonnegative_float, positive_float
+from fish_twin.cli.options import (
+    add_model_options,
+    finite_float,
+    joint_pair,
+    model_params,
+    nonnegative_float,
+    positive_float,
+)
 from fish_twin.model.errors import FishTwinError
 from fish_twin.model.params import load_params, params_from_mapping, params_to_mapping
 
@@ -137,7 +144,11 @@ def _observations(args: argparse.Namespace) -> tuple[HarmonicObservation, ...]:
                  for o in bag_observations(b, skip_s=args.skip_s, harmonics=args.harmonics, block_s=args.bag_block_s,
                                            aes_stiffness=args.bag_aes_stiffness, pes_stiffness=args.bag_pes_stiffness,
                                            power=args.bag_power, stamps=args.bag_stamps,
-                                           measured_delay_s=args.bag_measured_delay_s))
+                                           measured_delay_s=args.bag_measured_delay_s,
+                                           command_topic=args.bag_command_topic,
+                                           measured_topic=args.bag_measured_topic,
+                                           command_joints=args.bag_command_joints,
+                                           measured_joint=args.bag_measured_joint))
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -336,6 +347,13 @@ def add_calibration_commands(sub: Any) -> None:
                    help="measured bags: time commands and measurements by header stamps or by receive time")
     p.add_argument("--bag-measured-delay-s", type=finite_float, default=0.0, metavar="S",
                    help="measured bags: how much later than the motor's instant a measurement is timed")
+    p.add_argument("--bag-command-topic", metavar="TOPIC", help="measured bags: the commands' topic")
+    p.add_argument("--bag-measured-topic", metavar="TOPIC",
+                   help="measured bags: the measured power's topic (a JointState or a Float64)")
+    p.add_argument("--bag-command-joints", type=joint_pair, default=("motor", "reel"), metavar="MOTOR,REEL",
+                   help="measured bags: the motor's and reel's joints in the commands")
+    p.add_argument("--bag-measured-joint", default="motor", metavar="NAME",
+                   help="measured bags: the motor's joint in a measured JointState")
     p.add_argument("--bag-aes-stiffness", type=nonnegative_float, default=None, metavar="N_M",
                    help="the bags' installed κ1 (default: their motor/power_stats or metadata)")
     p.add_argument("--bag-pes-stiffness", type=positive_float, default=None, metavar="N_M",

@@ -21,8 +21,8 @@ from fish_twin.model.params import ChordLength, FishParams, Hydrodynamics, Model
 from fish_twin.model.stiffness import aes_stiffness, pes_stiffness
 
 __all__ = ["CliError", "add_aes", "add_model_options", "add_pes", "aes_from_args", "emit", "finite_float",
-           "model_options", "model_params", "nonnegative_float", "pes_from_args", "positive_float", "positive_int",
-           "refuse_existing", "value_list"]
+           "joint_pair", "model_options", "model_params", "nonnegative_float", "pes_from_args", "positive_float",
+           "positive_int", "refuse_existing", "value_list"]
 
 
 class CliError(FishTwinError):
@@ -49,6 +49,14 @@ def finite_float(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} must be finite")
     return value
+
+
+def joint_pair(text: str) -> tuple[str, str]:
+    """argparse type: two different joint names ``MOTOR,REEL``."""
+    names = [x.strip() for x in text.split(",")]
+    if len(names) != 2 or not all(names) or names[0] == names[1]:
+        raise argparse.ArgumentTypeError(f"expected two different joint names MOTOR,REEL, got {text!r}")
+    return names[0], names[1]
 
 
 def positive_int(text: str) -> int:

@@ -2,7 +2,8 @@
 
 1. BagWriter's sustained write rate (pre-serialized 1 kHz JointState), MCAP and sqlite3.
 2. ``simulate --bag``: 60 s of the twin at 1 kHz, real-time factor.
-3. ``analyze`` of that 60 s bag: wall time.
+3. ``analyze`` of that 60 s bag: wall time; and ``analyze --measured-topic /fish/motor/state`` (the
+   twin's motor state read as a real fish's measured one, paired with the commands): wall time.
 4. bag_recorder beside the live graph (run_twin --record) for --seconds: its CPU, and the share
    of each 1 kHz stream recorded (messages in the bag / stamps spanned between the first and the
    last recorded message).
@@ -25,6 +26,7 @@ from bench_common import cpu_seconds, running_graph, save_report
 from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.analyze import analyze_bag
+from fish_twin.bag.measured import analyze_measured_bag
 from fish_twin.bag.simulate import write_simulated_bag
 from fish_twin.bag.writer import BagWriter, typestore
 from fish_twin.model.params import load_params
@@ -100,6 +102,14 @@ def main() -> int:
         analysis = analyze_bag(tmp / "sim")
         report["analyze_60s_s"] = time.perf_counter() - t0
         print(f"analyze 60 s bag: {report['analyze_60s_s']:.2f} s ({analysis.summary['windows']} windows)")
+        t0 = time.perf_counter()
+        measured = analyze_measured_bag(tmp / "sim", measured_topic="/fish/motor/state")
+        report["analyze_measured_60s_s"] = time.perf_counter() - t0
+        report["analyze_measured_kappa1_rel_diff"] = (measured.summary["aes_stiffness_optimal"]
+                                                      / analysis.summary["aes_stiffness_optimal"] - 1.0)
+        print(f"analyze --power measured, the same bag: {report['analyze_measured_60s_s']:.2f} s "
+              f"({measured.summary['windows']} windows; κ1* {report['analyze_measured_kappa1_rel_diff']:+.2e} "
+              "against the twin analysis)")
         live = recorder_run(tmp, args.seconds)
         report.update(live)
         shares = ", ".join(f"{k} {100 * v:.3f} %" for k, v in live["recorded_share"].items())

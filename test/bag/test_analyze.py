@@ -125,3 +125,18 @@ def test_undecodable_and_short_messages_are_left_out(sim_bag: Path, tmp_path: Pa
     assert damaged["power_source"] == clean["power_source"] == "twin"        # auto: no measured power recorded
     assert damaged["samples"] == clean["samples"]
     assert damaged["aes_stiffness_optimal"] == pytest.approx(clean["aes_stiffness_optimal"], rel=1e-12)
+
+
+def test_the_twins_own_motor_state_read_as_a_measurement_gives_the_same_optimum(sim_bag: Path, capsys) -> None:
+    """``--measured-topic /fish/motor/state``: the twin's P = T_m ω taken as measured, paired with B from the
+    recorded commands (the drive estimated as tail_dynamics does), gives the twin analysis's κ1*."""
+    capsys.readouterr()
+    assert main(["analyze", str(sim_bag)]) == 0
+    twin = yaml.safe_load(capsys.readouterr().out)
+    assert main(["analyze", str(sim_bag), "--measured-topic", "/fish/motor/state"]) == 0
+    measured = yaml.safe_load(capsys.readouterr().out)
+    assert measured["power_source"] == "measured" and measured["command_topic"] == "/fish/reel/command"
+    assert measured["aes_stiffness_source"] == twin["aes_stiffness_source"] == "motor/power_stats"
+    print(f"κ1*: twin {twin['aes_stiffness_optimal']:.8f}, measured {measured['aes_stiffness_optimal']:.8f}")
+    assert measured["aes_stiffness_optimal"] == pytest.approx(twin["aes_stiffness_optimal"], rel=1e-9)
+    assert measured["variance_rigid"] == pytest.approx(twin["variance_rigid"], rel=1e-6)

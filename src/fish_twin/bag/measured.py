@@ -192,7 +192,8 @@ def _topics(topics: dict[str, str], counts: Counter[str], path: Path, command_to
                            "other names: --command-topic, --measured-topic)")
         ns, commands, measured = found
     else:
-        commands = command_topic or (found[1] if found else "")
+        candidates = sorted(t for t in topics if t.endswith(suffix))
+        commands = command_topic or (found[1] if found else candidates[0] if len(candidates) == 1 else "")
         measured = measured_topic or (found[2] if found else "")
         if not commands or not measured:
             raise BagError(f"{path}: give both --command-topic and --measured-topic (topics: {have})")

@@ -8,6 +8,7 @@ motor driver samples on its own instants at another rate, with noise.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -278,3 +279,16 @@ def test_calibration_from_a_real_fishs_measured_bags_recovers_it(params: FishPar
         assert got == pytest.approx(true, rel=0.01), name
     real = tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal
     assert tune(fitted, F_HZ, fish.pes_stiffness).aes_stiffness_optimal == pytest.approx(real, rel=0.01)
+    # Cross-validated over 2 s blocks, one group per bag (issue 12): the blocks and their groups come
+    # from the measured bags as from the twin's; the choice and the held-out errors are recorded.
+    cv_out = tmp_path / "cv.yaml"
+    assert main([*argv[:-2], "--cv", "groups", "--bag-block-s", "2", "--prior-width", "0.7",
+                 "--prior-strength", "0,3", "--out", str(cv_out)]) == 0, capsys.readouterr().err
+    assert "leave one group out, 2 folds over 4 units" in capsys.readouterr().out     # 2 blocks of each 6 s
+    cv_fit = load_params(cv_out)
+    cv = json.loads(cv_fit.provenance["cross_validation"])
+    assert sorted(cv["held_out_errors"]) == sorted(f"{b.name}#{k}" for b in bags for k in range(2))
+    # The other bag predicts each held-out one to ~0.1 % (the start: 9 %); no prior helps data this good.
+    assert cv["chosen_strength"] == 0.0 and cv["cv_error"]["0"] < 0.01 < cv["cv_error"]["3"]
+    assert cv_fit.fin_link.normal_drag_area == pytest.approx(fish.fin_link.normal_drag_area, rel=0.02)
+    assert cv_fit.fin_link.mass == pytest.approx(fish.fin_link.mass, rel=0.02)

@@ -57,14 +57,16 @@ def true_power(fish: FishParams, seconds: float, rate_hz: float, omega: float = 
 def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controller_offset_s: float = 0.0,
                         seconds: float = 8.0, seed: int = 0, measured_delay_s: float = 2e-4,
                         frequency_hz: float = F_HZ, names: tuple[str, str, str, str] = (
-                            "/fish/reel/command", "/fish/motor/state_measured", "motor", "reel")) -> None:
+                            "/fish/reel/command", "/fish/motor/state_measured", "motor", "reel"),
+                        reel_only: bool = False) -> None:
     """A bag of /fish/reel/command (1 kHz, degraded) and the measured power (500 Hz, 3 % noise).
 
     ``measured``: "state" (motor/state_measured, stamped on the driver's clock, with an encoder
     joint beside the motor's) or "power" (motor/power_measured, Float64, unstamped). The
     controller's stamps run ``controller_offset_s`` ahead of the driver's and the recorder's clock; a
     measurement reaches the recorder ``measured_delay_s`` (± a quarter of it) after its instant.
-    ``names``: the commands' topic, the measured state's topic, the motor's and the reel's joints.
+    ``names``: the commands' topic, the measured state's topic, the motor's and the reel's joints;
+    ``reel_only``: the commands carry the reel joint alone (φD, φ̇D), as a reel servo's controller would.
     """
     command_topic, state_topic, motor_joint, reel_joint = names
     rng = np.random.default_rng(seed)
@@ -92,8 +94,11 @@ def write_real_fish_bag(path: Path, fish: FishParams, *, measured: str, controll
         phi = (omega * t) % (2 * math.pi)
         reel = reel_from_motor(phi, omega, a)
         t_ns = T0_NS + round(t * 1e9)
-        cdr = joints(t_ns + offset_ns, [motor_joint, reel_joint], [phi, float(reel.angle)],
-                     [omega, float(reel.rate)], [])
+        if reel_only:
+            cdr = joints(t_ns + offset_ns, [reel_joint], [float(reel.angle)], [float(reel.rate)], [])
+        else:
+            cdr = joints(t_ns + offset_ns, [motor_joint, reel_joint], [phi, float(reel.angle)],
+                         [omega, float(reel.rate)], [])
         receive = t_ns + round(abs(rng.normal(3e-4, 1e-4)) * 1e9)
         events.append((receive, command_topic, cdr))
         if rng.random() < 0.01:
@@ -157,6 +162,20 @@ def test_a_real_fish_bag_gives_the_real_fishs_optimum(params: FishParams, tmp_pa
     assert summary["aes_stiffness_source"] == "bag metadata"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["power.png", "summary.yaml", "variance.png",
                                                                    "windows.csv"]
+
+
+def test_reel_only_commands_give_the_motor_angle_and_the_optimum(params: FishParams, tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """A controller that commands the reel alone (φD, φ̇D): the motor angle and speed come from M1's inverse,
+    as in tail_dynamics, and the windows and κ1* are the real fish's."""
+    fish = real_fish(params)
+    bag = tmp_path / "bag"
+    write_real_fish_bag(bag, fish, measured="state", reel_only=True)
+    summary = analyse(capsys, str(bag), "--skip-s", "2")
+    print(f"reel only: κ1* {summary['aes_stiffness_optimal']:.4f}, {summary['windows']} windows")
+    assert summary["windows"] >= 5
+    assert summary["aes_stiffness_optimal"] == pytest.approx(tune(fish, F_HZ, fish.pes_stiffness).aes_stiffness_optimal,
+                                                             rel=0.02)
 
 
 def test_unsynchronised_clocks_are_analysed_by_receive_time(params: FishParams, tmp_path: Path,

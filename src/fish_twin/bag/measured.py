@@ -116,8 +116,9 @@ def measured_windows(commands: list[Command], measured: list[tuple[float, float]
         b = np.asarray(drive.beta, dtype=float) * np.asarray(drive.beta_rate, dtype=float)
         inside = np.flatnonzero((m_t >= t[0]) & (m_t <= t[-1]) & ~taken)
         taken[inside] = True
-        power = MeasuredPower(cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness,
-                              history=max(5000, t.size))
+        # Fed in time order, a measurement is paired as soon as the commands pass it: the live
+        # node's history of 5000 rows is ample, and bounds the memory of a long recording.
+        power = MeasuredPower(cycles, aes_stiffness=aes_stiffness, pes_stiffness=pes_stiffness)
         j = 0
         for i in range(t.size):
             run.windows += power.add_tail(float(t[i]), float(phi[i] % TWO_PI), float(omega[i]), float(b[i]))

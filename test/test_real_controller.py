@@ -39,7 +39,7 @@ from fish_twin.nodes.qos import latched_qos, reliable_qos
 from fish_twin.nodes.telemetry.stream import StreamMonitor
 
 from .graph_process import alive, running_graph
-from .ros_helpers import pace, ros_context, spin_until, until_done_or_stalled
+from .ros_helpers import header_stamp_ns, pace, ros_context, spin_until, until_done_or_stalled
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(200)]
 
@@ -76,6 +76,7 @@ class Peer:
         self.node = Node("controller", context=context)
         self.pub = self.node.create_publisher(JointState, "/fish/reel/command", qos)
         self.tail_states = 0
+        self.first_tail_stamp_ns = 0              # stamp of the first tail state received
         self.tail_states_lost = 0                 # reported lost by DDS (the writer gave them up)
         self.windows: list[PowerStats] = []
         self.sent_stamps_ns: list[int] = []
@@ -96,7 +97,9 @@ class Peer:
         except ExternalShutdownException:       # the context ended under it: the test is over
             pass
 
-    def _on_tail(self, _: bytes) -> None:
+    def _on_tail(self, data: bytes) -> None:
+        if not self.tail_states:
+            self.first_tail_stamp_ns = header_stamp_ns(data)
         self.tail_states += 1
 
     def _on_lost(self, event) -> None:
@@ -231,15 +234,22 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
                 if lost == 0:
                     assert reported_rate == pytest.approx(replayed.rate_hz, rel=0.01)
             assert int(values["commands_missing"]) <= lost + sent.missing + 0.01 * n
-            # Every state tail_dynamics published reached the reliable subscriber here.
+            # Every state tail_dynamics published from the first one this reliable subscriber got reached it.
+            # Under the hog, tail_dynamics' writer can match this reader after the reader saw the writer
+            # (a clean CI run: 4489 of 4490, none reported lost): volatile states sent before that are not
+            # its to get, at most one per command sent before the first state it got.
             # It takes each in Python beside the loop and the hog, and can be seconds behind its DDS reader:
             # waited for while it catches up.
             at_check, t_check = peer.tail_states, time.monotonic()
-            assert until_done_or_stalled(twin.spin_until, lambda: peer.tail_states == published(
-                last("tail_dynamics")), lambda: peer.tail_states), (
-                peer.tail_states, f"{peer.tail_states_lost} reported lost", last("tail_dynamics"))
+            early = sum(1 for stamp in peer.sent_stamps_ns if stamp < peer.first_tail_stamp_ns)
+            assert early <= 20, (early, peer.first_tail_stamp_ns, peer.sent_stamps_ns[:3])
+            assert until_done_or_stalled(twin.spin_until, lambda: peer.tail_states >= published(
+                last("tail_dynamics")) - early, lambda: peer.tail_states), (
+                peer.tail_states, early, f"{peer.tail_states_lost} reported lost", last("tail_dynamics"))
+            assert peer.tail_states <= published(last("tail_dynamics"))
             print(f"tail states here: {at_check} of {published(last('tail_dynamics'))} at the check, "
-                  f"all {time.monotonic() - t_check:.1f} s later")
+                  f"{peer.tail_states} {time.monotonic() - t_check:.1f} s later; {early} commands sent before "
+                  "the first state it got")
             assert int(values["commands_accepted"]) > 0.95 * n
             assert_windows_match(params, steady(peer), f_hz, least=3)
             peer.executor.shutdown()

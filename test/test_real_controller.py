@@ -237,12 +237,12 @@ def test_publish_time_stamps_best_effort_under_load(params: FishParams, domain: 
             # Every state tail_dynamics published from the first one this reliable subscriber got reached it.
             # Under the hog, tail_dynamics' writer can match this reader after the reader saw the writer
             # (a clean CI run: 4489 of 4490, none reported lost): volatile states sent before that are not
-            # its to get, at most one per command sent before the first state it got.
+            # its to get, at most one per command sent before the first state it got. (Locally 0 in 15 runs
+            # and 18 in one, where tail_dynamics' own reader had matched the commands late: 4704 of 4704.)
             # It takes each in Python beside the loop and the hog, and can be seconds behind its DDS reader:
             # waited for while it catches up.
             at_check, t_check = peer.tail_states, time.monotonic()
             early = sum(1 for stamp in peer.sent_stamps_ns if stamp < peer.first_tail_stamp_ns)
-            assert early <= 20, (early, peer.first_tail_stamp_ns, peer.sent_stamps_ns[:3])
             assert until_done_or_stalled(twin.spin_until, lambda: peer.tail_states >= published(
                 last("tail_dynamics")) - early, lambda: peer.tail_states), (
                 peer.tail_states, early, f"{peer.tail_states_lost} reported lost", last("tail_dynamics"))

@@ -50,8 +50,8 @@ from fish_twin.live.power_window import PowerStats
 from fish_twin.model.kinematics import drive_from_motor
 from fish_twin.model.params import FishParams
 
-__all__ = ["MeasuredBag", "MeasuredRun", "Stamps", "analyze_measured_bag", "has_measured_power", "measured_motion",
-           "measured_windows", "pairing_error", "read_measured_bag"]
+__all__ = ["MeasuredBag", "MeasuredRun", "Stamps", "analyze_measured_bag", "has_measured_power", "installed_stiffness",
+           "measured_motion", "measured_windows", "pairing_error", "read_measured_bag"]
 
 Stamps = Literal["header", "receive"]
 TWO_PI = 2.0 * math.pi
@@ -240,22 +240,26 @@ def _measured(reader: Any, topic: str, state: bool, stamps: Stamps, joint: str, 
     return out
 
 
-def _installed(given: float | None, recorded: list[PowerStats], custom: dict[str, str], path: Path
-               ) -> tuple[float, str]:
-    """The installed κ1 [N m] (one for the whole recording) and where it came from."""
+def installed_stiffness(given: float | None, recorded: list[PowerStats], custom: dict[str, str], path: Path,
+                        option: str = "--aes-stiffness") -> tuple[float, str]:
+    """The installed κ1 [N m], one for the whole recording, and where it came from.
+
+    ``given``, else the recorded ``motor/power_stats`` windows' (refused if they differ), else the
+    bag's metadata; else :class:`BagError` naming ``option``, the command-line way to give it.
+    """
     if given is not None:
         return given, "given"
-    values = sorted({w.aes_stiffness for w in recorded})
-    if len(values) == 1:
-        return values[0], MOTOR_POWER_STATS.name
+    values = sorted({round(w.aes_stiffness, 12) for w in recorded})
     if len(values) > 1:
         raise BagError(f"{path}: the installed AES stiffness changed during the recording ({values} N m in "
-                       f"{MOTOR_POWER_STATS.name}): pass --aes-stiffness for the span you analyse")
+                       f"{MOTOR_POWER_STATS.name}): pass {option} for the span you analyse")
+    if recorded:
+        return recorded[-1].aes_stiffness, MOTOR_POWER_STATS.name
     default = float(custom.get("fish_twin.aes_stiffness", "nan"))
     if math.isfinite(default):
         return default, "bag metadata"
     raise BagError(f"{path}: installed AES stiffness unknown (no {MOTOR_POWER_STATS.name}, no metadata): "
-                   "pass --aes-stiffness")
+                   f"pass {option}")
 
 
 @dataclass
@@ -275,7 +279,7 @@ class MeasuredBag:
 
     def installed(self, given: float | None) -> tuple[float, str]:
         """The installed κ1 [N m] for the whole recording, and where it came from."""
-        return _installed(given, self.recorded, self.custom, self.path)
+        return installed_stiffness(given, self.recorded, self.custom, self.path)
 
 
 def read_measured_bag(path: Path, *, stamps: Stamps = "header", measured_joint: str = "motor",

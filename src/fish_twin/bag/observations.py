@@ -23,6 +23,7 @@ from fish_twin.bag.measured import (
     MeasuredBag,
     Stamps,
     has_measured_power,
+    installed_stiffness,
     measured_motion,
     pairing_error,
     read_measured_bag,
@@ -128,18 +129,7 @@ def bag_observations(path: Path, *, skip_s: float = 2.0, harmonics: int = 8, blo
     if not f > 0 or float(np.std(omega)) > _STEADY_FREQUENCY * float(np.mean(omega)):
         raise BagError(f"{path}: the motor speed is not steady after {skip_s:g} s "
                        f"(mean {np.mean(omega):.4g}, std {np.std(omega):.3g} rad/s): use a bag at one frequency")
-    k1 = aes_stiffness
-    if k1 is None:
-        installed = {round(s.aes_stiffness, 12) for s in stats}
-        if len(installed) > 1:
-            raise BagError(f"{path}: the installed AES stiffness changes during the bag ({sorted(installed)})")
-        if installed:
-            k1 = stats[-1].aes_stiffness
-        elif "fish_twin.aes_stiffness" in custom:
-            k1 = float(custom["fish_twin.aes_stiffness"])
-        else:
-            raise BagError(f"{path}: installed AES stiffness unknown (no motor/power_stats, no metadata): "
-                           "give it (calibrate --bag-aes-stiffness)")
+    k1, _ = installed_stiffness(aes_stiffness, stats, custom, path, option="calibrate --bag-aes-stiffness")
     k2 = pes_stiffness
     if k2 is None:
         if stats:

@@ -22,6 +22,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from fish_twin.bag.errors import BagError
+from fish_twin.bag.reader import bag_paths, open_reader
 from fish_twin.interfaces import MOTOR_POWER_STATS, MOTOR_STATE, TAIL_JOINT_STATES, TAIL_WRENCH, stamp_ns
 from fish_twin.live.power_window import POWER_STATS_FIELDS, PowerStats, PowerWindow
 from fish_twin.model.analysis import TuneResult, tune_from_quadratic
@@ -41,21 +42,6 @@ class BagAnalysis:
     summary: dict[str, Any]
     windows: list[PowerStats]
     series: dict[str, np.ndarray]
-
-
-def bag_paths(path: Path) -> list[Path]:
-    """A bag directory, or a directory of split parts (``part_*``)."""
-    path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path} does not exist")
-    if not path.is_dir():
-        raise BagError(f"{path} is not a bag directory")
-    if (path / "metadata.yaml").is_file():
-        return [path]
-    parts = sorted(p for p in path.iterdir() if p.is_dir() and (p / "metadata.yaml").is_file())
-    if not parts:
-        raise BagError(f"{path}: no metadata.yaml (a foreign or crashed bag? try 'fish-twin bag recover')")
-    return parts
 
 
 def custom_data(paths: list[Path]) -> dict[str, str]:
@@ -99,17 +85,6 @@ def _series(reader: AnyReader, topic: str, fields: int) -> tuple[np.ndarray, np.
     if not rows:
         raise BagError(f"{topic} holds no messages")
     return np.asarray(stamps, dtype=np.int64), np.asarray(rows, dtype=float)
-
-
-def open_reader(path: Path) -> tuple[AnyReader, list[Path]]:
-    """An opened reader over the bag (or split parts) at ``path``, and the parts' paths."""
-    paths = bag_paths(path)
-    try:
-        reader = AnyReader(paths)
-        reader.open()
-    except Exception as exc:
-        raise BagError(f"{path}: cannot read the bag ({exc})") from None
-    return reader, paths
 
 
 def power_stats(reader: AnyReader, topic: str) -> list[PowerStats]:

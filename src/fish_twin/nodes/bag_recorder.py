@@ -18,7 +18,6 @@ predecessor's output: it is dropped (``sim_repeats_dropped`` in /diagnostics).
 from __future__ import annotations
 
 import functools
-import importlib
 import re
 import time
 from collections.abc import Sequence
@@ -52,6 +51,7 @@ from fish_twin.interfaces import (
 from fish_twin.model.params import FishParams, default_params_path
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.lockstep import LockstepAck
+from fish_twin.nodes.messages import message_class
 from fish_twin.nodes.parameters import ParamSpec
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.stamps import BurstClock
@@ -93,12 +93,6 @@ def bag_qos(profile: QoSProfile) -> Qos:
                else QosDurability.VOLATILE,
                deadline=zero, lifespan=zero, liveliness=QosLiveliness.AUTOMATIC,
                liveliness_lease_duration=zero, avoid_ros_namespace_conventions=False)
-
-
-def message_class(type_name: str) -> Any:
-    """``pkg/msg/Type`` → the Python message class."""
-    pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 class BagRecorder(TwinNode):

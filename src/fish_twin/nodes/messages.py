@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 from fish_twin.interfaces import COMMAND_JOINTS
 from fish_twin.live.command import Command, CommandRejected, joint_map
 from fish_twin.nodes.stamps import StampOrigin
 
-__all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map"]
+__all__ = ["COMMAND_JOINTS", "command_from_joint_state", "joint_map", "message_class"]
 
 
 def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | None = None,
@@ -30,3 +31,9 @@ def command_from_joint_state(msg: Any, origin: StampOrigin, receive_ns: int | No
     else:
         stamp = origin.seconds(msg.header.stamp)
     return Command.of_joints(stamp, values, joints)
+
+
+def message_class(type_name: str) -> Any:
+    """``pkg/msg/Type`` → the Python message class (ImportError/AttributeError if it is not installed)."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)

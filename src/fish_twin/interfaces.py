@@ -25,6 +25,7 @@ __all__ = [
     "MOTOR_STATE",
     "MOTOR_STATE_MEASURED",
     "NS_PER_S",
+    "PLAY_DONE",
     "RECORDED_ABSOLUTE",
     "RECORDED_INPUTS",
     "REEL_COMMAND",
@@ -126,6 +127,8 @@ the older of its last ack and every live consumer's); the consumer respawned in 
 after that stamp."""
 SIM_DONE = "[fish_twin] sim run complete:"
 """The line the commander prints once every consumer has acked the last command of a sim run."""
+PLAY_DONE = "[fish_twin] play done:"
+"""The line bag_player prints once it has published the last message of its bag."""
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.DIAGNOSTICS)
 """Every node's status."""
 

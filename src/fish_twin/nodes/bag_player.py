@@ -1,0 +1,308 @@
+"""bag_player: publishes a recorded bag's messages again, on the recording's own timing.
+
+What ``ros2 bag play`` does, for environments without rosbag2 (the PyPI wheels): a real fish's
+recorded commands (and its measured power) replayed into the twin, so the live graph runs on
+them (``run_twin.py --play BAG``). Which topics, the timing and ``restamp``:
+:mod:`fish_twin.bag.playback`. Messages go out as recorded (raw CDR, no re-serialization) from
+a thread of their own that sleeps to each message's due time (an rclpy timer per message
+would cost an executor wake-up each); the executor serves parameters, services and
+diagnostics. Each topic is published reliably (a reliable publisher matches best-effort and
+reliable subscriptions alike), transient-local if its recorded publishers all were.
+
+Services ``~/pause`` and ``~/resume`` (std_srvs/Trigger) hold and continue the playback;
+``rate`` may change while it plays. When the bag is played, the node prints
+:data:`~fish_twin.interfaces.PLAY_DONE` and stops (``exit_when_done``) or stays up.
+"""
+
+from __future__ import annotations
+
+import gc
+import queue
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from fish_twin.bag.errors import BagError
+from fish_twin.bag.playback import Pacer, PlayPlan, PlayTopic, shift_stamp
+from fish_twin.interfaces import NS_PER_S, PLAY_DONE
+from fish_twin.nodes.diagnostics import OK, WARN
+from fish_twin.nodes.messages import message_class
+from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.run import run_node
+from fish_twin.nodes.twin_node import TwinNode, guarded
+
+SPECS = (
+    ParamSpec("bag", "", "the bag directory to play (or a directory of split parts)", read_only=True),
+    ParamSpec("topics", "", "SRC[:=DST],… to play (DST relative to the namespace; default: the bag's "
+              "*/reel/command and that namespace's measured power, to reel/command, …)", read_only=True),
+    ParamSpec("rate", 1.0, "playback speed: recorded seconds per wall second", "-", 0.01, 100.0),
+    ParamSpec("start_offset_s", 0.0, "recorded seconds skipped at the start", "s", 0.0, 1e7, read_only=True),
+    ParamSpec("duration_s", 0.0, "recorded seconds played from there; 0 = to the end", "s", 0.0, 1e7,
+              read_only=True),
+    ParamSpec("restamp", False, "move every header stamp by one constant so the first reads as the wall time it "
+              "is published at (jitter and offsets between streams kept)", read_only=True),
+    ParamSpec("start_paused", False, "wait for ~/resume before the first message", read_only=True),
+    ParamSpec("await_subscribers", 0, "subscriptions matched on the first topic played before the first message "
+              "(the launcher sets its graph's count), waiting at most await_timeout_s", "subscriptions", 0, 1000,
+              read_only=True),
+    ParamSpec("exit_when_done", True, "stop the node once the bag is played (false: stay up, e.g. for a "
+              "transient-local topic's late joiners)", read_only=True),
+)
+
+LAG_WARN_S = 0.05
+"""A message published this much later than due makes the status WARN (the host cannot keep the pace)."""
+PREFETCH = 4096
+"""Messages read ahead of the playback by a reader thread (0: read in the publishing thread). Reading
+a bag goes chunk by chunk, and a chunk of a bag with many other topics took 10-20 ms to get through."""
+
+
+def _qos(topic: PlayTopic) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.transient_local
+                      else DurabilityPolicy.VOLATILE)
+
+
+class BagPlayer(TwinNode):
+    """The ``bag_player`` node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("bag_player", SPECS, **kwargs)
+        if not self.param("bag"):
+            raise ValueError("bag is required (the bag directory to play)")
+        try:
+            self.plan = PlayPlan(Path(self.param("bag")), self.param("topics"),
+                                 start_offset_s=self.param("start_offset_s"), duration_s=self.param("duration_s"))
+        except (BagError, ValueError) as exc:
+            raise ValueError(str(exc)) from None
+        self._pubs: list[Any] = []
+        self.skipped_topics: dict[str, str] = {}
+        for topic in self.plan.topics:
+            try:
+                cls = message_class(topic.type_name)
+            except (ImportError, AttributeError, ValueError) as exc:
+                self.skipped_topics[topic.source] = f"{topic.type_name} not installed ({exc})"
+                self._pubs.append(None)
+                continue
+            self._pubs.append(self.create_publisher(cls, topic.target, _qos(topic)))
+        if all(p is None for p in self._pubs):
+            self.plan.close()
+            raise ValueError(f"no topic of {self.plan.path} can be published: "
+                             + "; ".join(f"{k}: {v}" for k, v in self.skipped_topics.items()))
+        for source, why in self.skipped_topics.items():
+            self.diagnostics.refuse("unknown_type", f"{source} is not played: {why}")
+        self._first = next(i for i, p in enumerate(self._pubs) if p is not None)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._pacer: Pacer | None = None
+        self._start_paused = bool(self.param("start_paused"))
+        self._restamp = bool(self.param("restamp"))
+        self._shift_ns: int | None = None
+        self.published = [0] * len(self.plan.topics)
+        self.position_ns = 0
+        self.lag_max_s = 0.0
+        self.late = {1e-3: 0, 1e-2: 0}      # messages published more than 1 ms, 10 ms after due
+        self._lag_recent_s = 0.0
+        self.done = False
+        self.create_service(Trigger, "~/pause", self._on_pause)
+        self.create_service(Trigger, "~/resume", self._on_resume)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._thread = threading.Thread(target=self._run, name="bag_player", daemon=True)
+        self._thread.start()
+
+    def awaiting(self) -> list[str]:
+        """Besides the publishers awaited, ``await_subscribers`` matched on the first topic played."""
+        pub = self._pubs[self._first]
+        short = self.param("await_subscribers") - pub.get_subscription_count()
+        return super().awaiting() + ([f"{short} more subscriptions on {pub.topic_name}"] if short > 0 else [])
+
+    def _on_pause(self, request: Any, response: Any) -> Any:
+        with self._lock:
+            if self._pacer is None:
+                changed = not self._start_paused
+                self._start_paused = True
+            else:
+                changed = self._pacer.pause(time.monotonic())
+        response.success = changed
+        response.message = "paused" if changed else "already paused"
+        return response
+
+    def _on_resume(self, request: Any, response: Any) -> Any:
+        with self._lock:
+            if self._pacer is None:
+                changed = self._start_paused
+                self._start_paused = False
+            else:
+                changed = self._pacer.resume(time.monotonic())
+        self._wake.set()
+        response.success = changed
+        response.message = "playing" if changed else "not paused"
+        return response
+
+    def _on_parameters_set(self, params: list[Any]) -> None:
+        for p in params:
+            if p.name == "rate":
+                with self._lock:
+                    if self._pacer is not None:
+                        self._pacer.set_rate(float(p.value), time.monotonic())
+                self._wake.set()
+
+    def _wait_until(self, offset_ns: int) -> bool:
+        """Sleep until ``offset_ns`` is due (through pauses and rate changes); False if stopping."""
+        while not self._stop.is_set() and self.context.ok():
+            with self._lock:
+                assert self._pacer is not None
+                wait = self._pacer.due_s(offset_ns) - time.monotonic()
+            if wait <= 0:
+                return True
+            self._wake.wait(min(wait, 0.1))
+            self._wake.clear()
+        return False
+
+    def _read_ahead(self, out: queue.Queue[tuple[int, int, bytes] | BaseException | None]) -> None:
+        """Put the bag's messages into ``out`` (then None; an exception if the bag cannot be read on)."""
+        try:
+            for item in self.plan.messages():
+                while not self._stop.is_set():
+                    try:
+                        out.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+            out.put(None)
+        except Exception as exc:
+            out.put(exc)
+
+    def _messages(self) -> Iterator[tuple[int, int, bytes]]:
+        """The plan's messages, read ahead from now on by a thread of their own (:data:`PREFETCH`)."""
+        if PREFETCH <= 0:
+            return self.plan.messages()
+        ahead: queue.Queue[tuple[int, int, bytes] | BaseException | None] = queue.Queue(maxsize=PREFETCH)
+        threading.Thread(target=self._read_ahead, args=(ahead,), name="bag_player_reader", daemon=True).start()
+
+        def taken() -> Iterator[tuple[int, int, bytes]]:
+            while not self._stop.is_set():
+                try:
+                    item = ahead.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                if item is None:
+                    return
+                if isinstance(item, BaseException):
+                    raise item
+                yield item
+        return taken()
+
+    def _run(self) -> None:
+        messages = self._messages()          # the reader fills its queue meanwhile
+        deadline = time.monotonic() + float(self.param("await_timeout_s"))
+        while self.awaiting() and time.monotonic() < deadline and not self._stop.is_set() and self.context.ok():
+            self._stop.wait(0.01)
+        while self._start_paused and not self._stop.is_set() and self.context.ok():
+            self._wake.wait(0.1)
+            self._wake.clear()
+        # What start-up made (modules, message classes, the bag's index) is never scanned by the
+        # collector again: a full collection over it held every thread for 10-30 ms, and 20-30
+        # messages of an 8 s bag went out over 10 ms late (0-1 with this).
+        gc.freeze()
+        with self._lock:
+            self._pacer = Pacer(self.param("rate"), time.monotonic())
+        publish = guarded(self, self._publish)
+        try:
+            for offset_ns, index, raw in messages:
+                if not self._wait_until(offset_ns):
+                    return
+                publish(offset_ns, index, raw)
+        except Exception as exc:           # the bag cannot be read on (a damaged chunk): end the playback there
+            self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "
+                                    f"{self.position_ns / NS_PER_S:.3f} s ({type(exc).__name__}: {exc})")
+        self.done = True
+        self._finish()
+
+    def _publish(self, offset_ns: int, index: int, raw: bytes) -> None:
+        pub = self._pubs[index]
+        self.position_ns = offset_ns
+        if pub is None:
+            return
+        if self._restamp and self.plan.topics[index].stamped:
+            if self._shift_ns is None:
+                self._shift_ns = time.time_ns() - (self.plan.start_ns + offset_ns)
+            try:
+                raw = shift_stamp(raw, self._shift_ns)
+            except ValueError as exc:
+                self.diagnostics.refuse("bad_message", f"{self.plan.topics[index].source}: not restamped: {exc}")
+                return
+        pub.publish(raw)
+        self.published[index] += 1
+        with self._lock:
+            lag = time.monotonic() - self._pacer.due_s(offset_ns) if self._pacer is not None else 0.0
+        self._lag_recent_s = max(self._lag_recent_s, lag)
+        self.lag_max_s = max(self.lag_max_s, lag)
+        for bound in self.late:
+            if lag > bound:
+                self.late[bound] += 1
+
+    def _finish(self) -> None:
+        total = sum(self.published)
+        print(f"{PLAY_DONE} {total} messages of {self.plan.messages_total} over "
+              f"{self.plan.span_s:.3f} s of {self.plan.path}; {self.late[1e-3]} over 1 ms after due, "
+              f"{self.late[1e-2]} over 10 ms, latest {self.lag_max_s * 1e3:.1f} ms",
+              flush=True)
+        if self.param("exit_when_done"):
+            self.context.try_shutdown()
+
+    def on_shutdown(self) -> None:
+        """Stop the playback thread, close the bag and print the counters."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        self.plan.close()
+        if not self.done:
+            print(f"[fish_twin] bag_player stopped after {sum(self.published)} of {self.plan.messages_total} "
+                  f"messages ({self.position_ns / NS_PER_S:.3f} of {self.plan.span_s:.3f} s)", flush=True)
+
+    def destroy_node(self) -> None:
+        """Stop the playback thread, then destroy the node."""
+        self.on_shutdown()
+        super().destroy_node()
+
+    def diagnostic_report(self) -> tuple[int, str, dict[str, Any]]:
+        """The node's status for ``/diagnostics``: (level, message, values)."""
+        with self._lock:
+            paused = self._start_paused if self._pacer is None else self._pacer.paused
+            rate = self._pacer.rate if self._pacer is not None else self.param("rate")
+        lag, self._lag_recent_s = self._lag_recent_s, 0.0
+        state = "done" if self.done else "paused" if paused else "playing"
+        level, note = OK, ""
+        if lag > LAG_WARN_S and not self.done:
+            level, note = WARN, f"; {lag * 1e3:.0f} ms behind the recording's timing (host too slow for rate {rate:g})"
+        if self.skipped_topics:
+            level, note = WARN, note + f"; {len(self.skipped_topics)} topics not played (type not installed)"
+        values: dict[str, Any] = {
+            "state": state, "rate": rate, "position_s": self.position_ns / NS_PER_S, "span_s": self.plan.span_s,
+            "messages_published": sum(self.published), "messages_total": self.plan.messages_total,
+            "lag_max_s": self.lag_max_s, "late_over_1ms": self.late[1e-3], "late_over_10ms": self.late[1e-2],
+            "bag": str(self.plan.path)}
+        values.update({f"published {t.source} -> {t.target}": n for t, n in zip(self.plan.topics, self.published,
+                                                                                  strict=True)})
+        return level, (f"{state} {self.position_ns / NS_PER_S:.1f} of {self.plan.span_s:.1f} s of "
+                       f"{self.plan.path.name}" + note), values
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until the bag is played (``exit_when_done``) or a stop signal; the exit code."""
+    return run_node(BagPlayer, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,100 @@
+"""bag_player in-process: every message published as recorded, paced, paused and resumed, restamped."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from fish_twin.nodes.bag_player import BagPlayer
+from fish_twin.nodes.qos import reliable_qos
+
+from ..bag.test_playback import T0_NS, write_small_bag
+from ..ros_helpers import header_stamp_ns, ros_context, spin_until
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
+
+
+def _player(context, bag: Path, **params) -> BagPlayer:
+    overrides = [Parameter("bag", value=str(bag)), Parameter("await_subscribers", value=1),
+                 *(Parameter(k, value=v) for k, v in params.items())]
+    return BagPlayer(context=context, parameter_overrides=overrides, namespace="/fish")
+
+
+def _call(executor, node: Node, name: str) -> Trigger.Response:
+    client = node.create_client(Trigger, name)
+    assert spin_until(executor, client.service_is_ready, 15)
+    future = client.call_async(Trigger.Request())
+    assert spin_until(executor, future.done, 15)
+    return future.result()
+
+
+def test_plays_every_message_as_recorded_at_its_pace(tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe = Node("probe", context=context)
+        got: list[tuple[float, bytes]] = []
+        power: list[float] = []
+        probe.create_subscription(JointState, "/fish/reel/command", lambda m: got.append((time.monotonic(), m)),
+                                  reliable_qos(), raw=True)
+        probe.create_subscription(Float64, "/fish/motor/power_measured", lambda m: power.append(m.data),
+                                  reliable_qos())
+        executor.add_node(probe)
+        player = _player(context, bag, rate=2.0, start_paused=True, exit_when_done=False)
+        executor.add_node(player)
+        # Paused from the start: nothing comes until ~/resume, then the whole recording at ×2.
+        assert spin_until(executor, lambda: player._pubs[0].get_subscription_count() > 0, 15)
+        executor.spin_once(timeout_sec=0.3)
+        assert got == []
+        assert _call(executor, probe, "/fish/bag_player/resume").success
+        assert spin_until(executor, lambda: player.done and len(got) == 220 and len(power) == 100, 30)
+    assert [header_stamp_ns(raw) for _, raw in got][::11] == [T0_NS - 500_000_000 + k * 100_000_000
+                                                             for k in range(20)]     # stamps as recorded
+    assert power == [float(k) for k in range(0, 200, 2)]
+    # 1.99 recorded seconds at ×2: ~1 s between the first and the last command (a wide bound: a busy host)
+    assert 0.8 < got[-1][0] - got[0][0] < 2.0
+
+
+def test_pause_holds_the_stream_and_resume_continues_it(tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe = Node("probe", context=context)
+        got: list[int] = []
+        probe.create_subscription(JointState, "/fish/reel/command", lambda m: got.append(header_stamp_ns(m)),
+                                  reliable_qos(), raw=True)
+        executor.add_node(probe)
+        player = _player(context, bag, topics="/fish/reel/command:=reel/command", restamp=True,
+                         exit_when_done=False)
+        executor.add_node(player)
+        assert spin_until(executor, lambda: len(got) >= 20, 15)
+        assert _call(executor, probe, "/fish/bag_player/pause").success
+        assert not _call(executor, probe, "/fish/bag_player/pause").success      # already paused
+        spin_until(executor, lambda: False, 0.2)                                  # what was in flight
+        held = len(got)
+        spin_until(executor, lambda: False, 0.5)
+        assert len(got) == held and not player.done
+        assert _call(executor, probe, "/fish/bag_player/resume").success
+        assert spin_until(executor, lambda: player.done and len(got) == 220, 30)
+        status = player.diagnostic_report()
+    assert status[2]["state"] == "done" and status[2]["messages_published"] == 220
+    # restamp: one shift for all, so the first reads as the wall time it went out and the spacing stays
+    recorded = [T0_NS - 500_000_000 + k * 10_000_000 for k in range(200) for _ in range(2 if k % 10 == 0 else 1)]
+    shift = got[0] - recorded[0]
+    assert abs(got[0] - time.time_ns()) < 30 * 10**9
+    assert [s - shift for s in got] == recorded
+
+
+def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:
+    with ros_context() as (context, _, _):
+        with pytest.raises(ValueError, match="does not exist"):
+            _player(context, tmp_path / "missing")
+        with pytest.raises(ValueError, match="bag is required"):
+            BagPlayer(context=context)
+        with pytest.raises(ValueError, match="no topic /nope"):
+            _player(context, write_small_bag(tmp_path / "bag"), topics="/nope")

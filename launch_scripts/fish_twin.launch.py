@@ -1,6 +1,7 @@
 """The fish_twin graph for ``ros2 launch`` (a sourced ROS 2 installation with fish_twin installed).
 
     ros2 launch launch_scripts/fish_twin.launch.py namespace:=/fish frequency_hz:=6.0
+    ros2 launch launch_scripts/fish_twin.launch.py play:=bags/real_fish record:=bags/twin_on_it
 
 The node list comes from :data:`fish_twin.runtime.node_list.NODES`, the same list the embedded launcher
 (``launch_scripts/run_twin.py``) uses, and the parameter files are the same
@@ -37,6 +38,8 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("no_commander", default_value="false",
                               description="true: follow an external reel/command publisher"),
         DeclareLaunchArgument("record", default_value="", description="bag directory to record into"),
+        DeclareLaunchArgument("play", default_value="",
+                              description="a bag of a controller's commands to replay in the commander's place"),
         DeclareLaunchArgument("schedule", default_value="false",
                               description="true: variable-stiffness AES (stiffness_scheduler, motor_power follows)"),
         DeclareLaunchArgument("command_joints", default_value="motor,reel",
@@ -55,8 +58,13 @@ def generate_launch_description() -> LaunchDescription:
             overrides["command_joints"] = LaunchConfiguration("command_joints")
             overrides["command_stamps"] = LaunchConfiguration("command_stamps")
         condition = None
+        no_commander = PythonExpression(["'", LaunchConfiguration("no_commander"), "'.lower() == 'true' or '",
+                                         LaunchConfiguration("play"), "' != ''"])
         if entry.role is NodeRole.COMMANDER:
-            condition = UnlessCondition(LaunchConfiguration("no_commander"))
+            condition = UnlessCondition(no_commander)
+        elif entry.role is NodeRole.PLAYER:
+            overrides["bag"] = LaunchConfiguration("play")
+            condition = IfCondition(PythonExpression(["'", LaunchConfiguration("play"), "' != ''"]))
         elif entry.role is NodeRole.SCHEDULER:
             condition = IfCondition(LaunchConfiguration("schedule"))
         elif entry.role is NodeRole.RECORDER:

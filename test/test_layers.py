@@ -152,7 +152,7 @@ def test_the_ros_check_sees_through_helpers_and_packages() -> None:
 # scipy.optimize and numba (through model.stiffness or model.design) cost motor_power and the
 # reel commander ~2 s of start-up each, and every graph start waited for them.
 LIGHT_NODES = ["fish_twin.nodes.tail_dynamics", "fish_twin.nodes.motor_power", "fish_twin.nodes.reel_commander",
-               "fish_twin.nodes.bag_recorder"]
+               "fish_twin.nodes.bag_recorder", "fish_twin.nodes.bag_player"]
 HEAVY = frozenset({"scipy", "numba", "fish_twin.model.steady_state", "fish_twin.model.stiffness",
                    "fish_twin.model.design", "fish_twin.model.analysis"})
 

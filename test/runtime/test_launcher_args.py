@@ -56,3 +56,24 @@ def test_the_commander_waits_for_the_recorder_only_if_it_records_the_commands(it
     waits = launcher.discovery_waits(commander=True, schedule=False, record=True, recorder_on_commands=expected)
     assert f"reel_commander:await_subscribers:={1 + int(expected)}" in waits
     assert any(w.startswith("bag_recorder:await_publishers:=") for w in waits)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--play", "{tmp}/missing"], "does not exist"),
+    (["--play", "{tmp}/empty"], "no metadata.yaml"),
+    (["--play", "{bag}", "--frequency", "4"], "--frequency does not apply"),
+    (["--play", "{bag}", "--sim", "--profile", "0:2"], "--sim, --profile does not apply"),
+])
+def test_bad_play_options_exit_2_before_anything_starts(argv, message, tmp_path, capsys) -> None:
+    (tmp_path / "empty").mkdir()
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    args = [a.format(tmp=tmp_path, bag=bag) for a in argv]
+    assert launcher.main([*args, "--duration", "1"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_the_player_takes_the_commanders_place_and_waits_like_it() -> None:
+    waits = launcher.discovery_waits(commander=False, player=True, schedule=True, record=True)
+    assert "bag_player:await_subscribers:=3" in waits and not any(w.startswith("reel_commander") for w in waits)

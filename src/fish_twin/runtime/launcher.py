@@ -22,10 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from fish_twin.bag.errors import BagError
+from fish_twin.bag.reader import bag_paths
 from fish_twin.interfaces import (
     AES_STIFFNESS,
     MOTOR_POWER_STATS,
     MOTOR_STATE,
+    PLAY_DONE,
     REEL_COMMAND,
     SIM_DONE,
     TAIL_JOINT_STATES,
@@ -53,6 +56,9 @@ RECORDER_GRACE_S = 30.0
 """The same for the bag recorder: it writes what its queues still hold and closes the bag (the
 metadata.yaml readers need). At 1.5 s a loaded run killed it after it had closed its bag, and a
 clean CI run under Kilted left two bags without metadata.yaml (the launcher exited 0)."""
+PLAY_DRAIN_S = 1.0
+"""``--play``: seconds the graph runs on after the player's last message, for the states and power of
+the last commands to reach motor_power and the recorder before the stop (a chain takes ~1–5 ms)."""
 
 
 @dataclass
@@ -78,6 +84,7 @@ class Launcher:
         self._lock = threading.Lock()
         self._stopping = threading.Event()
         self.sim_done = threading.Event()          # the commander's sim run is complete
+        self.play_done = threading.Event()         # the player has published its whole bag
         self._scratch: tempfile.TemporaryDirectory[str] | None = None   # a replacement's DDS profile
 
     def _say(self, text: str) -> None:
@@ -92,6 +99,8 @@ class Launcher:
                 child.ready.set()
             elif line.startswith(SIM_DONE):
                 self.sim_done.set()
+            elif line.startswith(PLAY_DONE):
+                self.play_done.set()
             self._say(f"[{child.entry.name}] {line.rstrip()}")
 
     def start(self, child: Child, *, shared_memory: bool = True) -> None:
@@ -284,6 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --sim: command S seconds of simulated time, then stop once every consumer has it")
     ap.add_argument("--no-commander", action="store_true",
                     help="leave out reel_commander: follow an external reel/command publisher")
+    ap.add_argument("--play", type=Path, default=None, metavar="BAG",
+                    help="replay a recorded controller in the commander's place: the bag's reel/command and "
+                         "measured power on their recorded timing (bag_player; its parameters by --param "
+                         "bag_player:NAME:=VALUE: rate, topics, start_offset_s, duration_s, restamp); stop "
+                         "once it is played")
     ap.add_argument("--record", type=Path, default=None, metavar="DIR",
                     help="also run bag_recorder into the new bag directory DIR (must not exist)")
     ap.add_argument("--respawn", action="store_true", help="restart a node that dies")
@@ -336,13 +350,14 @@ def records_topic(overrides: Sequence[str], namespace: str, topic: Topic) -> boo
                           topic_regex=_given(overrides, "bag_recorder", "topic_regex") or "")
 
 
-def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_on_commands: bool = True) -> list[str]:
+def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_on_commands: bool = True,
+                    player: bool = False) -> list[str]:
     """Wall-time ``--param`` overrides by which the graph waits on DDS discovery, not on time.
 
     Each node's ready line waits for the publishers it takes from the others (motor_power the
     tail states and, with ``schedule``, the scheduler's setpoints; the recorder the chain), and
-    the commander's first command for every subscriber the graph has on reel/command (the recorder
-    only if ``recorder_on_commands``: :func:`records_topic`). A CI run
+    the commander's (or the player's) first command for every subscriber the graph has on reel/command
+    (the recorder only if ``recorder_on_commands``: :func:`records_topic`). A CI run
     whose motor_power (most likely) matched the scheduler ~4.4 s late installed its first κ1 at 4.378 s.
     """
     setpoints = [TUNER_AES_COMMAND, TUNER_AES_SETPOINT] if schedule else []
@@ -352,8 +367,11 @@ def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_o
         recorded = [TAIL_JOINT_STATES, MOTOR_STATE, MOTOR_POWER_STATS] + (
             [AES_STIFFNESS, TUNER_AES_SETPOINT] if schedule else [])
         waits.append(f"bag_recorder:await_publishers:='{','.join(t.name for t in recorded)}'")
+    subscribers = 1 + int(schedule) + int(record and recorder_on_commands)
     if commander:
-        waits.append(f"reel_commander:await_subscribers:={1 + int(schedule) + int(record and recorder_on_commands)}")
+        waits.append(f"reel_commander:await_subscribers:={subscribers}")
+    if player:
+        waits.append(f"bag_player:await_subscribers:={subscribers}")
     return waits
 
 
@@ -373,11 +391,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError as exc:
             print(f"run_twin: error: --command-joints: {exc}", file=sys.stderr)
             return 2
+    if args.play is not None:
+        clash = [name for name, given in (("--sim", args.sim), ("--frequency", args.frequency is not None),
+                                          ("--profile", args.profile is not None)) if given]
+        if clash:
+            print(f"run_twin: error: --play replaces the commander: {', '.join(clash)} does not apply",
+                  file=sys.stderr)
+            return 2
+        try:
+            bag_paths(args.play)
+        except BagError as exc:
+            print(f"run_twin: error: --play: {exc}", file=sys.stderr)
+            return 2
+        args.no_commander = True
+        # the launcher stops the graph once the player is done (PLAY_DONE); --param items still win
+        play = [f"bag_player:bag:={args.play.resolve()}", "bag_player:exit_when_done:=false"]
+    else:
+        play = []
     if args.command_stamps == "receive" and args.sim:
         print("run_twin: error: --command-stamps receive is for wall-time mode (--sim stamps on its own clock)",
               file=sys.stderr)
         return 2
-    overrides = controller_overrides(args.command_joints, args.command_stamps) + list(args.param)
+    overrides = controller_overrides(args.command_joints, args.command_stamps) + play + list(args.param)
     if args.frequency is not None:
         overrides.append(f"reel_commander:frequency_hz:={float(args.frequency)}")
     if args.profile is not None:
@@ -385,15 +420,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.schedule:
         overrides.append("motor_power:follow_aes_stiffness_command:=true")
     ns = args.namespace.rstrip("/")
-    if args.sim or not args.no_commander:
-        # Our own commander publishes reliably: its consumers subscribe reliably too (the default,
+    if args.sim or not args.no_commander or args.play is not None:
+        # Our own commander (and player) publishes reliably: its consumers subscribe reliably too (the default,
         # best effort, matches any real controller), so a consumer that falls behind gets its
         # commands late instead of never (CI lost some: 244 of 2000 motor/state stamps once, a
         # command on a frequency step another time); lockstep needs it to be lossless.
         for node in ("tail_dynamics", "stiffness_scheduler"):
             overrides.append(f"{node}:qos_overrides.{ns}/reel/command.subscription.reliability:=reliable")
     if not args.sim:
-        overrides += discovery_waits(commander=not args.no_commander, schedule=args.schedule,
+        overrides += discovery_waits(commander=not args.no_commander, player=args.play is not None,
+                                     schedule=args.schedule,
                                      record=args.record is not None,
                                      recorder_on_commands=records_topic(overrides, ns, REEL_COMMAND))
     if args.sim:
@@ -417,7 +453,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append(f"bag_recorder:output_dir:={args.record.resolve()}")
     entries = [e for e in NODES if not (args.no_commander and e.role is NodeRole.COMMANDER)
                and (e.role is not NodeRole.RECORDER or args.record is not None)
-               and (e.role is not NodeRole.SCHEDULER or args.schedule)]
+               and (e.role is not NodeRole.SCHEDULER or args.schedule)
+               and (e.role is not NodeRole.PLAYER or args.play is not None)]
     children = [Child(e, node_argv(e, namespace=args.namespace, params_file=args.params_file,
                                    fish_params=args.fish_params, sim=args.sim, overrides=overrides))
                 for e in entries]
@@ -431,13 +468,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         # wall time: the commander starts once the rest of the graph is connected (its first command
         # then waits for its own subscribers); in sim mode lockstep holds it until its consumers ack
-        launcher.start_all(last=() if args.sim else (NodeRole.COMMANDER,), ready_timeout_s=args.ready_timeout)
+        launcher.start_all(last=() if args.sim else (NodeRole.COMMANDER, NodeRole.PLAYER),
+                           ready_timeout_s=args.ready_timeout)
         if launcher.wait_ready(args.ready_timeout):
             launcher._say("[run_twin] all nodes ready")
         else:
             launcher._say(f"[run_twin] not every node was ready within {args.ready_timeout} s")
         until = None if args.duration is None else time.monotonic() + args.duration
-        code = launcher.watch(until, done=launcher.sim_done if args.sim_duration is not None else None)
+        done = launcher.play_done if args.play is not None else \
+            launcher.sim_done if args.sim_duration is not None else None
+        code = launcher.watch(until, done=done)
+        if args.play is not None and launcher.play_done.is_set() and code == 0:
+            launcher._say(f"[run_twin] played {args.play}: stopping in {PLAY_DRAIN_S:g} s")
+            code = launcher.watch(time.monotonic() + PLAY_DRAIN_S)
     finally:
         codes = launcher.stop_all()
         names = (c.entry.name for c in children)

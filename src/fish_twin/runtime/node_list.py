@@ -19,6 +19,8 @@ class NodeRole(str, enum.Enum):
     """Only to record (``--record``)."""
     SCHEDULER = "scheduler"
     """Only for a variable-stiffness AES (``--schedule``; motor_power then follows its setpoints)."""
+    PLAYER = "player"
+    """Only to replay a recorded controller (``--play BAG``), in the commander's place."""
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,7 @@ class NodeEntry:
 
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("bag_recorder", "fish_twin.nodes.bag_recorder", "fish-twin-bag-recorder", NodeRole.RECORDER),
+    NodeEntry("bag_player", "fish_twin.nodes.bag_player", "fish-twin-bag-player", NodeRole.PLAYER),
     NodeEntry("reel_commander", "fish_twin.nodes.reel_commander", "fish-twin-reel-commander", NodeRole.COMMANDER),
     NodeEntry("tail_dynamics", "fish_twin.nodes.tail_dynamics", "fish-twin-tail-dynamics", NodeRole.CORE),
     NodeEntry("motor_power", "fish_twin.nodes.motor_power", "fish-twin-motor-power", NodeRole.CORE),

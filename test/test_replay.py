@@ -1,0 +1,75 @@
+"""A real fish's recording replayed into the twin (``run_twin.py --play BAG``): the live graph runs on the
+controller's recorded commands and the motor's recorded measured power, the tuner answers for the real fish
+while it plays, the graph stops by itself once the bag is played, and its own recording analyses as the
+source does."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from fish_twin.bag.analyze import analyze_bag, open_reader
+from fish_twin.bag.measured import analyze_measured_bag
+from fish_twin.client import TwinClient
+from fish_twin.live.power_window import PowerSource
+from fish_twin.model.analysis import tune
+from fish_twin.model.params import FishParams
+
+from .bag.test_measured_analysis import F_HZ, real_fish, write_real_fish_bag
+from .graph_process import running_graph
+from .ros_helpers import private_domain
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
+
+
+def _count(path: Path, topic: str) -> int:
+    reader, _ = open_reader(path)
+    try:
+        return sum(c.msgcount for c in reader.connections if c.topic == topic)
+    finally:
+        reader.close()
+
+
+def test_a_real_fishs_bag_replayed_into_the_twin(params: FishParams, monkeypatch, tmp_path: Path) -> None:
+    domain = private_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    fish = real_fish(params)
+    source, replayed = tmp_path / "real_fish", tmp_path / "twin_on_it"
+    write_real_fish_bag(source, fish, measured="state", seconds=8.0)
+    with running_graph(domain, "--play", str(source), "--record", str(replayed),
+                       "--param", "motor_power:power_source:=measured",
+                       "--param", "stiffness_tuner:source:=measured") as graph:
+        assert graph.wait_for_line(r"all nodes ready", 60), graph.output()
+        with TwinClient() as twin:
+            stats = twin.wait_for_stats(count=2, timeout_s=30)
+            assert stats.power_source is PowerSource.MEASURED
+            report = twin.tune()
+        done = graph.wait_for_line(r"play done:", 60)
+        stopped = graph.wait_for_line(r"\[run_twin\] stopped; exit codes", 60)
+        assert done and stopped, graph.output()
+        code = graph.proc.wait(30)
+    assert code == 0 and set(re.findall(r"': (-?\d+|None)", stopped)) == {"0"}, stopped
+    played, total = (int(n) for n in re.search(r"(\d+) messages of (\d+)", done).groups())
+    assert played == total == _count(source, "/fish/reel/command") + _count(source, "/fish/motor/state_measured")
+    # Every command and measurement reached the recorder (best effort would have been allowed to lose some).
+    assert _count(replayed, "/fish/reel/command") == _count(source, "/fish/reel/command")
+    assert _count(replayed, "/fish/motor/state_measured") == _count(source, "/fish/motor/state_measured")
+    k2 = params.pes_stiffness
+    real = tune(fish, F_HZ, k2).aes_stiffness_optimal
+    own = tune(params, F_HZ, k2).aes_stiffness_optimal
+    assert report["power_source"] == "measured"
+    assert report["aes_stiffness_optimal"] == pytest.approx(real, rel=0.02)
+    # Offline, the twin's recording of the replay: the measured analysis is the source bag's (the same
+    # messages, by their stamps), and the twin's own tail and motor give the twin's model.
+    from_source = analyze_measured_bag(source, skip_s=2.0).summary["aes_stiffness_optimal"]
+    from_replay = analyze_measured_bag(replayed, skip_s=2.0).summary["aes_stiffness_optimal"]
+    twin_model = analyze_bag(replayed, skip_s=2.0).summary["aes_stiffness_optimal"]
+    print(f"κ1*: live {report['aes_stiffness_optimal']:.4f}, source bag {from_source:.6f}, replay's bag "
+          f"{from_replay:.6f}, real fish {real:.4f}; the twin's own {twin_model:.6f} (model {own:.6f})")
+    assert from_replay == pytest.approx(from_source, rel=1e-9)
+    assert from_source == pytest.approx(real, rel=0.02)
+    assert twin_model == pytest.approx(own, rel=1e-3)
+

@@ -17,7 +17,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.fish_twin-installed
 PYTEST_ARGS ?=
 
-.PHONY: install bytecode demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-startup bench-bags bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
+.PHONY: install bytecode demo demo-schedule test lint typecheck dockerlint bench bench-model bench-streams bench-graph bench-startup bench-bags bench-play bench-faults bench-calibrate bench-cv bench-design bench-sim bench-sim-ab bench-publish bench-chain bench-wall-ab clean
 
 install: $(STAMP)
 
@@ -90,7 +90,7 @@ dockerlint: install
 typecheck: install
 	$(BIN)/mypy
 
-bench: bench-model bench-design bench-streams bench-graph bench-startup bench-sim bench-publish bench-chain bench-bags bench-faults bench-calibrate bench-cv
+bench: bench-model bench-design bench-streams bench-graph bench-startup bench-sim bench-publish bench-chain bench-bags bench-play bench-faults bench-calibrate bench-cv
 
 bench-model: install
 	@mkdir -p bench/results
@@ -113,6 +113,10 @@ bench-startup: install
 bench-bags: install
 	@mkdir -p bench/results
 	$(BIN)/python bench/bench_bags.py --json bench/results/bags.json
+
+bench-play: install
+	@mkdir -p bench/results
+	$(BIN)/python bench/bench_play.py --json bench/results/play.json
 
 bench-faults: install
 	@mkdir -p bench/results

@@ -99,8 +99,15 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bag_info(args: argparse.Namespace) -> int:
+    from fish_twin.bag.info import bag_info
+
+    emit(bag_info(args.dir))
+    return 0
+
+
 def add_bag_commands(sub: Any) -> None:
-    """Register ``analyze`` and ``bag recover`` on the ``fish-twin`` subparsers."""
+    """Register ``analyze``, ``bag info`` and ``bag recover`` on the ``fish-twin`` subparsers."""
     p = sub.add_parser("analyze", help="power statistics and κ1* recomputed from a bag",
                        description="Per-window power statistics, κ1* from A = P − κ1,inst·B, η_r, thrust, "
                                    "amplitudes; plots and tables with --out.")
@@ -137,8 +144,13 @@ def add_bag_commands(sub: Any) -> None:
                    help="measured: motor cycles per window (default: the recorded motor/power_stats', else 6)")
     p.set_defaults(handler=cmd_analyze)
 
-    p = sub.add_parser("bag", help="bag tools: recover", description="Bag tools.")
+    p = sub.add_parser("bag", help="bag tools: info, recover", description="Bag tools.")
     bag_sub = p.add_subparsers(dest="bag_command", required=True, metavar="BAGCOMMAND")
+    q = bag_sub.add_parser("info", help="what a bag holds (topics, types, counts, rates, QoS, our metadata)",
+                           description="Storage, parts, span, and per topic its type, count, mean rate and offered "
+                                       "QoS, as YAML (what `ros2 bag info` tells, without rosbag2).")
+    q.add_argument("dir", type=Path, metavar="BAG", help="bag directory (or a directory of split parts)")
+    q.set_defaults(handler=cmd_bag_info)
     q = bag_sub.add_parser("recover", help="rebuild a readable bag from a crashed recording",
                            description="Reads the MCAP chunks a killed recorder left and writes a complete bag.")
     q.add_argument("dir", type=Path, metavar="DIR")

@@ -260,7 +260,10 @@ class BagPlayer(TwinNode):
 
     def on_shutdown(self) -> None:
         """Stop the playback thread, close the bag and print the counters."""
-        if self._stop.is_set():
+        if not hasattr(self, "_thread") or self._stop.is_set():
+            # not built to the end (a bad bag: rclpy destroys such a node too), or stopped already
+            if hasattr(self, "plan"):
+                self.plan.close()
             return
         self._stop.set()
         self._wake.set()

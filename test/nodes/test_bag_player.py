@@ -98,3 +98,22 @@ def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:
             BagPlayer(context=context)
         with pytest.raises(ValueError, match="no topic /nope"):
             _player(context, write_small_bag(tmp_path / "bag"), topics="/nope")
+
+
+def test_a_damaged_bag_plays_what_it_can_and_says_so(tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "bag")
+    data = next(bag.glob("*.mcap"))
+    raw = bytearray(data.read_bytes())
+    middle = len(raw) // 2
+    raw[middle:middle + 200] = bytes(b ^ 0x5A for b in raw[middle:middle + 200])
+    data.write_bytes(bytes(raw))
+    with ros_context() as (context, executor, _):
+        player = _player(context, bag, rate=4.0, await_subscribers=0, exit_when_done=False)
+        executor.add_node(player)
+        assert spin_until(executor, lambda: player.done, 30)
+        level, message, values = player.diagnostic_report()
+    published, total = values["messages_published"], values["messages_total"]
+    damaged = player.diagnostics.refused["short_bag"] + player.diagnostics.refused["unreadable_bag"]
+    print(f"damaged bag: {published} of {total} published; {dict(player.diagnostics.refused)}")
+    assert published < total and damaged == 1
+    assert level == 1 and "could not be read whole" in message          # WARN

@@ -251,6 +251,11 @@ class BagPlayer(TwinNode):
 
     def _finish(self) -> None:
         total = sum(self.published)
+        expected = sum(t.messages for t, pub in zip(self.plan.topics, self._pubs, strict=True) if pub is not None)
+        if total < expected and "unreadable_bag" not in self.diagnostics.refused:
+            # rosbags passes over a chunk it cannot read; the index still counted its messages
+            self.diagnostics.refuse("short_bag", f"{self.plan.path} gave {total} of the {expected} messages its "
+                                    "index lists (a damaged chunk?)")
         print(f"{PLAY_DONE} {total} messages of {self.plan.messages_total} over "
               f"{self.plan.span_s:.3f} s of {self.plan.path}; {self.late[1e-3]} over 1 ms after due, "
               f"{self.late[1e-2]} over 10 ms, latest {self.lag_max_s * 1e3:.1f} ms",
@@ -291,6 +296,9 @@ class BagPlayer(TwinNode):
             level, note = WARN, f"; {lag * 1e3:.0f} ms behind the recording's timing (host too slow for rate {rate:g})"
         if self.skipped_topics:
             level, note = WARN, note + f"; {len(self.skipped_topics)} topics not played (type not installed)"
+        damaged = self.diagnostics.refused["short_bag"] + self.diagnostics.refused["unreadable_bag"]
+        if damaged:
+            level, note = WARN, note + "; the bag could not be read whole"
         values: dict[str, Any] = {
             "state": state, "rate": rate, "position_s": self.position_ns / NS_PER_S, "span_s": self.plan.span_s,
             "messages_published": sum(self.published), "messages_total": self.plan.messages_total,

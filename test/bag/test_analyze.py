@@ -125,6 +125,27 @@ def test_undecodable_and_short_messages_are_left_out(sim_bag: Path, tmp_path: Pa
     assert damaged["power_source"] == clean["power_source"] == "twin"        # auto: no measured power recorded
     assert damaged["samples"] == clean["samples"]
     assert damaged["aes_stiffness_optimal"] == pytest.approx(clean["aes_stiffness_optimal"], rel=1e-12)
+    assert clean["states_left_out"] == {} and damaged["states_left_out"] == {"short": 1, "undecodable": 1}
+
+
+def test_a_damaged_chunk_is_counted_not_silently_lost(sim_bag: Path, tmp_path: Path, capsys) -> None:
+    """rosbags passes over an MCAP chunk it cannot read: the analysis says how many states that cost."""
+    copy = tmp_path / "damaged"
+    shutil.copytree(sim_bag, copy)
+    (mcap,) = copy.glob("*.mcap")
+    raw = bytearray(mcap.read_bytes())
+    middle = len(raw) // 2
+    raw[middle:middle + 500] = bytes(b ^ 0x5A for b in raw[middle:middle + 500])
+    mcap.write_bytes(bytes(raw))
+    capsys.readouterr()
+    assert main(["analyze", str(sim_bag)]) == 0
+    clean = yaml.safe_load(capsys.readouterr().out)
+    assert main(["analyze", str(copy)]) == 0
+    damaged = yaml.safe_load(capsys.readouterr().out)
+    lost = damaged["states_left_out"]["unreadable"]
+    print(f"damaged chunk: {lost} states unreadable; samples {damaged['samples']} of {clean['samples']}; κ1* "
+          f"{damaged['aes_stiffness_optimal']:.6f} against {clean['aes_stiffness_optimal']:.6f}")
+    assert lost > 0 and damaged["samples"] < clean["samples"]
 
 
 def test_the_twins_own_motor_state_read_as_a_measurement_gives_the_same_optimum(sim_bag: Path, capsys) -> None:

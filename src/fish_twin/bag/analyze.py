@@ -61,9 +61,13 @@ def decoded(reader: AnyReader, topic: str, skipped: Counter[str] | None = None) 
 
     One that does not deserialize (truncated, another definition under the same type name) is
     left out and counted in ``skipped`` under ``undecodable``: a bad message never ends an analysis.
+    Messages the bag's index lists that could not be read at all (rosbags passes over a damaged
+    chunk) are counted under ``unreadable`` once the topic is read to its end.
     """
     conns = [c for c in reader.connections if c.topic == topic]
+    seen = 0
     for conn, log_ns, raw in reader.messages(connections=conns):
+        seen += 1
         try:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception:
@@ -71,14 +75,23 @@ def decoded(reader: AnyReader, topic: str, skipped: Counter[str] | None = None) 
                 skipped["undecodable"] += 1
             continue
         yield log_ns, msg
+    listed = sum(int(getattr(c, "msgcount", 0) or 0) for c in conns)
+    if skipped is not None and listed > seen:
+        skipped["unreadable"] += listed - seen
 
 
-def _series(reader: AnyReader, topic: str, fields: int) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps [ns], rows of the first ``fields`` positions, velocities, efforts); short messages left out."""
+def _series(reader: AnyReader, topic: str, fields: int, skipped: Counter[str] | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps [ns], rows of the first ``fields`` positions, velocities, efforts).
+
+    Short messages are left out and counted in ``skipped`` under ``short``, with :func:`decoded`'s counts.
+    """
     stamps, rows = [], []
-    for _, msg in decoded(reader, topic):
+    for _, msg in decoded(reader, topic, skipped):
         row = [*msg.position[:fields], *msg.velocity[:fields], *msg.effort[:fields]]
         if len(row) != 3 * fields:
+            if skipped is not None:
+                skipped["short"] += 1
             continue
         stamps.append(stamp_ns(msg.header.stamp))
         rows.append(row)
@@ -146,9 +159,9 @@ def bag_params(custom: dict[str, str], path: Path) -> FishParams:
     return load_params()
 
 
-def _joined(reader: AnyReader, ns: str, path: Path) -> _Joined:
-    t_ns, tail = _series(reader, TAIL_JOINT_STATES.resolve(ns), 2)
-    m_ns, motor = _series(reader, MOTOR_STATE.resolve(ns), 1)
+def _joined(reader: AnyReader, ns: str, path: Path, skipped: Counter[str] | None = None) -> _Joined:
+    t_ns, tail = _series(reader, TAIL_JOINT_STATES.resolve(ns), 2, skipped)
+    m_ns, motor = _series(reader, MOTOR_STATE.resolve(ns), 1, skipped)
     common, it, im = np.intersect1d(t_ns, m_ns, assume_unique=False, return_indices=True)
     if common.size < 10:
         raise BagError(f"{path}: tail and motor states share only {common.size} stamps")
@@ -249,7 +262,8 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
     topics = {c.topic: c.msgtype for c in reader.connections}
     ns = namespace(topics, path)
     params = params if params is not None else bag_params(custom, path)
-    j = _joined(reader, ns, path)
+    skipped: Counter[str] = Counter()
+    j = _joined(reader, ns, path, skipped)
     recorded = power_stats(reader, MOTOR_POWER_STATS.resolve(ns)) if MOTOR_POWER_STATS.resolve(ns) in topics else []
     kappa, source = _installed_stiffness(j, recorded, custom, aes_stiffness, path)
     power = j.torque * j.omega
@@ -280,6 +294,8 @@ def _analyze(reader: AnyReader, path: Path, custom: dict[str, str], params: Fish
         "thrust_mean": thrust,
         "amp_theta1": float(0.5 * np.ptp(j.theta1[span])), "amp_theta2": float(0.5 * np.ptp(theta2[span])),
         "amp_theta_s": float(0.5 * np.ptp(j.theta_s[span])),
+        # tail and motor states left out: undecodable, too short, or unreadable (a damaged chunk)
+        "states_left_out": dict(sorted(skipped.items())),
     }
     return BagAnalysis(summary=summary, windows=windows, series={
         "t": j.t, "power": power, "a": a, "b": b, "theta1": j.theta1, "theta2": theta2, "theta_s": j.theta_s,

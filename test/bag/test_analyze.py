@@ -161,3 +161,42 @@ def test_the_twins_own_motor_state_read_as_a_measurement_gives_the_same_optimum(
     print(f"κ1*: twin {twin['aes_stiffness_optimal']:.8f}, measured {measured['aes_stiffness_optimal']:.8f}")
     assert measured["aes_stiffness_optimal"] == pytest.approx(twin["aes_stiffness_optimal"], rel=1e-9)
     assert measured["variance_rigid"] == pytest.approx(twin["variance_rigid"], rel=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["file", "message"])
+def test_a_compressed_rosbag2_bag_reads_as_the_plain_one(sim_bag: Path, tmp_path: Path, mode: str, capsys) -> None:
+    """What ``ros2 bag record --compression-mode file|message --compression-format zstd`` writes (sqlite3,
+    version 8; here by rosbags' writer): analyze gives the same κ1*, bag info names the compression, and the
+    player's plan reads it."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.writer import CompressionFormat, CompressionMode
+
+    from fish_twin.bag.info import bag_info
+    from fish_twin.bag.playback import PlayPlan
+    from fish_twin.bag.writer import typestore
+
+    out = tmp_path / f"zstd_{mode}"
+    writer = Writer(out, version=8)
+    writer.set_compression(CompressionMode[mode.upper()], CompressionFormat.ZSTD)
+    writer.open()
+    with AnyReader([sim_bag]) as reader:
+        conns = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=typestore()) for c in reader.connections}
+        for c, t_ns, raw in reader.messages():
+            writer.write(conns[c.topic], t_ns, raw)
+    writer.close()
+    capsys.readouterr()
+    assert main(["analyze", str(sim_bag)]) == 0
+    plain = yaml.safe_load(capsys.readouterr().out)
+    assert main(["analyze", str(out)]) == 0
+    compressed = yaml.safe_load(capsys.readouterr().out)
+    assert compressed["samples"] == plain["samples"]
+    assert compressed["aes_stiffness_optimal"] == pytest.approx(plain["aes_stiffness_optimal"], rel=1e-12)
+    info = bag_info(out)
+    assert info["storage"] == "sqlite3" and info["compression"] == f"zstd ({mode})"
+    plan = PlayPlan(out)
+    try:
+        commands = info["topics"]["/fish/reel/command"]["messages"]
+        assert sum(1 for _ in plan.messages()) == plan.messages_total == commands
+    finally:
+        plan.close()

@@ -1,6 +1,6 @@
 """``fish-twin bag info``: what a bag holds, as ``ros2 bag info`` tells it (no rosbag2 needed).
 
-Storage, parts, span, and per topic its type, message count, mean rate and the QoS its
+Storage and compression, parts, span, and per topic its type, message count, mean rate and the QoS its
 publishers offered; for a bag of ours, the metadata fish_twin stored (namespace, installed κ1,
 which parameter file).
 """
@@ -27,9 +27,15 @@ def _qos(connections: list[Any]) -> list[str]:
     return sorted(set(out))
 
 
-def _storage(paths: list[Path]) -> str:
-    kinds = {f.suffix.lstrip(".") for p in paths for f in p.iterdir() if f.suffix in (".mcap", ".db3")}
-    return ", ".join(sorted(kinds)).replace("db3", "sqlite3") or "unknown"
+def _storage(infos: list[dict[str, Any]], paths: list[Path]) -> tuple[str, str | None]:
+    """(storage, compression) from the metadata (the files' suffixes if it does not say)."""
+    kinds = {str(i.get("storage_identifier") or "") for i in infos} - {""}
+    if not kinds:
+        kinds = {f.suffix.lstrip(".").replace("db3", "sqlite3") for p in paths for f in p.iterdir()
+                 if f.suffix in (".mcap", ".db3")}
+    compressions = {f"{i.get('compression_format')} ({str(i.get('compression_mode')).lower()})" for i in infos
+                    if i.get("compression_format")}
+    return ", ".join(sorted(kinds)) or "unknown", ", ".join(sorted(compressions)) or None
 
 
 def bag_info(path: Path) -> dict[str, Any]:
@@ -48,17 +54,20 @@ def bag_info(path: Path) -> dict[str, Any]:
             topics[name] = {"type": conns[0].msgtype, "messages": count,
                             "rate_hz": round(count / span, 3) if span > 0 else None, "offered_qos": _qos(conns)}
         custom: dict[str, str] = {}
+        infos: list[dict[str, Any]] = []
         for part in paths:
             try:
                 info = yaml.safe_load((part / "metadata.yaml").read_text(encoding="utf-8"))
-                custom.update(info["rosbag2_bagfile_information"].get("custom_data") or {})
+                infos.append(info["rosbag2_bagfile_information"])
+                custom.update(infos[-1].get("custom_data") or {})
             except (OSError, KeyError, TypeError, AttributeError, yaml.YAMLError):
                 continue
+        storage, compression = _storage(infos, paths)
         ours = {key.removeprefix("fish_twin."): value for key, value in custom.items()
                 if key.startswith("fish_twin.") and key not in ("fish_twin.fish_params", "fish_twin.twin_params")}
         stored = [key.removeprefix("fish_twin.") for key in ("fish_twin.fish_params", "fish_twin.twin_params")
                   if key in custom]
-        return {"bag": str(path), "storage": _storage(paths), "parts": len(paths),
+        return {"bag": str(path), "storage": storage, "compression": compression, "parts": len(paths),
                 "start_s": start / NS_PER_S, "duration_s": span,
                 "messages": sum(t["messages"] for t in topics.values()), "topics": topics,
                 "fish_twin": {**ours, "stored_files": stored} if ours or stored else None}

@@ -73,3 +73,29 @@ def test_a_real_fishs_bag_replayed_into_the_twin(params: FishParams, monkeypatch
     assert from_source == pytest.approx(real, rel=0.02)
     assert twin_model == pytest.approx(own, rel=1e-3)
 
+
+
+def test_a_replay_four_times_faster_loses_nothing(params: FishParams, monkeypatch, tmp_path: Path) -> None:
+    """At rate 4 the graph falls behind the player on 2 cores; the player waits for the twin to have handled
+    every command (its /diagnostics) before it is done, so the stop cuts nothing off."""
+    domain = private_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    source, replayed = tmp_path / "real_fish", tmp_path / "twin_on_it"
+    write_real_fish_bag(source, real_fish(params), measured="state", seconds=6.0)
+    with running_graph(domain, "--play", str(source), "--record", str(replayed),
+                       "--param", "bag_player:rate:=4.0") as graph:
+        stopped = graph.wait_for_line(r"\[run_twin\] stopped; exit codes", 90)
+        assert stopped, graph.output()
+        accepted = graph.wait_for_line(r"tail_dynamics accepted \d+ commands", 5)
+        published = graph.wait_for_line(r"motor_power published \d+ samples", 5)
+        assert graph.proc.wait(30) == 0
+    commands = _count(source, "/fish/reel/command")
+    refused = commands - int(re.search(r"accepted (\d+)", accepted).group(1))
+    print(f"rate 4: {commands} commands played, {refused} refused (the recording's repeats and swaps); {published}")
+    assert 0 < refused < 0.03 * commands
+    assert int(re.search(r"published (\d+) samples", published).group(1)) == commands - refused
+    assert _count(replayed, "/fish/reel/command") == commands
+    assert _count(replayed, "/fish/motor/state") == commands - refused
+    assert (analyze_measured_bag(replayed, skip_s=2.0).summary["aes_stiffness_optimal"]
+            == pytest.approx(analyze_measured_bag(source, skip_s=2.0).summary["aes_stiffness_optimal"], rel=1e-9))

@@ -24,15 +24,17 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.playback import Pacer, PlayPlan, PlayTopic, shift_stamp
-from fish_twin.interfaces import NS_PER_S, PLAY_DONE
+from fish_twin.interfaces import DIAGNOSTICS, NS_PER_S, PLAY_DONE, REEL_COMMAND
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.messages import message_class
 from fish_twin.nodes.parameters import ParamSpec
+from fish_twin.nodes.qos import qos_profile
 from fish_twin.nodes.run import run_node
 from fish_twin.nodes.twin_node import TwinNode, guarded
 
@@ -49,6 +51,9 @@ SPECS = (
     ParamSpec("start_paused", False, "wait for ~/resume before the first message", read_only=True),
     ParamSpec("await_subscribers", 0, "subscriptions matched on the first topic played before the first message "
               "(the launcher sets its graph's count), waiting at most await_timeout_s", "subscriptions", 0, 1000,
+              read_only=True),
+    ParamSpec("drain_timeout_s", 60.0, "after the last message, the longest wait for tail_dynamics and motor_power "
+              "in the namespace (seen on /diagnostics) to have handled every command played", "s", 0.0, 3600.0,
               read_only=True),
     ParamSpec("exit_when_done", True, "stop the node once the bag is played (false: stay up, e.g. for a "
               "transient-local topic's late joiners)", read_only=True),
@@ -109,6 +114,10 @@ class BagPlayer(TwinNode):
         self.late = {1e-3: 0, 1e-2: 0}      # messages published more than 1 ms, 10 ms after due
         self._lag_recent_s = 0.0
         self.done = False
+        self._status: dict[str, dict[str, str]] = {}     # node name → its latest /diagnostics values
+        self._commands = [i for i, t in enumerate(self.plan.topics)
+                          if self.resolve_topic_name(t.target) == self.resolve_topic_name(REEL_COMMAND.name)]
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diagnostics, qos_profile(DIAGNOSTICS))
         self.create_service(Trigger, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/resume", self._on_resume)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -120,6 +129,53 @@ class BagPlayer(TwinNode):
         pub = self._pubs[self._first]
         short = self.param("await_subscribers") - pub.get_subscription_count()
         return super().awaiting() + ([f"{short} more subscriptions on {pub.topic_name}"] if short > 0 else [])
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        ns = self.get_namespace().rstrip("/")
+        for status in msg.status:
+            for node in ("tail_dynamics", "motor_power"):
+                if status.name == f"{ns}/{node}":
+                    self._status[node] = {kv.key: kv.value for kv in status.values}
+
+    def _graph_progress(self) -> tuple[int, int] | None:
+        """(commands tail_dynamics handled, samples motor_power published), None before it reports."""
+        tail = self._status.get("tail_dynamics")
+        if tail is None:
+            return None
+        motor = self._status.get("motor_power", {})
+        try:
+            return (int(tail.get("commands_accepted", 0)) + int(tail.get("refused_total", 0)),
+                    int(motor.get("samples", -1)))
+        except ValueError:
+            return None
+
+    def _await_graph(self) -> None:
+        """Wait until the twin in this namespace has handled every command played (a rate over 1 leaves it behind).
+
+        tail_dynamics has accepted or refused as many commands as were published, and motor_power
+        has a sample for each accepted one. No twin on /diagnostics: no wait. Progress that stops
+        for 5 s, or ``drain_timeout_s``, ends the wait with a warning.
+        """
+        sent = sum(self.published[i] for i in self._commands)
+        deadline = time.monotonic() + float(self.param("drain_timeout_s"))
+        last, last_change = self._graph_progress(), time.monotonic()
+        while not self._stop.is_set() and self.context.ok():
+            progress = self._graph_progress()
+            if progress is None and time.monotonic() > last_change + 1.5:
+                return                                      # no twin reports here
+            if progress is not None:
+                tail = self._status["tail_dynamics"]
+                handled, samples = progress
+                accepted = int(tail.get("commands_accepted", 0))
+                if handled >= sent and (samples < 0 or samples >= accepted):
+                    return
+                if progress != last:
+                    last, last_change = progress, time.monotonic()
+            if time.monotonic() > deadline or time.monotonic() > last_change + 5.0:
+                self.get_logger().warning(f"the twin has not caught up with the playback ({last} of {sent} "
+                                          "commands handled, samples published): stopping all the same")
+                return
+            self._stop.wait(0.1)
 
     def _on_pause(self, request: Any, response: Any) -> Any:
         with self._lock:
@@ -223,6 +279,7 @@ class BagPlayer(TwinNode):
         except Exception as exc:           # the bag cannot be read on (a damaged chunk): end the playback there
             self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "
                                     f"{self.position_ns / NS_PER_S:.3f} s ({type(exc).__name__}: {exc})")
+        self._await_graph()
         self.done = True
         self._finish()
 

@@ -24,6 +24,16 @@ def sim_bag(tmp_path_factory) -> Path:
     return bag
 
 
+def _summaries(capsys, *bags: Path) -> list[dict]:
+    """``fish-twin analyze`` of each bag: its YAML summary."""
+    out = []
+    capsys.readouterr()
+    for bag in bags:
+        assert main(["analyze", str(bag)]) == 0
+        out.append(yaml.safe_load(capsys.readouterr().out))
+    return out
+
+
 def test_simulated_bag_analysis_matches_offline_tune(params: FishParams, sim_bag: Path, tmp_path: Path,
                                                      capsys) -> None:
     capsys.readouterr()
@@ -117,11 +127,7 @@ def test_undecodable_and_short_messages_are_left_out(sim_bag: Path, tmp_path: Pa
                 writer.write("/fish/motor/state", t_ns, bytes(ts.serialize_cdr(short, short.__msgtype__)))
                 writer.write("/fish/motor/power_stats", t_ns, b"\x00\x01\x00\x00")
     writer.close()
-    capsys.readouterr()
-    assert main(["analyze", str(sim_bag)]) == 0
-    clean = yaml.safe_load(capsys.readouterr().out)
-    assert main(["analyze", str(copy)]) == 0
-    damaged = yaml.safe_load(capsys.readouterr().out)
+    clean, damaged = _summaries(capsys, sim_bag, copy)
     assert damaged["power_source"] == clean["power_source"] == "twin"        # auto: no measured power recorded
     assert damaged["samples"] == clean["samples"]
     assert damaged["aes_stiffness_optimal"] == pytest.approx(clean["aes_stiffness_optimal"], rel=1e-12)
@@ -137,11 +143,7 @@ def test_a_damaged_chunk_is_counted_not_silently_lost(sim_bag: Path, tmp_path: P
     middle = len(raw) // 2
     raw[middle:middle + 500] = bytes(b ^ 0x5A for b in raw[middle:middle + 500])
     mcap.write_bytes(bytes(raw))
-    capsys.readouterr()
-    assert main(["analyze", str(sim_bag)]) == 0
-    clean = yaml.safe_load(capsys.readouterr().out)
-    assert main(["analyze", str(copy)]) == 0
-    damaged = yaml.safe_load(capsys.readouterr().out)
+    clean, damaged = _summaries(capsys, sim_bag, copy)
     lost = damaged["states_left_out"]["unreadable"]
     print(f"damaged chunk: {lost} states unreadable; samples {damaged['samples']} of {clean['samples']}; κ1* "
           f"{damaged['aes_stiffness_optimal']:.6f} against {clean['aes_stiffness_optimal']:.6f}")
@@ -185,11 +187,7 @@ def test_a_compressed_rosbag2_bag_reads_as_the_plain_one(sim_bag: Path, tmp_path
         for c, t_ns, raw in reader.messages():
             writer.write(conns[c.topic], t_ns, raw)
     writer.close()
-    capsys.readouterr()
-    assert main(["analyze", str(sim_bag)]) == 0
-    plain = yaml.safe_load(capsys.readouterr().out)
-    assert main(["analyze", str(out)]) == 0
-    compressed = yaml.safe_load(capsys.readouterr().out)
+    plain, compressed = _summaries(capsys, sim_bag, out)
     assert compressed["samples"] == plain["samples"]
     assert compressed["aes_stiffness_optimal"] == pytest.approx(plain["aes_stiffness_optimal"], rel=1e-12)
     info = bag_info(out)

@@ -31,7 +31,7 @@ from fish_twin.bag.errors import BagError
 from fish_twin.bag.reader import open_reader
 from fish_twin.interfaces import MOTOR_POWER_MEASURED, MOTOR_STATE_MEASURED, NS_PER_S, REEL_COMMAND
 
-__all__ = ["Pacer", "PlayPlan", "PlayTopic", "default_topics", "parse_topics", "plan_playback", "shift_stamp"]
+__all__ = ["Pacer", "PlayPlan", "PlayTopic", "default_topics", "parse_topics", "shift_stamp"]
 
 HEADER = "std_msgs/msg/Header"
 
@@ -195,11 +195,6 @@ class PlayPlan:
             self._reader.close()
         except Exception:       # already closed, or never opened
             pass
-
-
-def plan_playback(path: Path, topics: str = "", *, start_offset_s: float = 0.0, duration_s: float = 0.0) -> PlayPlan:
-    """:class:`PlayPlan` of ``path`` (see there)."""
-    return PlayPlan(path, topics, start_offset_s=start_offset_s, duration_s=duration_s)
 
 
 def shift_stamp(raw: bytes, shift_ns: int) -> bytes:

@@ -113,6 +113,7 @@ class BagPlayer(TwinNode):
         self.lag_max_s = 0.0
         self.late = {1e-3: 0, 1e-2: 0}      # messages published more than 1 ms, 10 ms after due
         self._lag_recent_s = 0.0
+        self.draining = False                   # played; waiting for the twin to handle the last commands
         self.done = False
         self._status: dict[str, dict[str, str]] = {}     # node name → its latest /diagnostics values
         self._commands = [i for i, t in enumerate(self.plan.topics)
@@ -137,15 +138,19 @@ class BagPlayer(TwinNode):
                 if status.name == f"{ns}/{node}":
                     self._status[node] = {kv.key: kv.value for kv in status.values}
 
-    def _graph_progress(self) -> tuple[int, int] | None:
-        """(commands tail_dynamics handled, samples motor_power published), None before it reports."""
+    def _graph_progress(self) -> tuple[int, int, int] | None:
+        """How far the twin has got: (commands handled, of them accepted, motor_power's samples).
+
+        Handled is accepted or refused by tail_dynamics; samples is −1 without a motor_power; None
+        before tail_dynamics reports.
+        """
         tail = self._status.get("tail_dynamics")
         if tail is None:
             return None
         motor = self._status.get("motor_power", {})
         try:
-            return (int(tail.get("commands_accepted", 0)) + int(tail.get("refused_total", 0)),
-                    int(motor.get("samples", -1)))
+            accepted = int(tail.get("commands_accepted", 0))
+            return accepted + int(tail.get("refused_total", 0)), accepted, int(motor.get("samples", -1))
         except ValueError:
             return None
 
@@ -164,9 +169,7 @@ class BagPlayer(TwinNode):
             if progress is None and time.monotonic() > last_change + 1.5:
                 return                                      # no twin reports here
             if progress is not None:
-                tail = self._status["tail_dynamics"]
-                handled, samples = progress
-                accepted = int(tail.get("commands_accepted", 0))
+                handled, accepted, samples = progress
                 if handled >= sent and (samples < 0 or samples >= accepted):
                     return
                 if progress != last:
@@ -265,8 +268,8 @@ class BagPlayer(TwinNode):
             self._wake.wait(0.1)
             self._wake.clear()
         # What start-up made (modules, message classes, the bag's index) is never scanned by the
-        # collector again: a full collection over it held every thread for 10-30 ms, and 20-30
-        # messages of an 8 s bag went out over 10 ms late (0-1 with this).
+        # collector again: a full collection over it held every thread for 10-30 ms (an 8 s bag read
+        # inline: 20-33 messages over 10 ms late without, 0-1 with; side by side in docs/performance.md).
         gc.freeze()
         with self._lock:
             self._pacer = Pacer(self.param("rate"), time.monotonic())
@@ -279,6 +282,7 @@ class BagPlayer(TwinNode):
         except Exception as exc:           # the bag cannot be read on (a damaged chunk): end the playback there
             self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "
                                     f"{self.position_ns / NS_PER_S:.3f} s ({type(exc).__name__}: {exc})")
+        self.draining = True
         self._await_graph()
         self.done = True
         self._finish()
@@ -347,7 +351,7 @@ class BagPlayer(TwinNode):
             paused = self._start_paused if self._pacer is None else self._pacer.paused
             rate = self._pacer.rate if self._pacer is not None else self.param("rate")
         lag, self._lag_recent_s = self._lag_recent_s, 0.0
-        state = "done" if self.done else "paused" if paused else "playing"
+        state = "done" if self.done else "draining" if self.draining else "paused" if paused else "playing"
         level, note = OK, ""
         if lag > LAG_WARN_S and not self.done:
             level, note = WARN, f"; {lag * 1e3:.0f} ms behind the recording's timing (host too slow for rate {rate:g})"

@@ -94,6 +94,8 @@ def test_a_replay_four_times_faster_loses_nothing(params: FishParams, monkeypatc
     refused = commands - int(re.search(r"accepted (\d+)", accepted).group(1))
     print(f"rate 4: {commands} commands played, {refused} refused (the recording's repeats and swaps); {published}")
     assert 0 < refused < 0.03 * commands
+    # The bag's stamps are from 2023: motor_power tells the clock offset instead of a latency.
+    assert "no latency: receive time − command stamp is +" in published
     assert int(re.search(r"published (\d+) samples", published).group(1)) == commands - refused
     assert _count(replayed, "/fish/reel/command") == commands
     assert _count(replayed, "/fish/motor/state") == commands - refused

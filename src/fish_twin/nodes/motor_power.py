@@ -359,10 +359,13 @@ class MotorPower(TwinNode):
             # (stamped on another clock than the commands, or far behind them).
             values.update(measured_samples_used=self._measured.used, measured_samples_too_old=self._measured.too_old)
         recent = self.latency_recent
-        if recent.count:
+        if recent.count and recent.on_this_clock():
             values.update(latency_p50_ms=1e3 * recent.quantile(0.5), latency_p99_ms=1e3 * recent.quantile(0.99),
                           latency_max_ms=1e3 * recent.max_s)
-            recent.reset()
+        elif recent.count:
+            # stamps on another clock (a replayed bag, an unsynchronised controller): no latency to tell
+            values.update(command_stamp_offset_s=recent.last_s)       # receive time − stamp
+        recent.reset()
         level, message = OK, "ok"
         if self.samples and self.peak_power > limits.power_allowable:
             level, message = ERROR, f"peak power {self.peak_power:.1f} W above P_allow {limits.power_allowable:g} W"
@@ -379,11 +382,14 @@ class MotorPower(TwinNode):
         a few at most, unless the executor stopped waking for them (a deaf motor_power).
         """
         queued = take_queued(self._tail_sub, lambda _: None, 100_000) if self._tail_sub is not None else 0
+        lat = self.latency
+        latency = (f"latency from command stamp p50 {1e3 * lat.quantile(0.5):.3f} ms p99 "
+                   f"{1e3 * lat.quantile(0.99):.3f} ms max {1e3 * lat.max_s:.3f} ms" if lat.on_this_clock() else
+                   f"no latency: receive time − command stamp is {lat.last_s:+.3f} s (the stamps are on another "
+                   "clock, or a replayed bag's)")
         print(f"[fish_twin] motor_power published {self.samples} samples, {self.stream.missing} tail states "
-              f"missing in the stream, {queued} queued unread at the stop; latency from command stamp "
-              f"p50 {1e3 * self.latency.quantile(0.5):.3f} ms p99 {1e3 * self.latency.quantile(0.99):.3f} ms "
-              f"max {1e3 * self.latency.max_s:.3f} ms; last stamp {self._origin.text(self.stream.last_stamp)}",
-              flush=True)
+              f"missing in the stream, {queued} queued unread at the stop; {latency}; last stamp "
+              f"{self._origin.text(self.stream.last_stamp)}", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -117,3 +117,24 @@ def test_a_damaged_bag_plays_what_it_can_and_says_so(tmp_path: Path) -> None:
     print(f"damaged bag: {published} of {total} published; {dict(player.diagnostics.refused)}")
     assert published < total and damaged == 1
     assert level == 1 and "could not be read whole" in message          # WARN
+
+
+def test_loop_plays_the_bag_again_and_restamp_keeps_the_stamps_rising(tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe = Node("probe", context=context)
+        got: list[int] = []
+        probe.create_subscription(JointState, "/fish/reel/command", lambda m: got.append(header_stamp_ns(m)),
+                                  reliable_qos(), raw=True)
+        executor.add_node(probe)
+        player = _player(context, bag, topics="/fish/reel/command:=reel/command", rate=4.0, loop=True,
+                         restamp=True, exit_when_done=False)
+        executor.add_node(player)
+        assert spin_until(executor, lambda: player.passes >= 2 and len(got) >= 2 * 220, 30)
+        assert not player.done and player.diagnostic_report()[2]["passes_completed"] >= 2
+    spacing = [T0_NS - 500_000_000 + k * 10_000_000 for k in range(200) for _ in range(2 if k % 10 == 0 else 1)]
+    first, second = got[:220], got[220:440]
+    # each pass is the recording's spacing to the ns, shifted to when it was played: later than the one before
+    assert [s - first[0] for s in first] == [s - spacing[0] for s in spacing]
+    assert [s - second[0] for s in second] == [s - spacing[0] for s in spacing]
+    assert second[0] - first[0] == player._pass_ns > first[-1] - first[0]     # one recorded span later

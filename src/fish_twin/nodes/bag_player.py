@@ -48,6 +48,8 @@ SPECS = (
               read_only=True),
     ParamSpec("restamp", False, "move every header stamp by one constant so the first reads as the wall time it "
               "is published at (jitter and offsets between streams kept)", read_only=True),
+    ParamSpec("loop", False, "play the bag again from its start once played, until stopped (stamps jump back "
+              "each pass, a controller restart to the twin; with restamp each pass follows the last)", read_only=True),
     ParamSpec("start_paused", False, "wait for ~/resume before the first message", read_only=True),
     ParamSpec("await_subscribers", 0, "subscriptions matched on the first topic played before the first message "
               "(the launcher sets its graph's count), waiting at most await_timeout_s", "subscriptions", 0, 1000,
@@ -113,6 +115,9 @@ class BagPlayer(TwinNode):
         self.lag_max_s = 0.0
         self.late = {1e-3: 0, 1e-2: 0}      # messages published more than 1 ms, 10 ms after due
         self._lag_recent_s = 0.0
+        self.passes = 0                         # whole passes played (loop)
+        span_ns = self.plan.stop_ns - self.plan.start_ns
+        self._pass_ns = span_ns + span_ns // max(1, self.plan.messages_total - 1)
         self.draining = False                   # played; waiting for the twin to handle the last commands
         self.done = False
         self._status: dict[str, dict[str, str]] = {}     # node name → its latest /diagnostics values
@@ -271,17 +276,28 @@ class BagPlayer(TwinNode):
         # collector again: a full collection over it held every thread for 10-30 ms (an 8 s bag read
         # inline: 20-33 messages over 10 ms late without, 0-1 with; side by side in docs/performance.md).
         gc.freeze()
-        with self._lock:
-            self._pacer = Pacer(self.param("rate"), time.monotonic())
         publish = guarded(self, self._publish)
-        try:
-            for offset_ns, index, raw in messages:
-                if not self._wait_until(offset_ns):
-                    return
-                publish(offset_ns, index, raw)
-        except Exception as exc:           # the bag cannot be read on (a damaged chunk): end the playback there
-            self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "
-                                    f"{self.position_ns / NS_PER_S:.3f} s ({type(exc).__name__}: {exc})")
+        while True:
+            with self._lock:
+                rate = self._pacer.rate if self._pacer is not None else self.param("rate")
+                self._pacer = Pacer(rate, time.monotonic())
+            try:
+                for offset_ns, index, raw in messages:
+                    if not self._wait_until(offset_ns):
+                        return
+                    publish(offset_ns, index, raw)
+            except Exception as exc:       # the bag cannot be read on (a damaged chunk): end the playback there
+                self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "
+                                        f"{self.position_ns / NS_PER_S:.3f} s ({type(exc).__name__}: {exc})")
+                break
+            if not self.param("loop") or self._stop.is_set() or not self.context.ok():
+                break
+            self.passes += 1
+            if self._shift_ns is not None:
+                # restamp: the next pass follows this one on the recording's own time (its span and one
+                # mean spacing later), whatever the rate, so stamps keep rising across the seam
+                self._shift_ns += self._pass_ns
+            messages = self._messages()
         self.draining = True
         self._await_graph()
         self.done = True
@@ -363,6 +379,7 @@ class BagPlayer(TwinNode):
         values: dict[str, Any] = {
             "state": state, "rate": rate, "position_s": self.position_ns / NS_PER_S, "span_s": self.plan.span_s,
             "messages_published": sum(self.published), "messages_total": self.plan.messages_total,
+            "passes_completed": self.passes,
             "lag_max_s": self.lag_max_s, "late_over_1ms": self.late[1e-3], "late_over_10ms": self.late[1e-2],
             "bag": str(self.plan.path)}
         values.update({f"published {t.source} -> {t.target}": n for t, n in zip(self.plan.topics, self.published,

@@ -38,7 +38,7 @@ def test_a_real_fishs_bag_replayed_into_the_twin(params: FishParams, monkeypatch
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     fish = real_fish(params)
     source, replayed = tmp_path / "real_fish", tmp_path / "twin_on_it"
-    write_real_fish_bag(source, fish, measured="state", seconds=8.0)
+    write_real_fish_bag(source, fish, measured="state", seconds=12.0)   # the tuner is asked while it plays
     with running_graph(domain, "--play", str(source), "--record", str(replayed),
                        "--param", "motor_power:power_source:=measured",
                        "--param", "stiffness_tuner:source:=measured") as graph:

@@ -35,6 +35,16 @@ def _call(executor, node: Node, name: str) -> Trigger.Response:
     return future.result()
 
 
+def _stamp_probe(context, executor) -> tuple[Node, list[int]]:
+    """A node that keeps the header stamp [ns] of every /fish/reel/command it gets."""
+    probe = Node("probe", context=context)
+    got: list[int] = []
+    probe.create_subscription(JointState, "/fish/reel/command", lambda m: got.append(header_stamp_ns(m)),
+                              reliable_qos(), raw=True)
+    executor.add_node(probe)
+    return probe, got
+
+
 def test_plays_every_message_as_recorded_at_its_pace(tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "bag")
     with ros_context() as (context, executor, _):
@@ -64,11 +74,7 @@ def test_plays_every_message_as_recorded_at_its_pace(tmp_path: Path) -> None:
 def test_pause_holds_the_stream_and_resume_continues_it(tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "bag")
     with ros_context() as (context, executor, _):
-        probe = Node("probe", context=context)
-        got: list[int] = []
-        probe.create_subscription(JointState, "/fish/reel/command", lambda m: got.append(header_stamp_ns(m)),
-                                  reliable_qos(), raw=True)
-        executor.add_node(probe)
+        probe, got = _stamp_probe(context, executor)
         player = _player(context, bag, topics="/fish/reel/command:=reel/command", restamp=True,
                          exit_when_done=False)
         executor.add_node(player)
@@ -122,11 +128,7 @@ def test_a_damaged_bag_plays_what_it_can_and_says_so(tmp_path: Path) -> None:
 def test_loop_plays_the_bag_again_and_restamp_keeps_the_stamps_rising(tmp_path: Path) -> None:
     bag = write_small_bag(tmp_path / "bag")
     with ros_context() as (context, executor, _):
-        probe = Node("probe", context=context)
-        got: list[int] = []
-        probe.create_subscription(JointState, "/fish/reel/command", lambda m: got.append(header_stamp_ns(m)),
-                                  reliable_qos(), raw=True)
-        executor.add_node(probe)
+        _, got = _stamp_probe(context, executor)
         player = _player(context, bag, topics="/fish/reel/command:=reel/command", rate=4.0, loop=True,
                          restamp=True, exit_when_done=False)
         executor.add_node(player)

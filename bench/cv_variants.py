@@ -10,7 +10,7 @@ config/fish.yaml.
 
 Errors are RMS over the 25 weighted items of the unweighted ln(model/paper) (η_r through 1 − η_r).
 
-Usage: python bench/cv_variants.py --out DIR [--variants morison,reactive,reactive_damped] [--json FILE]
+Usage: python bench/cv_variants.py --out DIR [--variants morison,reactive,reactive_damped,...] [--json FILE]
        [--directions 1,2,3,5,all] [--prior-strength 0,3,inf]
 Takes ~10 min per variant on 2 cores; ``--directions`` (compare fitting only K directions,
 passed to ``calibrate``) multiplies that by the number of K.
@@ -35,11 +35,23 @@ from fish_twin.calibration.targets import evaluate, load_targets
 from fish_twin.model.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = {
-    "morison": ("config/start/fish_model_md8.yaml", "config/calibrate_morison.yaml"),
-    "reactive": ("config/start/fish_model_md9.yaml", "config/calibrate_reactive.yaml"),
-    "reactive_damped": ("config/start/fish_model_md9.yaml", "config/calibrate_reactive_damped.yaml"),
+# variant: (start file, free file, model options passed to calibrate). The MODEL.md options not in a
+# start file (the energy-consistent transmission convention of §4, the arc chord of M3) are variants
+# of their own: the same start and free parameters, the model form changed.
+VARIANTS: dict[str, tuple[str, str, tuple[str, ...]]] = {
+    "morison": ("config/start/fish_model_md8.yaml", "config/calibrate_morison.yaml", ()),
+    "reactive": ("config/start/fish_model_md9.yaml", "config/calibrate_reactive.yaml", ()),
+    "reactive_damped": ("config/start/fish_model_md9.yaml", "config/calibrate_reactive_damped.yaml", ()),
+    "reactive_energy_consistent": ("config/start/fish_model_md9.yaml", "config/calibrate_reactive.yaml",
+                                   ("--convention", "energy_consistent")),
+    "reactive_arc": ("config/start/fish_model_md9.yaml", "config/calibrate_reactive.yaml",
+                     ("--chord-length", "arc")),
+    "morison_energy_consistent": ("config/start/fish_model_md8.yaml", "config/calibrate_morison.yaml",
+                                  ("--convention", "energy_consistent")),
+    "morison_arc": ("config/start/fish_model_md8.yaml", "config/calibrate_morison.yaml",
+                    ("--chord-length", "arc")),
 }
+DEFAULT_VARIANTS = "morison,reactive,reactive_damped"
 
 
 def in_sample_error(path: Path) -> float:
@@ -51,12 +63,12 @@ def in_sample_error(path: Path) -> float:
 
 
 def run(variant: str, scheme: str, out: Path, extra: list[str]) -> dict[str, Any]:
-    start, free = VARIANTS[variant]
+    start, free, model = VARIANTS[variant]
     target = out / f"{variant}_cv_{scheme}.yaml"
     cmd = [sys.executable, "-c", "import sys; from fish_twin.cli.main import main; sys.exit(main(sys.argv[1:]))",
            "calibrate", "--targets",
            str(ROOT / "config/targets/paper_targets.yaml"), "--params", str(ROOT / start), "--free-file",
-           str(ROOT / free), "--cv", scheme, *extra, "--out", str(target), "--force"]
+           str(ROOT / free), "--cv", scheme, *model, *extra, "--out", str(target), "--force"]
     t0 = time.perf_counter()
     with (out / f"{variant}_cv_{scheme}.log").open("w") as log:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -77,7 +89,7 @@ def chosen_key(cv: dict[str, Any]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--variants", default=DEFAULT_VARIANTS, help=f"any of {','.join(VARIANTS)}")
     ap.add_argument("--schemes", default="groups,5")
     ap.add_argument("--json", default=None)
     ap.add_argument("--directions", default=None, help="passed to calibrate: K directions to compare")

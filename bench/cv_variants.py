@@ -12,8 +12,9 @@ Errors are RMS over the 25 weighted items of the unweighted ln(model/paper) (η_
 
 Usage: python bench/cv_variants.py --out DIR [--variants morison,reactive,reactive_damped,...] [--json FILE]
        [--directions 1,2,3,5,all] [--prior-strength 0,3,inf]
-Takes ~10 min per variant on 2 cores; ``--directions`` (compare fitting only K directions,
-passed to ``calibrate``) multiplies that by the number of K.
+Takes 30–90 s per variant and scheme on 2 cores (2026-12-21; 743 s for the default three, both
+schemes); ``--directions`` (compare fitting only K directions, passed to ``calibrate``) multiplies
+that by the number of K.
 """
 
 from __future__ import annotations

@@ -96,6 +96,32 @@ def test_pause_holds_the_stream_and_resume_continues_it(tmp_path: Path) -> None:
     assert [s - shift for s in got] == recorded
 
 
+def test_it_waits_for_the_subscribers_of_each_topic_it_is_told_to(tmp_path: Path) -> None:
+    """await_topic_subscribers: the measured power's consumer is matched before the first message, so it
+    misses none (the commands' subscriber alone would not hold the start)."""
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe, got = _stamp_probe(context, executor)
+        player = _player(context, bag, rate=4.0, exit_when_done=False,
+                         await_topic_subscribers="motor/power_measured=1, motor/unplayed=3")
+        executor.add_node(player)
+        assert spin_until(executor, lambda: player._pubs[0].get_subscription_count() > 0, 15)
+        spin_until(executor, lambda: False, 0.5)
+        assert got == [] and player.awaiting() == ["1 more subscriptions on /fish/motor/power_measured"]
+        power: list[float] = []
+        probe.create_subscription(Float64, "/fish/motor/power_measured", lambda m: power.append(m.data),
+                                  reliable_qos())
+        assert spin_until(executor, lambda: player.done and len(got) == 220 and len(power) == 100, 30)
+    assert power == [float(k) for k in range(0, 200, 2)]
+
+
+@pytest.mark.parametrize("value", ["motor/power_measured", "motor/power_measured=-1", "=2", "a=b"])
+def test_a_malformed_topic_subscriber_count_is_refused_at_start(tmp_path: Path, value: str) -> None:
+    with ros_context() as (context, _, _):
+        with pytest.raises(ValueError, match="is not TOPIC=N"):
+            _player(context, write_small_bag(tmp_path / "bag"), await_topic_subscribers=value)
+
+
 def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:
     with ros_context() as (context, _, _):
         with pytest.raises(ValueError, match="does not exist"):

@@ -77,3 +77,8 @@ def test_bad_play_options_exit_2_before_anything_starts(argv, message, tmp_path,
 def test_the_player_takes_the_commanders_place_and_waits_like_it() -> None:
     waits = launcher.discovery_waits(commander=False, player=True, schedule=True, record=True)
     assert "bag_player:await_subscribers:=3" in waits and not any(w.startswith("reel_commander") for w in waits)
+    # motor_power and the recorder on the measured power it plays; the recorder only where it records it
+    assert "bag_player:await_topic_subscribers:='motor/state_measured=2,motor/power_measured=2'" in waits
+    waits = launcher.discovery_waits(commander=False, player=True, schedule=False, record=True,
+                                     recorder_on_measured=[])
+    assert "bag_player:await_topic_subscribers:='motor/state_measured=1,motor/power_measured=1'" in waits

@@ -10,7 +10,8 @@ diagnostics. Each topic is published reliably (a reliable publisher matches best
 reliable subscriptions alike), transient-local if its recorded publishers all were.
 
 Services ``~/pause`` and ``~/resume`` (std_srvs/Trigger) hold and continue the playback;
-``rate`` may change while it plays. When the bag is played, the node prints
+``rate`` may change while it plays. When the bag is played, the twin has handled its commands and
+every reliable subscription has acknowledged every message, the node prints
 :data:`~fish_twin.interfaces.PLAY_DONE` and stops (``exit_when_done``) or stays up.
 """
 
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
@@ -54,6 +56,10 @@ SPECS = (
     ParamSpec("await_subscribers", 0, "subscriptions matched on the first topic played before the first message "
               "(the launcher sets its graph's count), waiting at most await_timeout_s", "subscriptions", 0, 1000,
               read_only=True),
+    ParamSpec("await_topic_subscribers", "", "TOPIC=N,…: subscriptions matched on each of these played topics "
+              "(relative to the namespace; the launcher sets its graph's measured-power consumers) before the "
+              "first message, within the same await_timeout_s", read_only=True,
+              validate=lambda v: _subscriber_counts_error(str(v))),
     ParamSpec("drain_timeout_s", 60.0, "after the last message, the longest wait for tail_dynamics and motor_power "
               "in the namespace (seen on /diagnostics) to have handled every command played", "s", 0.0, 3600.0,
               read_only=True),
@@ -66,6 +72,27 @@ LAG_WARN_S = 0.05
 PREFETCH = 4096
 """Messages read ahead of the playback by a reader thread (0: read in the publishing thread). Reading
 a bag goes chunk by chunk, and a chunk of a bag with many other topics took 10-20 ms to get through."""
+
+
+def subscriber_counts(text: str) -> dict[str, int]:
+    """``TOPIC=N,…`` as {topic: N}; ValueError on a malformed item or a count below 0."""
+    counts: dict[str, int] = {}
+    for item in (i.strip() for i in text.split(",")):
+        if not item:
+            continue
+        topic, sep, count = item.rpartition("=")
+        if not sep or not topic.strip() or not count.strip().isdigit():
+            raise ValueError(f"{item!r} is not TOPIC=N (N a count of subscriptions)")
+        counts[topic.strip()] = int(count)
+    return counts
+
+
+def _subscriber_counts_error(text: str) -> str | None:
+    try:
+        subscriber_counts(text)
+    except ValueError as exc:
+        return f"await_topic_subscribers: {exc}"
+    return None
 
 
 def _qos(topic: PlayTopic) -> QoSProfile:
@@ -131,10 +158,21 @@ class BagPlayer(TwinNode):
         self._thread.start()
 
     def awaiting(self) -> list[str]:
-        """Besides the publishers awaited, ``await_subscribers`` matched on the first topic played."""
-        pub = self._pubs[self._first]
-        short = self.param("await_subscribers") - pub.get_subscription_count()
-        return super().awaiting() + ([f"{short} more subscriptions on {pub.topic_name}"] if short > 0 else [])
+        """Besides the publishers awaited, the subscriptions still missing on the topics played.
+
+        ``await_subscribers`` on the first topic played, ``await_topic_subscribers`` on theirs (a
+        topic not played is not waited for).
+        """
+        wanted = {self.resolve_topic_name(t): n for t, n in
+                  subscriber_counts(str(self.param("await_topic_subscribers"))).items()}
+        first = self._pubs[self._first]
+        short = []
+        for pub in (p for p in self._pubs if p is not None):
+            need = max(wanted.get(pub.topic_name, 0),
+                       self.param("await_subscribers") if pub is first else 0) - pub.get_subscription_count()
+            if need > 0:
+                short.append(f"{need} more subscriptions on {pub.topic_name}")
+        return super().awaiting() + short
 
     def _on_diagnostics(self, msg: Any) -> None:
         ns = self.get_namespace().rstrip("/")
@@ -184,6 +222,24 @@ class BagPlayer(TwinNode):
                                           "commands handled, samples published): stopping all the same")
                 return
             self._stop.wait(0.1)
+
+    def _await_acks(self) -> None:
+        """Wait until every reliable subscription has acknowledged every message played.
+
+        A message lost on the way is sent again only when the subscription misses it, which for the
+        last one is at the writer's next heartbeat (Fast DDS: every 3 s), so "played" is not
+        "received". The recorder writes what its queues hold at the stop; what it never acked it
+        never got (a CI run's recording lacked 1 of 5995 measured states). Waits in 0.1 s steps,
+        at most ``drain_timeout_s``, then warns.
+        """
+        deadline = time.monotonic() + float(self.param("drain_timeout_s"))
+        waiting = [p for p in self._pubs if p is not None]
+        while waiting and not self._stop.is_set() and self.context.ok():
+            waiting = [p for p in waiting if not p.wait_for_all_acked(Duration(seconds=0.1))]
+            if waiting and time.monotonic() > deadline:
+                self.get_logger().warning("not every subscription acknowledged the last messages on "
+                                          f"{', '.join(p.topic_name for p in waiting)}: stopping all the same")
+                return
 
     def _on_pause(self, request: Any, response: Any) -> Any:
         with self._lock:
@@ -300,6 +356,7 @@ class BagPlayer(TwinNode):
             messages = self._messages()
         self.draining = True
         self._await_graph()
+        self._await_acks()
         self.done = True
         self._finish()
 

@@ -29,6 +29,7 @@ from fish_twin.interfaces import (
     MOTOR_POWER_STATS,
     MOTOR_STATE,
     PLAY_DONE,
+    RECORDED_INPUTS,
     REEL_COMMAND,
     SIM_DONE,
     TAIL_JOINT_STATES,
@@ -351,13 +352,15 @@ def records_topic(overrides: Sequence[str], namespace: str, topic: Topic) -> boo
 
 
 def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_on_commands: bool = True,
-                    player: bool = False) -> list[str]:
+                    player: bool = False, recorder_on_measured: Sequence[Topic] = RECORDED_INPUTS) -> list[str]:
     """Wall-time ``--param`` overrides by which the graph waits on DDS discovery, not on time.
 
     Each node's ready line waits for the publishers it takes from the others (motor_power the
     tail states and, with ``schedule``, the scheduler's setpoints; the recorder the chain), and
     the commander's (or the player's) first command for every subscriber the graph has on reel/command
-    (the recorder only if ``recorder_on_commands``: :func:`records_topic`). A CI run
+    (the recorder only if ``recorder_on_commands``: :func:`records_topic`). The player also waits for
+    motor_power (and the recorder, on the topics of ``recorder_on_measured``) on the measured power it plays: a CI
+    recording of a replay lacked 1 of 5995 measured states. A CI run
     whose motor_power (most likely) matched the scheduler ~4.4 s late installed its first κ1 at 4.378 s.
     """
     setpoints = [TUNER_AES_COMMAND, TUNER_AES_SETPOINT] if schedule else []
@@ -372,6 +375,8 @@ def discovery_waits(*, commander: bool, schedule: bool, record: bool, recorder_o
         waits.append(f"reel_commander:await_subscribers:={subscribers}")
     if player:
         waits.append(f"bag_player:await_subscribers:={subscribers}")
+        waits.append("bag_player:await_topic_subscribers:='" + ",".join(
+            f"{t.name}={1 + int(record and t in recorder_on_measured)}" for t in RECORDED_INPUTS) + "'")
     return waits
 
 
@@ -431,7 +436,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides += discovery_waits(commander=not args.no_commander, player=args.play is not None,
                                      schedule=args.schedule,
                                      record=args.record is not None,
-                                     recorder_on_commands=records_topic(overrides, ns, REEL_COMMAND))
+                                     recorder_on_commands=records_topic(overrides, ns, REEL_COMMAND),
+                                     recorder_on_measured=[t for t in RECORDED_INPUTS
+                                                           if records_topic(overrides, ns, t)])
     if args.sim:
         overrides.append("reel_commander:clock_mode:=sim")
         if args.real_time_factor is not None:

@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
@@ -81,7 +82,11 @@ def publish(seconds: float, domain: int, kill_after_s: float | None = None,
             if kill_after_s is not None and recorder is not None and k == int(kill_after_s * 1000):
                 recorder.send_signal(signal.SIGKILL)
                 before_kill = k
-        time.sleep(3.0)          # let the recorder drain its queue before it is stopped
+        if kill_after_s is None:
+            # Every message in the recorder's readers before it is stopped (it writes what they hold at
+            # the stop); a lost one is sent again at a heartbeat (3 s), so a fixed wait could cut it off.
+            for topic, pub in pubs.items():
+                assert pub.wait_for_all_acked(Duration(seconds=30)), f"{topic}: not acknowledged in 30 s"
     return counts, before_kill
 
 

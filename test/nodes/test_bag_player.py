@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -120,6 +121,35 @@ def test_a_malformed_topic_subscriber_count_is_refused_at_start(tmp_path: Path, 
     with ros_context() as (context, _, _):
         with pytest.raises(ValueError, match="is not TOPIC=N"):
             _player(context, write_small_bag(tmp_path / "bag"), await_topic_subscribers=value)
+
+
+def _report(pub, **nodes: dict[str, int]) -> None:
+    """Publish /diagnostics statuses as the nodes in /fish would, with these values."""
+    pub.publish(DiagnosticArray(status=[
+        DiagnosticStatus(name=f"/fish/{name}", values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        for name, values in nodes.items()]))
+
+
+def test_it_is_done_only_once_the_recorder_has_written_what_it_played(tmp_path: Path) -> None:
+    """The drain waits for the namespace's bag_recorder (its /diagnostics counts) to hold every message played,
+    not only for the twin to have handled them: a message lost on the way comes again at a heartbeat, later
+    than the launcher's stop would have been."""
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe, got = _stamp_probe(context, executor)
+        diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        player = _player(context, bag, rate=4.0, exit_when_done=False)        # commands and measured power
+        executor.add_node(player)
+        tail = {"commands_accepted": 220, "refused_total": 0}
+        assert spin_until(executor, lambda: len(got) == 220 and player.draining, 30)
+        for commands, power in ((0, 0), (150, 100), (220, 99)):
+            _report(diagnostics, tail_dynamics=tail, bag_recorder={"count /fish/reel/command": commands,
+                                                                   "count /fish/motor/power_measured": power})
+            spin_until(executor, lambda: False, 0.5)
+            assert not player.done, (commands, power)
+        # a topic the recorder does not record (here the measured power) is not waited for
+        _report(diagnostics, tail_dynamics=tail, bag_recorder={"count /fish/reel/command": 220})
+        assert spin_until(executor, lambda: player.done, 10)
 
 
 def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:

@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.playback import Pacer, PlayPlan, PlayTopic, shift_stamp
-from fish_twin.interfaces import DIAGNOSTICS, NS_PER_S, PLAY_DONE, REEL_COMMAND
+from fish_twin.interfaces import DIAGNOSTICS, MOTOR_STATE, NS_PER_S, PLAY_DONE, REEL_COMMAND
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.messages import message_class
 from fish_twin.nodes.parameters import ParamSpec
@@ -177,7 +177,7 @@ class BagPlayer(TwinNode):
     def _on_diagnostics(self, msg: Any) -> None:
         ns = self.get_namespace().rstrip("/")
         for status in msg.status:
-            for node in ("tail_dynamics", "motor_power"):
+            for node in ("tail_dynamics", "motor_power", "bag_recorder"):
                 if status.name == f"{ns}/{node}":
                     self._status[node] = {kv.key: kv.value for kv in status.values}
 
@@ -197,29 +197,48 @@ class BagPlayer(TwinNode):
         except ValueError:
             return None
 
-    def _await_graph(self) -> None:
-        """Wait until the twin in this namespace has handled every command played (a rate over 1 leaves it behind).
+    def _not_recorded(self, samples: int) -> tuple[str, ...]:
+        """What the namespace's bag_recorder (its /diagnostics) has not written yet, as "topic n of N".
 
-        tail_dynamics has accepted or refused as many commands as were published, and motor_power
-        has a sample for each accepted one. No twin on /diagnostics: no wait. Progress that stops
-        for 5 s, or ``drain_timeout_s``, ends the wait with a warning.
+        Every message played, and motor_power's ``samples`` motor states. Topics it does not record
+        are not waited for; nothing without a recorder.
+        """
+        recorder = self._status.get("bag_recorder")
+        if recorder is None:
+            return ()
+        wanted = {p.topic_name: self.published[i] for i, p in enumerate(self._pubs) if p is not None}
+        if samples >= 0:
+            wanted[self.resolve_topic_name(MOTOR_STATE.name)] = samples
+        return tuple(f"{topic} {got} of {n}" for topic, n in wanted.items()
+                     if (got := recorder.get(f"count {topic}", "")).isdigit() and int(got) < n)
+
+    def _await_graph(self) -> None:
+        """Wait until the twin in this namespace has handled, and its recorder written, every command played.
+
+        tail_dynamics has accepted or refused as many commands as were published, motor_power has a
+        sample for each accepted one, and bag_recorder has written every message played and every
+        motor state (a rate over 1 leaves them behind; a message lost on the way is sent again only
+        at the writer's next heartbeat, 3 s in Fast DDS). No twin on /diagnostics: no wait. Progress
+        that stops for 5 s, or ``drain_timeout_s``, ends the wait with a warning.
         """
         sent = sum(self.published[i] for i in self._commands)
         deadline = time.monotonic() + float(self.param("drain_timeout_s"))
-        last, last_change = self._graph_progress(), time.monotonic()
+        last: tuple[Any, ...] | None = None
+        last_change = time.monotonic()
         while not self._stop.is_set() and self.context.ok():
             progress = self._graph_progress()
             if progress is None and time.monotonic() > last_change + 1.5:
                 return                                      # no twin reports here
             if progress is not None:
                 handled, accepted, samples = progress
-                if handled >= sent and (samples < 0 or samples >= accepted):
+                behind = self._not_recorded(samples)
+                if handled >= sent and (samples < 0 or samples >= accepted) and not behind:
                     return
-                if progress != last:
-                    last, last_change = progress, time.monotonic()
+                if (progress, behind) != last:
+                    last, last_change = (progress, behind), time.monotonic()
             if time.monotonic() > deadline or time.monotonic() > last_change + 5.0:
                 self.get_logger().warning(f"the twin has not caught up with the playback ({last} of {sent} "
-                                          "commands handled, samples published): stopping all the same")
+                                          "commands handled, samples published; not recorded): stopping all the same")
                 return
             self._stop.wait(0.1)
 

@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from fish_twin.nodes.bag_player import BagPlayer
+from fish_twin.nodes.bag_player import BagPlayer, _behind
 from fish_twin.nodes.qos import reliable_qos
 
 from ..bag.test_playback import T0_NS, write_small_bag
@@ -150,6 +150,27 @@ def test_it_is_done_only_once_the_recorder_has_written_what_it_played(tmp_path: 
         # a topic the recorder does not record (here the measured power) is not waited for
         _report(diagnostics, tail_dynamics=tail, bag_recorder={"count /fish/reel/command": 220})
         assert spin_until(executor, lambda: player.done, 10)
+
+
+def test_a_recorder_that_never_catches_up_holds_it_only_drain_timeout_s(tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe, got = _stamp_probe(context, executor)
+        diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        player = _player(context, bag, rate=4.0, exit_when_done=False, drain_timeout_s=1.0)
+        executor.add_node(player)
+        assert spin_until(executor, lambda: len(got) == 220 and player.draining, 30)
+        started = time.monotonic()
+
+        def stuck() -> bool:
+            _report(diagnostics, tail_dynamics={"commands_accepted": 220, "refused_total": 0},
+                    bag_recorder={"count /fish/reel/command": 219})
+            return player.done
+        assert spin_until(executor, stuck, 10)
+        assert 0.9 < time.monotonic() - started < 5.0
+    assert _behind(((220, 220, -1), ("/fish/reel/command 219 of 220",)), 220) == (
+        "220 of 220 commands handled, 220 accepted, -1 samples published; not recorded yet: /fish/reel/command "
+        "219 of 220")
 
 
 def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:

@@ -61,7 +61,8 @@ SPECS = (
               "first message, within the same await_timeout_s", read_only=True,
               validate=lambda v: _subscriber_counts_error(str(v))),
     ParamSpec("drain_timeout_s", 60.0, "after the last message, the longest wait for tail_dynamics and motor_power "
-              "in the namespace (seen on /diagnostics) to have handled every command played", "s", 0.0, 3600.0,
+              "in the namespace (seen on /diagnostics) to have handled every command played, its bag_recorder to "
+              "have written them, and every reliable subscription to have acknowledged them", "s", 0.0, 3600.0,
               read_only=True),
     ParamSpec("exit_when_done", True, "stop the node once the bag is played (false: stay up, e.g. for a "
               "transient-local topic's late joiners)", read_only=True),
@@ -93,6 +94,15 @@ def _subscriber_counts_error(text: str) -> str | None:
     except ValueError as exc:
         return f"await_topic_subscribers: {exc}"
     return None
+
+
+def _behind(last: tuple[Any, ...] | None, sent: int) -> str:
+    """The drain's last progress ((handled, accepted, samples), not recorded) in words."""
+    if last is None:
+        return "tail_dynamics has not reported"
+    (handled, accepted, samples), behind = last
+    return (f"{handled} of {sent} commands handled, {accepted} accepted, {samples} samples published"
+            + (f"; not recorded yet: {', '.join(behind)}" if behind else ""))
 
 
 def _qos(topic: PlayTopic) -> QoSProfile:
@@ -237,8 +247,8 @@ class BagPlayer(TwinNode):
                 if (progress, behind) != last:
                     last, last_change = (progress, behind), time.monotonic()
             if time.monotonic() > deadline or time.monotonic() > last_change + 5.0:
-                self.get_logger().warning(f"the twin has not caught up with the playback ({last} of {sent} "
-                                          "commands handled, samples published; not recorded): stopping all the same")
+                self.get_logger().warning(f"the twin has not caught up with the playback: {_behind(last, sent)}; "
+                                          "stopping all the same")
                 return
             self._stop.wait(0.1)
 

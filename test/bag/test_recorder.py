@@ -84,7 +84,7 @@ def publish(seconds: float, domain: int, kill_after_s: float | None = None,
                 before_kill = k
         if kill_after_s is None:
             # Every message in the recorder's readers before it is stopped (it writes what they hold at
-            # the stop); a lost one is sent again at a heartbeat (3 s), so a fixed wait could cut it off.
+            # the stop); a lost one comes again at a heartbeat, later on a loaded host: a fixed wait could cut it off.
             for topic, pub in pubs.items():
                 assert pub.wait_for_all_acked(Duration(seconds=30)), f"{topic}: not acknowledged in 30 s"
     return counts, before_kill

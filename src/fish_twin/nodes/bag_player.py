@@ -156,6 +156,7 @@ class BagPlayer(TwinNode):
         span_ns = self.plan.stop_ns - self.plan.start_ns
         self._pass_ns = span_ns + span_ns // max(1, self.plan.messages_total - 1)
         self.draining = False                   # played; waiting for the twin to handle the last commands
+        self.drain_s = (0.0, 0.0)               # how long the drain waited [s]: for the graph, for the acks
         self.done = False
         self._status: dict[str, dict[str, str]] = {}     # node name → its latest /diagnostics values
         self._commands = [i for i, t in enumerate(self.plan.topics)
@@ -227,8 +228,8 @@ class BagPlayer(TwinNode):
 
         tail_dynamics has accepted or refused as many commands as were published, motor_power has a
         sample for each accepted one, and bag_recorder has written every message played and every
-        motor state (a rate over 1 leaves them behind; a message lost on the way is sent again only
-        at the writer's next heartbeat, 3 s in Fast DDS). No twin on /diagnostics: no wait. Progress
+        motor state (a rate over 1 leaves them behind, and a message lost on the way comes again only
+        at its writer's next heartbeat). No twin on /diagnostics: no wait. Progress
         that stops for 5 s, or ``drain_timeout_s``, ends the wait with a warning.
         """
         sent = sum(self.published[i] for i in self._commands)
@@ -255,20 +256,23 @@ class BagPlayer(TwinNode):
     def _await_acks(self) -> None:
         """Wait until every reliable subscription has acknowledged every message played.
 
-        A message lost on the way is sent again only when the subscription misses it, which for the
-        last one is at the writer's next heartbeat (Fast DDS: every 3 s), so "played" is not
-        "received". The recorder writes what its queues hold at the stop; what it never acked it
-        never got (a CI run's recording lacked 1 of 5995 measured states). Waits in 0.1 s steps,
-        at most ``drain_timeout_s``, then warns.
+        A reliable message lost on the way is sent again once its reader reports the gap, at the
+        writer's next heartbeat (fish_twin's Fast DDS profile: 100 ms; Fast DDS's default: 3 s), so
+        "played" is not "received". The recorder writes what its queues hold at the stop; what it
+        never acknowledged it never got. Polled without blocking (a blocking wait would sit in the
+        middleware for its whole timeout) every 20 ms, at most ``drain_timeout_s``, then warns.
         """
         deadline = time.monotonic() + float(self.param("drain_timeout_s"))
         waiting = [p for p in self._pubs if p is not None]
-        while waiting and not self._stop.is_set() and self.context.ok():
-            waiting = [p for p in waiting if not p.wait_for_all_acked(Duration(seconds=0.1))]
-            if waiting and time.monotonic() > deadline:
+        while not self._stop.is_set() and self.context.ok():
+            waiting = [p for p in waiting if not p.wait_for_all_acked(Duration(seconds=0))]
+            if not waiting:
+                return
+            if time.monotonic() > deadline:
                 self.get_logger().warning("not every subscription acknowledged the last messages on "
                                           f"{', '.join(p.topic_name for p in waiting)}: stopping all the same")
                 return
+            self._stop.wait(0.02)
 
     def _on_pause(self, request: Any, response: Any) -> Any:
         with self._lock:
@@ -384,8 +388,12 @@ class BagPlayer(TwinNode):
                 self._shift_ns += self._pass_ns
             messages = self._messages()
         self.draining = True
+        drained = [time.monotonic()]
         self._await_graph()
+        drained.append(time.monotonic())
         self._await_acks()
+        drained.append(time.monotonic())
+        self.drain_s = (drained[1] - drained[0], drained[2] - drained[1])
         self.done = True
         self._finish()
 
@@ -421,7 +429,8 @@ class BagPlayer(TwinNode):
                                     "index lists (a damaged chunk?)")
         print(f"{PLAY_DONE} {total} messages of {self.plan.messages_total} over "
               f"{self.plan.span_s:.3f} s of {self.plan.path}; {self.late[1e-3]} over 1 ms after due, "
-              f"{self.late[1e-2]} over 10 ms, latest {self.lag_max_s * 1e3:.1f} ms",
+              f"{self.late[1e-2]} over 10 ms, latest {self.lag_max_s * 1e3:.1f} ms; drained in "
+              f"{self.drain_s[0]:.2f} s (the graph) + {self.drain_s[1]:.2f} s (acknowledgements)",
               flush=True)
         if self.param("exit_when_done"):
             self.context.try_shutdown()

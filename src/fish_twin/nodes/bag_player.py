@@ -140,6 +140,12 @@ class BagPlayer(TwinNode):
         for source, why in self.skipped_topics.items():
             self.diagnostics.refuse("unknown_type", f"{source} is not played: {why}")
         self._first = next(i for i, p in enumerate(self._pubs) if p is not None)
+        wanted = {self.resolve_topic_name(t): n for t, n in
+                  subscriber_counts(str(self.param("await_topic_subscribers"))).items()}
+        # subscriptions awaited on each topic played (both parameters are read-only: resolved once)
+        self._await_counts = [0 if p is None else max(wanted.get(p.topic_name, 0),
+                                                      self.param("await_subscribers") if i == self._first else 0)
+                              for i, p in enumerate(self._pubs)]
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._wake = threading.Event()
@@ -174,14 +180,9 @@ class BagPlayer(TwinNode):
         ``await_subscribers`` on the first topic played, ``await_topic_subscribers`` on theirs (a
         topic not played is not waited for).
         """
-        wanted = {self.resolve_topic_name(t): n for t, n in
-                  subscriber_counts(str(self.param("await_topic_subscribers"))).items()}
-        first = self._pubs[self._first]
         short = []
-        for pub in (p for p in self._pubs if p is not None):
-            need = max(wanted.get(pub.topic_name, 0),
-                       self.param("await_subscribers") if pub is first else 0) - pub.get_subscription_count()
-            if need > 0:
+        for pub, count in zip(self._pubs, self._await_counts, strict=True):
+            if pub is not None and (need := count - pub.get_subscription_count()) > 0:
                 short.append(f"{need} more subscriptions on {pub.topic_name}")
         return super().awaiting() + short
 
@@ -388,12 +389,11 @@ class BagPlayer(TwinNode):
                 self._shift_ns += self._pass_ns
             messages = self._messages()
         self.draining = True
-        drained = [time.monotonic()]
+        started = time.monotonic()
         self._await_graph()
-        drained.append(time.monotonic())
+        graph_done = time.monotonic()
         self._await_acks()
-        drained.append(time.monotonic())
-        self.drain_s = (drained[1] - drained[0], drained[2] - drained[1])
+        self.drain_s = (graph_done - started, time.monotonic() - graph_done)
         self.done = True
         self._finish()
 

@@ -68,7 +68,7 @@ def test_a_real_fishs_bag_replayed_into_the_twin(params: FishParams, monkeypatch
     from_replay = analyze_measured_bag(replayed, skip_s=2.0).summary["aes_stiffness_optimal"]
     twin_model = analyze_bag(replayed, skip_s=2.0).summary["aes_stiffness_optimal"]
     print(f"κ1*: live {report['aes_stiffness_optimal']:.4f}, source bag {from_source:.6f}, replay's bag "
-          f"{from_replay:.6f}, real fish {real:.4f}; the twin's own {twin_model:.6f} (model {own:.6f})")
+          f"{from_replay:.6f}, real fish {real:.4f}; the twin's own {twin_model:.6f} (model {own:.6f}); {done}")
     assert from_replay == pytest.approx(from_source, rel=1e-9)
     assert from_source == pytest.approx(real, rel=0.02)
     assert twin_model == pytest.approx(own, rel=1e-3)
@@ -76,8 +76,10 @@ def test_a_real_fishs_bag_replayed_into_the_twin(params: FishParams, monkeypatch
 
 
 def test_a_replay_four_times_faster_loses_nothing(params: FishParams, monkeypatch, tmp_path: Path) -> None:
-    """At rate 4 the graph falls behind the player on 2 cores; the player waits for the twin to have handled
-    every command (its /diagnostics) before it is done, so the stop cuts nothing off."""
+    """At rate 4 the graph falls behind the player on 2 cores. The player runs at most max_lead (4000) commands
+    ahead of what the twin has handled, so no queue overflows (a CI run without it lost 311 commands of
+    tail_dynamics' queue), and waits for the twin to have handled every command (its /diagnostics) before it
+    is done, so the stop cuts nothing off."""
     domain = private_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -87,12 +89,15 @@ def test_a_replay_four_times_faster_loses_nothing(params: FishParams, monkeypatc
                        "--param", "bag_player:rate:=4.0") as graph:
         stopped = graph.wait_for_line(r"\[run_twin\] stopped; exit codes", 90)
         assert stopped, graph.output()
+        done = graph.wait_for_line(r"play done:", 5)
         accepted = graph.wait_for_line(r"tail_dynamics accepted \d+ commands", 5)
         published = graph.wait_for_line(r"motor_power published \d+ samples", 5)
         assert graph.proc.wait(30) == 0
     commands = _count(source, "/fish/reel/command")
     refused = commands - int(re.search(r"accepted (\d+)", accepted).group(1))
-    print(f"rate 4: {commands} commands played, {refused} refused (the recording's repeats and swaps); {published}")
+    print(f"rate 4: {commands} commands played, {refused} refused (the recording's repeats and swaps); {published}"
+          f"; {done}")
+    assert done is not None and re.search(r"held \d+ times, [\d.]+ s in all, for the twin", done)
     assert 0 < refused < 0.03 * commands
     # The bag's stamps are from 2023: motor_power tells the clock offset instead of a latency.
     assert "no latency: receive time − command stamp is +" in published

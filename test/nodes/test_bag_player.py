@@ -174,6 +174,37 @@ def test_a_recorder_that_never_catches_up_holds_it_only_drain_timeout_s(tmp_path
         "219 of 220")
 
 
+def test_it_runs_at_most_max_lead_commands_ahead_of_what_the_twin_has_handled(tmp_path: Path) -> None:
+    """A twin that falls behind holds the playback (max_lead) instead of losing the oldest commands of its
+    queue; a node that stops moving is waited for only 5 s."""
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe, got = _stamp_probe(context, executor)
+        diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        handled = {"n": 0}
+        # at 10 Hz from a timer (a report every spin would starve the player's thread of the GIL)
+        probe.create_timer(0.1, lambda: _report(diagnostics, tail_dynamics={"commands_accepted": handled["n"],
+                                                                             "refused_total": 0}))
+        player = _player(context, bag, rate=4.0, exit_when_done=False, max_lead=50)
+        executor.add_node(player)
+        assert spin_until(executor, lambda: len(got) == 50, 15)
+        spin_until(executor, lambda: False, 1.0)
+        assert len(got) == 50 and player.holds == 1 and not player.draining
+        handled["n"] = 120
+        assert spin_until(executor, lambda: len(got) == 170, 15)
+        spin_until(executor, lambda: False, 1.0)
+        assert len(got) == 170 and player.holds == 2 and player.held_s > 0.9      # the first hold, 1 s or more
+        # tail_dynamics' count stops moving: after 5 s of waiting on it, the player goes on without it
+        start = time.monotonic()
+        assert spin_until(executor, lambda: len(got) == 220, 30)
+        waited = time.monotonic() - start
+        handled["n"] = 220
+        assert spin_until(executor, lambda: player.done, 15)
+        values = player.diagnostic_report()[2]
+    print(f"held {values['held_for_twin']} times, {values['held_for_twin_s']:.2f} s; the stalled count {waited:.2f} s")
+    assert 2.5 < waited < 10 and values["held_for_twin"] == 2 and player._lead.dropped == ["tail_dynamics handled"]
+
+
 def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:
     with ros_context() as (context, _, _):
         with pytest.raises(ValueError, match="does not exist"):

@@ -10,9 +10,12 @@ diagnostics. Each topic is published reliably (a reliable publisher matches best
 reliable subscriptions alike), transient-local if its recorded publishers all were.
 
 Services ``~/pause`` and ``~/resume`` (std_srvs/Trigger) hold and continue the playback;
-``rate`` may change while it plays. When the bag is played, the twin has handled its commands and
-every reliable subscription has acknowledged every message, the node prints
-:data:`~fish_twin.interfaces.PLAY_DONE` and stops (``exit_when_done``) or stays up.
+``rate`` may change while it plays. A topic runs at most ``max_lead`` messages ahead of what the
+namespace's twin has taken of it (its nodes' /diagnostics counters, :mod:`fish_twin.live.lead`): a
+rate faster than the graph holds the playback instead of overflowing the twin's queues. When the
+bag is played, the twin has handled its commands and every reliable subscription has acknowledged
+every message, the node prints :data:`~fish_twin.interfaces.PLAY_DONE` and stops
+(``exit_when_done``) or stays up.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from std_srvs.srv import Trigger
 from fish_twin.bag.errors import BagError
 from fish_twin.bag.playback import Pacer, PlayPlan, PlayTopic, shift_stamp
 from fish_twin.interfaces import DIAGNOSTICS, MOTOR_STATE, NS_PER_S, PLAY_DONE, REEL_COMMAND
+from fish_twin.live.lead import LeadGate
 from fish_twin.nodes.diagnostics import OK, WARN
 from fish_twin.nodes.messages import message_class
 from fish_twin.nodes.parameters import ParamSpec
@@ -64,6 +68,10 @@ SPECS = (
               "in the namespace (seen on /diagnostics) to have handled every command played, its bag_recorder to "
               "have written them, and every reliable subscription to have acknowledged them", "s", 0.0, 3600.0,
               read_only=True),
+    ParamSpec("max_lead", 4000, "most messages of a topic published ahead of what tail_dynamics, motor_power and "
+              "bag_recorder in the namespace have taken of it (their /diagnostics counters, once a second); under "
+              "the twin's queue depth (5000), so a rate faster than the graph holds the playback instead of "
+              "overflowing a queue; 0 = no limit", "messages", 0, 1_000_000, read_only=True),
     ParamSpec("exit_when_done", True, "stop the node once the bag is played (false: stay up, e.g. for a "
               "transient-local topic's late joiners)", read_only=True),
 )
@@ -167,6 +175,11 @@ class BagPlayer(TwinNode):
         self._status: dict[str, dict[str, str]] = {}     # node name → its latest /diagnostics values
         self._commands = [i for i, t in enumerate(self.plan.topics)
                           if self.resolve_topic_name(t.target) == self.resolve_topic_name(REEL_COMMAND.name)]
+        self._lead = LeadGate(int(self.param("max_lead")), self._takers())
+        self._lead_lock = threading.Lock()
+        self._progress = threading.Event()       # a node in the namespace reported
+        self.holds = 0                           # messages held for the twin (max_lead)
+        self.held_s = 0.0                        # how long in all [s]
         self.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diagnostics, qos_profile(DIAGNOSTICS))
         self.create_service(Trigger, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/resume", self._on_resume)
@@ -186,12 +199,64 @@ class BagPlayer(TwinNode):
                 short.append(f"{need} more subscriptions on {pub.topic_name}")
         return super().awaiting() + short
 
+    def _takers(self) -> dict[int, list[str]]:
+        """Played topic index → the counters (:meth:`_counters`) that take it."""
+        state = self.resolve_topic_name(MOTOR_STATE.name)
+        takers = {}
+        for i, pub in enumerate(self._pubs):
+            if pub is not None:
+                takers[i] = [f"bag_recorder count {pub.topic_name}"]
+                if i in self._commands:
+                    takers[i] += ["tail_dynamics handled", "motor_power samples", f"bag_recorder count {state}"]
+        return takers
+
+    @staticmethod
+    def _counters(node: str, values: dict[str, str]) -> Iterator[tuple[str, int]]:
+        """The counters of one node's /diagnostics values that say how much of the playback it has taken."""
+        try:
+            if node == "tail_dynamics" and "commands_accepted" in values:
+                yield "tail_dynamics handled", (int(values["commands_accepted"])
+                                                + int(values.get("refused_total", 0)))
+            elif node == "motor_power" and "samples" in values:
+                yield "motor_power samples", int(values["samples"])
+            elif node == "bag_recorder":
+                yield from ((f"bag_recorder {k}", int(v)) for k, v in values.items()
+                            if k.startswith("count ") and v.isdigit())
+        except ValueError:
+            return
+
     def _on_diagnostics(self, msg: Any) -> None:
         ns = self.get_namespace().rstrip("/")
+        now = time.monotonic()
         for status in msg.status:
             for node in ("tail_dynamics", "motor_power", "bag_recorder"):
                 if status.name == f"{ns}/{node}":
-                    self._status[node] = {kv.key: kv.value for kv in status.values}
+                    self._status[node] = values = {kv.key: kv.value for kv in status.values}
+                    with self._lead_lock:
+                        for name, count in self._counters(node, values):
+                            self._lead.report(name, count, now)
+                    self._progress.set()
+
+    def _hold_for_twin(self, index: int) -> None:
+        """Wait while topic ``index`` is ``max_lead`` messages ahead of a node that takes it (LeadGate)."""
+        since: float | None = None
+        while not self._stop.is_set() and self.context.ok():
+            now = time.monotonic()
+            with self._lead_lock:
+                dropped = len(self._lead.dropped)
+                holder = self._lead.holder(index, self.published[index], now, now if since is None else since)
+                for name in self._lead.dropped[dropped:]:
+                    self.get_logger().warning(f"{name} has not moved for {self._lead.stall_s:g} s while the "
+                                              "playback waited on it: no longer waited for")
+            if holder is None:
+                break
+            if since is None:
+                since = now
+                self.holds += 1
+            self._progress.wait(0.1)
+            self._progress.clear()
+        if since is not None:
+            self.held_s += time.monotonic() - since
 
     def _graph_progress(self) -> tuple[int, int, int] | None:
         """How far the twin has got: (commands handled, of them accepted, motor_power's samples).
@@ -367,6 +432,8 @@ class BagPlayer(TwinNode):
         # inline: 20-33 messages over 10 ms late without, 0-1 with; side by side in docs/performance.md).
         gc.freeze()
         publish = guarded(self, self._publish)
+        with self._lead_lock:
+            self._lead.start()
         while True:
             with self._lock:
                 rate = self._pacer.rate if self._pacer is not None else self.param("rate")
@@ -375,6 +442,7 @@ class BagPlayer(TwinNode):
                 for offset_ns, index, raw in messages:
                     if not self._wait_until(offset_ns):
                         return
+                    self._hold_for_twin(index)
                     publish(offset_ns, index, raw)
             except Exception as exc:       # the bag cannot be read on (a damaged chunk): end the playback there
                 self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "
@@ -430,8 +498,8 @@ class BagPlayer(TwinNode):
         print(f"{PLAY_DONE} {total} messages of {self.plan.messages_total} over "
               f"{self.plan.span_s:.3f} s of {self.plan.path}; {self.late[1e-3]} over 1 ms after due, "
               f"{self.late[1e-2]} over 10 ms, latest {self.lag_max_s * 1e3:.1f} ms; drained in "
-              f"{self.drain_s[0]:.2f} s (the graph) + {self.drain_s[1]:.2f} s (acknowledgements)",
-              flush=True)
+              f"{self.drain_s[0]:.2f} s (the graph) + {self.drain_s[1]:.2f} s (acknowledgements); held "
+              f"{self.holds} times, {self.held_s:.2f} s in all, for the twin (max_lead)", flush=True)
         if self.param("exit_when_done"):
             self.context.try_shutdown()
 
@@ -476,6 +544,7 @@ class BagPlayer(TwinNode):
             "messages_published": sum(self.published), "messages_total": self.plan.messages_total,
             "passes_completed": self.passes,
             "lag_max_s": self.lag_max_s, "late_over_1ms": self.late[1e-3], "late_over_10ms": self.late[1e-2],
+            "held_for_twin": self.holds, "held_for_twin_s": self.held_s,
             "bag": str(self.plan.path)}
         values.update({f"published {t.source} -> {t.target}": n for t, n in zip(self.plan.topics, self.published,
                                                                                   strict=True)})

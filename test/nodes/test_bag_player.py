@@ -205,6 +205,27 @@ def test_it_runs_at_most_max_lead_commands_ahead_of_what_the_twin_has_handled(tm
     assert 2.5 < waited < 10 and values["held_for_twin"] == 2 and player._lead.dropped == ["tail_dynamics handled"]
 
 
+def test_a_pause_while_held_for_the_twin_holds_it_once_the_twin_has_caught_up(tmp_path: Path) -> None:
+    bag = write_small_bag(tmp_path / "bag")
+    with ros_context() as (context, executor, _):
+        probe, got = _stamp_probe(context, executor)
+        diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        handled = {"n": 0}
+        probe.create_timer(0.1, lambda: _report(diagnostics, tail_dynamics={"commands_accepted": handled["n"],
+                                                                             "refused_total": 0}))
+        player = _player(context, bag, rate=4.0, exit_when_done=False, max_lead=50)
+        executor.add_node(player)
+        assert spin_until(executor, lambda: len(got) == 50 and player.holds == 1, 15)
+        assert _call(executor, probe, "/fish/bag_player/pause").success
+        handled["n"] = 120                       # the twin catches up while paused: nothing goes out
+        spin_until(executor, lambda: False, 1.0)
+        assert len(got) == 50
+        assert _call(executor, probe, "/fish/bag_player/resume").success
+        assert spin_until(executor, lambda: len(got) == 170, 15)
+        handled["n"] = 220
+        assert spin_until(executor, lambda: player.done and len(got) == 220, 15)
+
+
 def test_a_bad_bag_does_not_start_and_says_why(tmp_path: Path) -> None:
     with ros_context() as (context, _, _):
         with pytest.raises(ValueError, match="does not exist"):

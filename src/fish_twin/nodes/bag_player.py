@@ -237,8 +237,11 @@ class BagPlayer(TwinNode):
                             self._lead.report(name, count, now)
                     self._progress.set()
 
-    def _hold_for_twin(self, index: int) -> None:
-        """Wait while topic ``index`` is ``max_lead`` messages ahead of a node that takes it (LeadGate)."""
+    def _hold_for_twin(self, index: int) -> bool:
+        """Wait while topic ``index`` is ``max_lead`` messages ahead of a node that takes it (LeadGate).
+
+        Whether it waited: the message is then due again (a pause may have come meanwhile).
+        """
         since: float | None = None
         while not self._stop.is_set() and self.context.ok():
             now = time.monotonic()
@@ -257,6 +260,7 @@ class BagPlayer(TwinNode):
             self._progress.clear()
         if since is not None:
             self.held_s += time.monotonic() - since
+        return since is not None
 
     def _graph_progress(self) -> tuple[int, int, int] | None:
         """How far the twin has got: (commands handled, of them accepted, motor_power's samples).
@@ -440,9 +444,12 @@ class BagPlayer(TwinNode):
                 self._pacer = Pacer(rate, time.monotonic())
             try:
                 for offset_ns, index, raw in messages:
-                    if not self._wait_until(offset_ns):
+                    # held for the twin: due again (a pause or a rate change may have come meanwhile)
+                    while self._wait_until(offset_ns):
+                        if not self._hold_for_twin(index):
+                            break
+                    else:
                         return
-                    self._hold_for_twin(index)
                     publish(offset_ns, index, raw)
             except Exception as exc:       # the bag cannot be read on (a damaged chunk): end the playback there
                 self.diagnostics.refuse("unreadable_bag", f"{self.plan.path}: cannot read on after "

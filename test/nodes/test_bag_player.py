@@ -174,19 +174,25 @@ def test_a_recorder_that_never_catches_up_holds_it_only_drain_timeout_s(tmp_path
         "219 of 220")
 
 
+def _held_player(context, executor, tmp_path: Path) -> tuple[Node, list[int], dict[str, int], BagPlayer]:
+    """A player with max_lead 50, a probe of its commands' stamps, and a fake tail_dynamics reporting
+    ``handled["n"]`` commands handled at 10 Hz from a timer (a report every spin would starve the player's
+    thread of the GIL)."""
+    probe, got = _stamp_probe(context, executor)
+    diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
+    handled = {"n": 0}
+    probe.create_timer(0.1, lambda: _report(diagnostics, tail_dynamics={"commands_accepted": handled["n"],
+                                                                         "refused_total": 0}))
+    player = _player(context, write_small_bag(tmp_path / "bag"), rate=4.0, exit_when_done=False, max_lead=50)
+    executor.add_node(player)
+    return probe, got, handled, player
+
+
 def test_it_runs_at_most_max_lead_commands_ahead_of_what_the_twin_has_handled(tmp_path: Path) -> None:
     """A twin that falls behind holds the playback (max_lead) instead of losing the oldest commands of its
     queue; a node that stops moving is waited for only 5 s."""
-    bag = write_small_bag(tmp_path / "bag")
     with ros_context() as (context, executor, _):
-        probe, got = _stamp_probe(context, executor)
-        diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        handled = {"n": 0}
-        # at 10 Hz from a timer (a report every spin would starve the player's thread of the GIL)
-        probe.create_timer(0.1, lambda: _report(diagnostics, tail_dynamics={"commands_accepted": handled["n"],
-                                                                             "refused_total": 0}))
-        player = _player(context, bag, rate=4.0, exit_when_done=False, max_lead=50)
-        executor.add_node(player)
+        _, got, handled, player = _held_player(context, executor, tmp_path)
         assert spin_until(executor, lambda: len(got) == 50, 15)
         spin_until(executor, lambda: False, 1.0)
         assert len(got) == 50 and player.holds == 1 and not player.draining
@@ -206,15 +212,8 @@ def test_it_runs_at_most_max_lead_commands_ahead_of_what_the_twin_has_handled(tm
 
 
 def test_a_pause_while_held_for_the_twin_holds_it_once_the_twin_has_caught_up(tmp_path: Path) -> None:
-    bag = write_small_bag(tmp_path / "bag")
     with ros_context() as (context, executor, _):
-        probe, got = _stamp_probe(context, executor)
-        diagnostics = probe.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        handled = {"n": 0}
-        probe.create_timer(0.1, lambda: _report(diagnostics, tail_dynamics={"commands_accepted": handled["n"],
-                                                                             "refused_total": 0}))
-        player = _player(context, bag, rate=4.0, exit_when_done=False, max_lead=50)
-        executor.add_node(player)
+        probe, got, handled, player = _held_player(context, executor, tmp_path)
         assert spin_until(executor, lambda: len(got) == 50 and player.holds == 1, 15)
         assert _call(executor, probe, "/fish/bag_player/pause").success
         handled["n"] = 120                       # the twin catches up while paused: nothing goes out

@@ -40,10 +40,10 @@ from typing import Any
 import numpy as np
 from bench_common import ROOT, save_report
 from compliant_wire import Batch, CompliantTail, Cycle
-from screen_pes_spring import grid_cv
+from screen_pes_spring import cv_schemes
 
 from fish_twin.calibration import targets as targets_module
-from fish_twin.calibration.cv import data_units, make_splits
+from fish_twin.calibration.cv import data_units
 from fish_twin.calibration.fit import CalibrationData
 from fish_twin.model.analysis import phase_lag
 from fish_twin.model.params import FishParams, load_params
@@ -236,14 +236,7 @@ def main() -> int:
         report["items"][f"{kw:g}"] = errors[kw].tolist()
         report["in_sample_rms"][f"{kw:g}"] = rms = float(np.sqrt(np.mean(errors[kw] ** 2)))
         print(f"  K_w = {kw:>8g} N m/rad  {rms:.4f}")
-    schemes: list[tuple[str, int | str, int]] = [("groups", "groups", 0)]
-    schemes += [(f"5-fold seed {seed}", 5, seed) for seed in (0, 1, 2)]
-    for name, cv, seed in schemes:
-        r = grid_cv(errors, start, make_splits(units, cv, seed))
-        report[name] = r
-        d, se = r["mse_minus_start"]
-        print(f"{name:>16}: held out {r['held_out_rms']:.4f}  Δ MSE vs start {d:+.4f} ± {se:.4f}  "
-              f"picks {', '.join(f'{x:g}' for x in r['picks'])}")
+    cv_schemes(errors, start, units, report)
     save_report(report, args.json)
     return 0
 

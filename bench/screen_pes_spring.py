@@ -87,6 +87,19 @@ def grid_cv(errors: dict[float, np.ndarray], start: np.ndarray, folds: Sequence[
             "mse_minus_start": [float(d.mean()), float(d.std(ddof=1) / math.sqrt(d.size))]}
 
 
+def cv_schemes(errors: dict[float, np.ndarray], start: np.ndarray, units: Sequence[Unit],
+               report: dict[str, Any]) -> None:
+    """``grid_cv`` leaving one family out and 5-fold (seeds 0, 1, 2), printed and stored in ``report``."""
+    schemes: list[tuple[str, int | str, int]] = [("groups", "groups", 0)]
+    schemes += [(f"5-fold seed {seed}", 5, seed) for seed in (0, 1, 2)]
+    for name, cv, seed in schemes:
+        r = grid_cv(errors, start, make_splits(units, cv, seed))
+        report[name] = r
+        d, se = r["mse_minus_start"]
+        print(f"{name:>16}: held out {r['held_out_rms']:.4f}  Δ MSE vs start {d:+.4f} ± {se:.4f}  "
+              f"picks {', '.join(f'{x:g}' for x in r['picks'])}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--form", choices=sorted(FORMS), required=True)
@@ -108,14 +121,7 @@ def main() -> int:
     print(f"{args.form}: in-sample RMS over {len(units)} items (start {report['start_rms']:.4f})")
     for x, rms in report["in_sample_rms"].items():
         print(f"  x = {x:>8}  {rms:.4f}")
-    schemes: list[tuple[str, int | str, int]] = [("groups", "groups", 0)]
-    schemes += [(f"5-fold seed {seed}", 5, seed) for seed in (0, 1, 2)]
-    for name, cv, seed in schemes:
-        r = grid_cv(errors, start, make_splits(units, cv, seed))
-        report[name] = r
-        d, se = r["mse_minus_start"]
-        print(f"{name:>16}: held out {r['held_out_rms']:.4f}  Δ MSE vs start {d:+.4f} ± {se:.4f}  "
-              f"picks {', '.join(f'{x:g}' for x in r['picks'])}")
+    cv_schemes(errors, start, units, report)
     save_report(report, args.json)
     return 0
 

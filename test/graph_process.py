@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import ctypes
 import os
 import re
@@ -13,6 +14,8 @@ import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+
+from fish_twin.runtime.teardown import TEARDOWN_EXIT
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,6 +80,22 @@ class GraphProcess:
 
     def output(self) -> str:
         return "\n".join(self.lines)
+
+    def node_exit_codes(self) -> dict[str, int | None]:
+        """Each node's exit code from the launcher's stop line, checked: 0 for every node but one that
+        ended itself at its teardown deadline (``TEARDOWN_EXIT``, named so by the launcher). That node had
+        stopped and printed its final report; then Fast DDS's teardown hung (eProsima/Fast-DDS#6502,
+        docs/robustness.md). The launcher's SIGKILL (−9) or any other code fails."""
+        out = self.output()
+        stop_line = re.search(r"\[run_twin\] stopped; exit codes (\{.*\})", out)
+        assert stop_line, out[-2000:]
+        codes: dict[str, int | None] = ast.literal_eval(stop_line.group(1))
+        hung = [name for name, c in codes.items() if c == TEARDOWN_EXIT]
+        assert all(c == 0 for name, c in codes.items() if name not in hung), (codes, out[-3000:])
+        for name in hung:
+            print(f"{name} ended itself at its teardown deadline")
+            assert f"[run_twin] {name} (pid" in out and "hung in the middleware's teardown" in out, out[-3000:]
+        return codes
 
 
 def alive(pid: int) -> bool:
